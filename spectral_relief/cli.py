@@ -1,0 +1,116 @@
+"""The ``spectral-relief`` command.
+
+Each sub-command lives in its own module under :mod:`spectral_relief.commands`
+and exposes a ``click`` command named ``command``; this module finds them, so
+adding a sub-command means adding one module.  Errors of the package become a
+one-line message on stderr and exit code 1 (2 for bad usage); ``--debug``
+shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+import sys
+
+import click
+
+from . import __version__
+from .errors import SpectralReliefError
+
+__all__ = ["main", "cli"]
+
+
+def _command_modules() -> list[str]:
+    from . import commands
+
+    return sorted(
+        name for _, name, is_pkg in pkgutil.iter_modules(commands.__path__)
+        if not is_pkg and not name.startswith("_")
+    )
+
+
+class _Group(click.Group):
+    """A group that loads its sub-commands from ``spectral_relief.commands``."""
+
+    def list_commands(self, ctx):
+        names = []
+        for mod in _command_modules():
+            cmd = self._load(mod)
+            if cmd is not None:
+                names.append(cmd.name)
+        return sorted(names)
+
+    def get_command(self, ctx, name):
+        for mod in _command_modules():
+            cmd = self._load(mod)
+            if cmd is not None and cmd.name == name:
+                return cmd
+        return None
+
+    @staticmethod
+    def _load(mod: str):
+        module = importlib.import_module(f"{__package__}.commands.{mod}")
+        return getattr(module, "command", None)
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="spectral-relief")
+@click.option("--debug", is_flag=True, help="Show full tracebacks on errors.")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
+    """Turn 3D meshes into high and bas reliefs; spectral mesh processing."""
+    ctx.obj = {"debug": debug}
+
+
+def _debug_requested(argv: list[str]) -> bool:
+    return "--debug" in argv
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = _debug_requested(args)
+    try:
+        cli.main(args=args, prog_name="spectral-relief", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("spectral-relief: interrupted", err=True)
+        return 130
+    except click.ClickException as exc:
+        if debug:
+            raise
+        exc.show()
+        return exc.exit_code
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except KeyboardInterrupt:
+        click.echo("spectral-relief: interrupted", err=True)
+        return 130
+    except SpectralReliefError as exc:
+        if debug:
+            raise
+        click.echo(f"spectral-relief: error: {_one_line(exc)}", err=True)
+        return 1
+    except MemoryError:
+        if debug:
+            raise
+        click.echo("spectral-relief: error: out of memory; try a smaller mesh "
+                   "(clean --decimate) or fewer eigenpairs", err=True)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - the last line of defence
+        if debug:
+            raise
+        click.echo(
+            f"spectral-relief: internal error: {type(exc).__name__}: {_one_line(exc)} "
+            "(run with --debug for the traceback and report it)", err=True)
+        return 1
+    return 0
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Helpers shared by the sub-commands: output of reports, common options."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from typing import Any
+
+import click
+import numpy as np
+
+__all__ = ["emit", "json_option", "to_jsonable", "progress_enabled"]
+
+json_option = click.option("--json", "as_json", is_flag=True,
+                           help="Print the result as JSON on stdout.")
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert numpy scalars/arrays, tuples and dataclasses into JSON types."""
+    from dataclasses import asdict, is_dataclass
+
+    if is_dataclass(obj) and not isinstance(obj, type):
+        return to_jsonable(asdict(obj))
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return to_jsonable(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def emit(report: dict, *, as_json: bool, title: str | None = None) -> None:
+    """Print ``report`` as JSON (``--json``) or as aligned ``key: value`` lines."""
+    data = to_jsonable(report)
+    if as_json:
+        click.echo(json.dumps(data, indent=2, sort_keys=False))
+        return
+    if title:
+        click.echo(title)
+    _print_tree(data, indent=0)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, list) and all(not isinstance(x, (dict, list)) for x in v):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def _print_tree(data: Any, indent: int) -> None:
+    pad = "  " * indent
+    if not isinstance(data, dict):
+        click.echo(pad + _fmt(data))
+        return
+    width = max((len(str(k)) for k in data), default=0)
+    for k, v in data.items():
+        if isinstance(v, dict):
+            click.echo(f"{pad}{k}:")
+            _print_tree(v, indent + 1)
+        else:
+            click.echo(f"{pad}{str(k) + ':':<{width + 1}} {_fmt(v)}")
+
+
+def progress_enabled() -> bool:
+    """Progress bars go to stderr, and only when it is a terminal."""
+    return sys.stderr.isatty()

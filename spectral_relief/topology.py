@@ -1,0 +1,182 @@
+"""Combinatorial facts about a triangle mesh, computed with numpy and scipy.
+
+These are the project's own measures (edges, boundary, components,
+manifoldness, genus).  They are pure numpy, so the numeric modules can use
+them without pymeshlab; the tests check them against pymeshlab's
+``get_topological_measures``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+__all__ = [
+    "unique_edges",
+    "edge_face_counts",
+    "vertex_components",
+    "face_components",
+    "boundary_edge_count",
+    "non_manifold_edge_count",
+    "non_manifold_vertex_count",
+    "euler_characteristic",
+]
+
+
+def _half_edges(F: np.ndarray) -> np.ndarray:
+    """All 3m directed face edges as rows ``(i, j)``."""
+    F = np.asarray(F, dtype=np.int64)
+    return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=0)
+
+
+def edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Undirected edges and how many faces use each.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    edges : (e, 2) int64 array
+        Sorted vertex pairs, ``edges[:, 0] < edges[:, 1]``, in lexicographic order.
+    counts : (e,) int64 array
+        Number of faces incident to each edge (1 = boundary, 2 = interior,
+        more = non-manifold).
+    """
+    he = np.sort(_half_edges(F), axis=1)
+    if he.size == 0:
+        return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
+    edges, counts = np.unique(he, axis=0, return_counts=True)
+    return edges, counts.astype(np.int64)
+
+
+def unique_edges(F: np.ndarray) -> np.ndarray:
+    """The undirected edges of ``F`` as sorted pairs, ``(e, 2)`` int64."""
+    return edge_face_counts(F)[0]
+
+
+def vertex_components(n_vertices: int, F: np.ndarray) -> tuple[int, np.ndarray]:
+    """Connected components of the vertex graph (vertices joined by face edges).
+
+    Unreferenced vertices form components of their own.
+
+    Returns
+    -------
+    count : int
+    labels : (n,) int array
+        Component index per vertex, in ``[0, count)``.
+    """
+    he = _half_edges(F)
+    A = sp.coo_matrix(
+        (np.ones(he.shape[0], dtype=np.int8), (he[:, 0], he[:, 1])),
+        shape=(n_vertices, n_vertices),
+    ).tocsr()
+    count, labels = connected_components(A, directed=False)
+    return int(count), labels
+
+
+def _shared_edge_face_pairs(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of faces that share an edge (consecutive faces around each edge)."""
+    m = F.shape[0]
+    he = np.sort(_half_edges(F), axis=1)
+    he_face = np.tile(np.arange(m), 3)
+    order = np.lexsort((he[:, 1], he[:, 0]))
+    he_s, hf_s = he[order], he_face[order]
+    k = np.flatnonzero(np.all(he_s[1:] == he_s[:-1], axis=1))
+    return hf_s[k], hf_s[k + 1]
+
+
+def face_components(
+    n_vertices: int, F: np.ndarray, *, connectivity: str = "edge"
+) -> tuple[int, np.ndarray]:
+    """Connected components of the faces.
+
+    Parameters
+    ----------
+    n_vertices : int
+    F : (m, 3) int array
+    connectivity : {"edge", "vertex"}
+        ``"edge"`` (default, as MeshLab counts parts): two faces are connected
+        when they share an edge.  ``"vertex"``: when they share a vertex, which
+        is what matters for a Laplacian's null space.
+
+    Returns
+    -------
+    count : int
+    labels : (m,) int array
+        Component index per face, in ``[0, count)``.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    m = F.shape[0]
+    if m == 0:
+        return 0, np.zeros(0, np.int64)
+    if connectivity == "vertex":
+        _, vlabels = vertex_components(n_vertices, F)
+        uniq, dense = np.unique(vlabels[F[:, 0]], return_inverse=True)
+        return int(uniq.size), dense.reshape(-1)
+    if connectivity != "edge":
+        raise ValueError(f"connectivity must be 'edge' or 'vertex', got {connectivity!r}")
+    fa, fb = _shared_edge_face_pairs(F)
+    G = sp.coo_matrix((np.ones(fa.size, np.int8), (fa, fb)), shape=(m, m))
+    count, labels = connected_components(G, directed=False)
+    return int(count), labels
+
+
+def boundary_edge_count(F: np.ndarray) -> int:
+    """Number of edges used by exactly one face."""
+    return int(np.count_nonzero(edge_face_counts(F)[1] == 1))
+
+
+def non_manifold_edge_count(F: np.ndarray) -> int:
+    """Number of edges used by more than two faces."""
+    return int(np.count_nonzero(edge_face_counts(F)[1] > 2))
+
+
+def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
+    """Number of vertices whose incident faces form more than one fan.
+
+    Two faces at a vertex belong to the same fan when they share an edge
+    through that vertex.  Vertices on non-manifold edges are counted only when
+    their fans are also split (as MeshLab counts them).
+    """
+    F = np.asarray(F, dtype=np.int64)
+    m = F.shape[0]
+    if m == 0:
+        return 0
+    # Corners: one (vertex, face) pair per face corner.
+    corner_v = F.reshape(-1)
+    corner_f = np.repeat(np.arange(m), 3)
+    # For each face edge (a, b) in face f, link corner (a, f) with the corner of
+    # the other face g that shares edge (a, b) at vertex a, and likewise at b.
+    he = np.sort(_half_edges(F), axis=1)
+    he_face = np.tile(np.arange(m), 3)
+    order = np.lexsort((he[:, 1], he[:, 0]))
+    he_s, hf_s = he[order], he_face[order]
+    same = np.all(he_s[1:] == he_s[:-1], axis=1)
+    # Consecutive equal edges: faces hf_s[k], hf_s[k+1] share edge he_s[k].
+    k = np.flatnonzero(same)
+    fa, fb = hf_s[k], hf_s[k + 1]
+    ea, eb = he_s[k, 0], he_s[k, 1]
+    # Corner ids: node id = 3*face + local corner index; find local index by lookup.
+    def corner_id(face, vert):
+        local = np.argmax(F[face] == vert[:, None], axis=1)
+        return 3 * face + local
+
+    rows = np.concatenate([corner_id(fa, ea), corner_id(fa, eb)])
+    cols = np.concatenate([corner_id(fb, ea), corner_id(fb, eb)])
+    G = sp.coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(3 * m, 3 * m))
+    _, fan = connected_components(G, directed=False)
+    # Number of distinct fans per vertex.
+    pairs = np.unique(np.stack([corner_v, fan], axis=1), axis=0)
+    fans_per_vertex = np.bincount(pairs[:, 0], minlength=n_vertices)
+    del corner_f
+    return int(np.count_nonzero(fans_per_vertex > 1))
+
+
+def euler_characteristic(n_vertices: int, F: np.ndarray) -> int:
+    """``V - E + F`` over referenced vertices."""
+    F = np.asarray(F, dtype=np.int64)
+    referenced = np.unique(F).size if F.size else 0
+    return int(referenced - unique_edges(F).shape[0] + F.shape[0])
