@@ -1,0 +1,264 @@
+"""Tests of spectral_relief.spectral (eigenbasis) and spectral_filters (smoothing).
+
+References: analytic spectra (sphere l(l+1), Neumann square pi^2 (i^2 + j^2)),
+libigl's operators with LAPACK's dense solver, exact identities.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as la
+import scipy.sparse as sp
+
+from conftest import grid, icosphere, shared_mesh
+from spectral_relief.errors import ParameterError, SolverError
+from spectral_relief.laplacian import laplacian, uniform_laplacian
+from spectral_relief.spectral import (SpectralBasis, compute_basis, orthonormality_error,
+                                      residuals)
+from spectral_relief.spectral_filters import (apply_filter, butterworth, heat_kernel,
+                                              ideal_lowpass, smooth)
+
+
+def _sphere_levels(count):
+    ls = np.repeat(np.arange(12), 2 * np.arange(12) + 1)[:count]
+    return ls, ls * (ls + 1.0)
+
+
+def _check_sphere(B, count):
+    ls, exact = _sphere_levels(count)
+    lam = B.eigenvalues[:count]
+    assert abs(lam[0]) < 1e-10
+    assert np.all(np.abs(lam[1:] - exact[1:]) / exact[1:] < 0.01)
+    # multiplicities: eigenvalues of one level l cluster far tighter than the
+    # gap 2(l+1) to the next level
+    for l in range(1, ls.max() + 1):
+        group = lam[ls == l]
+        assert group.size == 2 * l + 1
+        assert np.ptp(group) < 0.1 * (2 * (l + 1))
+
+
+def test_sphere_anchor_small():
+    # 2562 vertices resolve l <= 4 (25 pairs) to 1%; l = 5 is 1.07% off here,
+    # the 40k-vertex sphere of the slow test holds all 36.
+    V, F = icosphere(4)
+    B = compute_basis(V, F, 36)
+    assert B.info["method"] == "arpack"
+    _check_sphere(B, 25)
+
+
+@pytest.mark.slow
+def test_sphere_anchor_40k():
+    V, F = icosphere(6)  # 40962 vertices
+    B = compute_basis(V, F, 36)
+    _check_sphere(B, 36)
+    L, _ = laplacian(V, F, kind="cotan")
+    assert residuals(B, L).max() < 1e-6
+
+
+def test_square_neumann_spectrum():
+    side = 2.0
+    V, F = grid(61, 61, size=side)
+    B = compute_basis(V, F, 20)
+    exact = np.sort([np.pi ** 2 * (i * i + j * j) / side ** 2 for i in range(8) for j in range(8)])[:20]
+    assert abs(B.eigenvalues[0]) < 1e-10
+    assert np.all(np.abs(B.eigenvalues[1:] - exact[1:]) / exact[1:] < 0.01)
+
+
+def test_against_libigl_dense():
+    igl = pytest.importorskip("igl")
+    V, F = icosphere(2)
+    V = V * np.array([1.0, 0.7, 1.3])  # break the symmetry: simple eigenvalues
+    B = compute_basis(V, F, 15, method="arpack")
+    Lg = -igl.cotmatrix(V, F)  # libigl's cotmatrix is negative semi-definite
+    Mg = igl.massmatrix(V, F, igl.MASSMATRIX_TYPE_VORONOI)
+    lam, phi = la.eigh(Lg.toarray(), Mg.toarray(), subset_by_index=[0, 14])
+    np.testing.assert_allclose(B.eigenvalues[1:], lam[1:], rtol=1e-8)
+    # same vectors up to sign
+    phi /= np.sqrt(np.einsum("ij,ij->j", phi, Mg @ phi))
+    dots = np.abs(np.einsum("ij,ij->j", phi, Mg @ B.eigenvectors))
+    np.testing.assert_allclose(dots[1:], 1.0, atol=1e-7)
+
+
+def test_methods_agree_and_signs_are_canonical():
+    V, F = icosphere(3)
+    V = V * np.array([1.0, 0.8, 1.2])
+    Bs = [compute_basis(V, F, 12, method=m) for m in ("dense", "arpack", "block")]
+    for B in Bs[1:]:
+        np.testing.assert_allclose(B.eigenvalues, Bs[0].eigenvalues, rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(B.eigenvectors, Bs[0].eigenvectors, atol=1e-6)
+    again = compute_basis(V, F, 12, method="arpack")
+    assert np.array_equal(again.eigenvectors, Bs[1].eigenvectors)  # bit for bit
+
+
+def test_uniform_laplacian_has_identity_mass():
+    V, F = icosphere(2)
+    B = compute_basis(V, F, 10, laplacian="uniform")
+    assert B.laplacian_kind == "uniform"
+    assert abs(B.mass - sp.identity(V.shape[0])).max() == 0
+    L = uniform_laplacian(V, F)
+    ref = la.eigh(L.toarray(), eigvals_only=True, subset_by_index=[0, 9])
+    np.testing.assert_allclose(B.eigenvalues, ref, atol=1e-9)
+
+
+def test_disconnected_mesh_one_zero_per_component():
+    V1, F1 = icosphere(3)
+    V2, F2 = icosphere(2, radius=0.5)
+    V = np.vstack([V1, V2 + 3.0])
+    F = np.vstack([F1, F2 + V1.shape[0]])
+    B = compute_basis(V, F, 6, method="arpack")
+    assert np.array_equal(B.eigenvalues[:2], [0.0, 0.0])
+    assert B.eigenvalues[2] > 1.0
+    # null vectors are the normalised component indicators, largest first
+    n1 = V1.shape[0]
+    assert np.ptp(B.eigenvectors[:n1, 0]) == 0 and np.all(B.eigenvectors[n1:, 0] == 0)
+    assert np.ptp(B.eigenvectors[n1:, 1]) == 0 and np.all(B.eigenvectors[:n1, 1] == 0)
+    assert orthonormality_error(B) < 1e-10
+    # the rest is the merged spectrum of the two spheres
+    own = np.sort(np.r_[compute_basis(V1, F1, 5).eigenvalues, compute_basis(V2, F2, 5).eigenvalues])
+    np.testing.assert_allclose(B.eigenvalues[2:], own[2:6], rtol=1e-7)
+
+
+def test_unreferenced_vertex_is_left_out():
+    V, F = icosphere(2)
+    V = np.vstack([V, [[5.0, 5.0, 5.0]]])
+    B = compute_basis(V, F, 8)
+    assert np.all(B.eigenvectors[-1] == 0) and B.mass[-1, -1] == 0
+    assert orthonormality_error(B) < 1e-10
+    S = smooth(V, F, basis=B, lowpass=4)
+    assert np.array_equal(S[-1], V[-1])
+
+
+def test_project_uses_mass_inner_product_and_full_basis_is_identity():
+    V, F = icosphere(2)
+    V = V * np.array([1.0, 0.5, 2.0])
+    n = V.shape[0]
+    B = compute_basis(V, F, n)  # all pairs: dense
+    assert B.info["method"] == "dense"
+    X = B.project(V)
+    np.testing.assert_allclose(X, B.eigenvectors.T @ (B.mass.toarray() @ V), atol=1e-12)
+    np.testing.assert_allclose(B.reconstruct(X), V, atol=1e-9)
+    # Parseval in the M-norm
+    np.testing.assert_allclose(B.energy_spectrum(V).sum(axis=0),
+                               np.einsum("ij,ij->j", V, B.mass @ V), rtol=1e-10)
+    np.testing.assert_allclose(smooth(V, F, basis=B, lowpass=n), V, atol=1e-9)
+
+
+def test_save_load_and_cache(tmp_path, monkeypatch):
+    V, F = icosphere(3)
+    B = compute_basis(V, F, 10, cache=tmp_path)
+    files = list(tmp_path.glob("*.npz"))
+    assert len(files) == 1
+    import spectral_relief.spectral as spectral
+
+    def boom(*a, **k):
+        raise AssertionError("cache miss: eigenpairs called")
+
+    monkeypatch.setattr(spectral, "eigenpairs", boom)
+    C = compute_basis(V, F, 10, cache=tmp_path)
+    assert np.array_equal(C.eigenvectors, B.eigenvectors)
+    assert C.mesh_hash == B.mesh_hash
+    p = B.save(tmp_path / "b.npz")
+    D = SpectralBasis.load(p)
+    assert np.array_equal(D.eigenvalues, B.eigenvalues) and D.laplacian_kind == "cotan"
+    assert abs(D.mass - B.mass).max() == 0
+    with pytest.raises(ValueError):
+        D.eigenvectors[0, 0] = 1.0  # frozen, read-only
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ParameterError):
+        SpectralBasis.load(tmp_path / "junk.npz")
+
+
+def test_no_convergence_carries_partial():
+    V, F = icosphere(4)
+    with pytest.raises(SolverError) as ei:
+        compute_basis(V, F, 40, method="block", maxiter=1)
+    part = ei.value.partial
+    assert isinstance(part, SpectralBasis) and part.k < 40
+
+
+def test_bad_parameters():
+    V, F = icosphere(1)
+    with pytest.raises(ParameterError):
+        compute_basis(V, F, 0)
+    with pytest.raises(ParameterError):
+        compute_basis(V, F, 5, sigma=0.1)
+    with pytest.raises(ParameterError):
+        compute_basis(V, F, 5, laplacian="robust")
+    with pytest.raises(ParameterError):
+        smooth(V, F, lowpass=3, heat=0.1)
+
+
+@pytest.mark.meshes
+@pytest.mark.slow
+def test_bunny_k200_residuals_and_orthonormality():
+    from spectral_relief.io import load
+
+    m = load(shared_mesh("stanford-bunny.obj"))
+    B = compute_basis(m.vertices, m.faces, 200)
+    used = np.zeros(m.n_vertices, bool)
+    used[m.faces.reshape(-1)] = True
+    remap = np.cumsum(used) - 1
+    L, _ = laplacian(m.vertices[used], remap[m.faces], kind="cotan")
+    sub = SpectralBasis(B.eigenvalues, B.eigenvectors[used], B.mass[used][:, used], "cotan", B.mesh_hash)
+    assert residuals(sub, L).max() < 1e-6
+    assert orthonormality_error(B) < 1e-8
+
+
+# -- filters ------------------------------------------------------------------
+
+
+def test_transfer_functions():
+    lam = np.array([0.0, 1.0, 2.0, 4.0, 8.0])
+    assert np.array_equal(ideal_lowpass(lam, 2), [1, 1, 0, 0, 0])
+    np.testing.assert_allclose(heat_kernel(lam, 0.5), np.exp(-0.5 * lam))
+    g = butterworth(lam, low=1.0, high=4.0, order=3)
+    assert g[0] == 0
+    np.testing.assert_allclose(butterworth(lam, high=4.0)[3], 2 ** -0.5)
+    np.testing.assert_allclose(butterworth(lam, low=2.0)[2], 2 ** -0.5)
+    with pytest.raises(ParameterError):
+        butterworth(lam, low=4.0, high=1.0)
+
+
+def test_filter_scalar_signal_and_residual():
+    V, F = icosphere(3)
+    B = compute_basis(V, F, 30)
+    s = V[:, 0] ** 3 + V[:, 1]
+    out = apply_filter(B, s, heat_kernel(B.eigenvalues, 0.01))
+    c = B.eigenvectors.T @ (B.mass @ s)
+    np.testing.assert_allclose(out, B.eigenvectors @ (np.exp(-0.01 * B.eigenvalues) * c), atol=1e-12)
+    same = apply_filter(B, s, np.ones(B.k), keep_residual=True)
+    np.testing.assert_allclose(same, s, atol=1e-12)
+
+
+def test_heat_shrinks_less_than_uniform_laplacian_smoothing():
+    V0, F = icosphere(3)
+    rng = np.random.default_rng(1)
+    V = V0 * (1 + 0.02 * rng.standard_normal((V0.shape[0], 1)))
+
+    def volume(X):
+        return np.einsum("ij,ij->i", X[F[:, 0]], np.cross(X[F[:, 1]], X[F[:, 2]])).sum() / 6
+
+    def roughness(X):  # radial noise relative to the mean radius
+        r = np.linalg.norm(X, axis=1)
+        return np.std(r) / r.mean()
+
+    # 10 explicit iterations of uniform Laplacian smoothing, step 1/2
+    Lu = uniform_laplacian(V, F)
+    d = Lu.diagonal()[:, None]
+    U = V.copy()
+    for _ in range(10):
+        U = U - 0.5 * (Lu @ U) / d
+    target = roughness(U)
+    assert target < 0.4 * roughness(V)
+    # heat time with the same noise removal (roughness is monotone in t on [0, 0.03])
+    B = compute_basis(V, F, V.shape[0])
+    lo, hi = 0.0, 0.03
+    for _ in range(50):
+        t = 0.5 * (lo + hi)
+        lo, hi = (t, hi) if roughness(smooth(V, F, basis=B, heat=t)) > target else (lo, t)
+    H = smooth(V, F, basis=B, heat=hi)
+    assert abs(roughness(H) - target) < 1e-6
+    shrink_heat = 1 - volume(H) / volume(V)
+    shrink_uniform = 1 - volume(U) / volume(V)
+    assert 0 < shrink_heat < 0.5 * shrink_uniform
