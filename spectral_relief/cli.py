@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 import sys
+import warnings
 
 import click
 
@@ -71,6 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
     args = list(sys.argv[1:] if argv is None else argv)
     debug = _debug_requested(args)
+    if not debug:
+        warnings.showwarning = _show_warning
     try:
         cli.main(args=args, prog_name="spectral-relief", standalone_mode=False)
     except click.exceptions.Abort:
@@ -105,6 +108,10 @@ def main(argv: list[str] | None = None) -> int:
             "(run with --debug for the traceback and report it)", err=True)
         return 1
     return 0
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    click.echo(f"spectral-relief: warning: {_one_line(message)}", err=True)
 
 
 def _one_line(exc: BaseException) -> str:

@@ -1,0 +1,424 @@
+"""Loading and saving meshes through pymeshlab.
+
+Formats are chosen by extension: OBJ, PLY (ascii and binary), STL (ascii and
+binary) and OFF.  Loading keeps the file's vertices in their order; the one
+merge is STL's, whose facets store their own corners: corners are merged by
+exact equality and numbered by first appearance.  Anything else that needs
+repair is an explicit step (:func:`spectral_relief.cleanup.repair`).
+
+pymeshlab's readers silently drop vertices with NaN coordinates, faces that
+reference missing vertices (OBJ) and faces with a repeated vertex.  Those
+would renumber the mesh behind the user's back, so :func:`load` compares what
+was read with what the file declares and stops with a clear error when
+vertices were lost, and warns (:class:`MeshWarning`) when degenerate faces
+were dropped.
+
+Saving is atomic: the mesh is written to a temporary file in the target
+folder, then renamed over the target.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import struct
+import tempfile
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from . import _meshlab
+from .errors import MeshError, MeshFileError
+from .mesh import Mesh
+
+__all__ = ["load", "save", "SUPPORTED_FORMATS", "MeshWarning", "atomic_path"]
+
+SUPPORTED_FORMATS = ("obj", "ply", "stl", "off")
+
+
+class MeshWarning(UserWarning):
+    """Something in a mesh file was not taken over as it stands."""
+
+
+def _format_of(path: Path) -> str:
+    ext = path.suffix.lower().lstrip(".")
+    if ext not in SUPPORTED_FORMATS:
+        shown = f"'.{ext}'" if ext else "no extension"
+        raise MeshFileError(
+            f"{path}: unknown mesh format ({shown}); use one of "
+            + ", ".join("." + f for f in SUPPORTED_FORMATS))
+    return ext
+
+
+def load(path, *, name: str | None = None) -> Mesh:
+    """Load a triangle mesh from an OBJ, PLY, STL or OFF file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file; its extension picks the format.
+    name : str, optional
+        Name for the mesh in messages (default: the file name).
+
+    Returns
+    -------
+    Mesh
+        Vertices in file order (STL: merged corners in order of first use);
+        polygons are split into triangles.
+
+    Raises
+    ------
+    MeshFileError
+        Missing, empty or unreadable file, unknown extension, a file with no
+        faces, or vertices that could not be read (NaN or malformed).
+    MeshError
+        Faces that reference vertices the file does not have.
+
+    Examples
+    --------
+    >>> mesh = load("data/scene.ply")          # doctest: +SKIP
+    >>> V, F = mesh
+    """
+    path = Path(path)
+    fmt = _format_of(path)
+    label = name or str(path)
+    if not path.exists():
+        raise MeshFileError(f"{path}: no such file")
+    if path.is_dir():
+        raise MeshFileError(f"{path}: is a folder, not a mesh file")
+    size = path.stat().st_size
+    if size == 0:
+        raise MeshFileError(f"{path}: the file is empty")
+    if fmt == "off":
+        # pymeshlab's OFF reader keeps out-of-range face indices as dangling
+        # pointers, which corrupt memory later: check them before it reads.
+        _precheck_off(path)
+    elif fmt == "stl":
+        # pymeshlab can hang on a file that is neither binary nor ascii STL.
+        _precheck_stl(path)
+    pml = _meshlab.pymeshlab()
+    ms = pml.MeshSet()
+    try:
+        ms.load_new_mesh(str(path))
+    except Exception as exc:  # PyMeshLabException
+        detail = _meshlab_reason(str(exc))
+        raise MeshFileError(f"{path}: cannot read as {fmt.upper()} ({detail})") from exc
+    V, F = _meshlab.arrays_from_meshset(ms, compact=False)
+    _check_against_file(path, fmt, V.shape[0], F.shape[0])
+    if V.shape[0] == 0:
+        raise MeshFileError(f"{path}: the file holds no vertices")
+    if F.shape[0] == 0:
+        raise MeshFileError(
+            f"{path}: the file has {V.shape[0]} vertices but no faces; "
+            "spectral_relief needs a triangle mesh (point clouds are not supported)")
+    if fmt == "stl":
+        V, F = _first_use_order(V, F)
+    try:
+        return Mesh(V, F, name=label)
+    except MeshFileError:
+        raise
+    except MeshError as exc:
+        raise MeshFileError(str(exc)) from exc
+
+
+def _meshlab_reason(text: str) -> str:
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    for ln in lines:
+        if ln.lower().startswith("error details:"):
+            return ln.split(":", 1)[1].strip().rstrip(".").lower() or "malformed file"
+    if lines:
+        return lines[-1].rstrip(".")
+    return "malformed file"
+
+
+def _first_use_order(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Renumber vertices by their first appearance in ``F`` (deterministic STL order)."""
+    flat = F.reshape(-1)
+    uniq, first = np.unique(flat, return_index=True)
+    order = uniq[np.argsort(first)]  # old indices in order of first use
+    new_of_old = np.full(V.shape[0], -1, dtype=np.int64)
+    new_of_old[order] = np.arange(order.size)
+    return V[order], new_of_old[F]
+
+
+# ---------------------------------------------------------------------------
+# What the file declares, to catch what pymeshlab dropped silently.
+
+_OBJ_V = re.compile(rb"(?m)^[ \t]*v[ \t]")
+_OBJ_F = re.compile(rb"(?m)^[ \t]*f[ \t]")
+
+
+def _declared_counts(path: Path, fmt: str) -> tuple[int | None, int | None]:
+    """(vertices, faces) the file declares, or None where it cannot be told cheaply.
+
+    For OBJ the face count is the number of ``f`` lines (a polygon may yield
+    more triangles); for STL the vertex count is unknown (corners are merged).
+    """
+    if fmt == "obj":
+        data = path.read_bytes()
+        return len(_OBJ_V.findall(data)), len(_OBJ_F.findall(data))
+    if fmt == "ply":
+        with path.open("rb") as fh:
+            head = fh.read(64 * 1024)
+        end = head.find(b"end_header")
+        hdr = head[:end] if end >= 0 else head
+        nv = re.search(rb"element\s+vertex\s+(\d+)", hdr)
+        nf = re.search(rb"element\s+face\s+(\d+)", hdr)
+        return (int(nv.group(1)) if nv else None), (int(nf.group(1)) if nf else None)
+    if fmt == "off":
+        with path.open("rb") as fh:
+            head = fh.read(64 * 1024)
+        tokens = re.sub(rb"#[^\n]*", b"", head).split()
+        if tokens and tokens[0].upper().endswith(b"OFF"):
+            tokens = tokens[1:]
+        try:
+            return int(tokens[0]), int(tokens[1])
+        except (IndexError, ValueError):
+            return None, None
+    if fmt == "stl":
+        with path.open("rb") as fh:
+            head = fh.read(84)
+        size = path.stat().st_size
+        if len(head) == 84:
+            (n,) = struct.unpack("<I", head[80:84])
+            if 84 + 50 * n == size:
+                return None, n
+        data = path.read_bytes()
+        return None, len(re.findall(rb"(?i)\bfacet\s+normal\b", data))
+    return None, None
+
+
+def _check_against_file(path: Path, fmt: str, nv: int, nf: int) -> None:
+    want_v, want_f = _declared_counts(path, fmt)
+    if want_v is not None and nv < want_v:
+        where = _first_bad_vertex_line(path) if fmt in ("obj", "off", "ply") else None
+        hint = f" (first near line {where})" if where else ""
+        raise MeshFileError(
+            f"{path}: the file declares {want_v} vertices but only {nv} could be read; "
+            f"{want_v - nv} with NaN, infinite or malformed coordinates{hint}. "
+            "Fix or remove them in the file")
+    if want_f is not None and nf < want_f:
+        if fmt == "obj":
+            bad = _first_out_of_range_obj_face(path, want_v or nv)
+            if bad is not None:
+                line, index = bad
+                raise MeshError(
+                    f"{path}: line {line}: a face references vertex {index} but the file has "
+                    f"{want_v or nv} vertices")
+        if fmt == "stl" and _stl_has_nonfinite(path):
+            raise MeshFileError(
+                f"{path}: {want_f - nf} facet(s) with NaN or infinite coordinates; fix or "
+                "remove them in the file")
+        warnings.warn(
+            f"{path}: the reader dropped {want_f - nf} of {want_f} faces "
+            "(repeated vertex indices: degenerate faces)", MeshWarning, stacklevel=3)
+
+
+def _precheck_stl(path: Path) -> None:
+    """Raise MeshFileError unless the file looks like binary or ascii STL."""
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        head = fh.read(84)
+    if len(head) == 84 and 84 + 50 * struct.unpack("<I", head[80:84])[0] == size:
+        return
+    if head.lstrip()[:5].lower() == b"solid":
+        text = path.read_bytes()
+        if re.search(rb"(?i)\bfacet\b", text) and re.search(rb"(?i)\bvertex\b", text):
+            return
+        raise MeshFileError(f"{path}: an ascii STL file with no facets")
+    raise MeshFileError(
+        f"{path}: cannot read as STL (neither binary STL, whose size must be 84 + 50 x "
+        "facets bytes, nor ascii STL starting with 'solid')")
+
+
+def _precheck_off(path: Path) -> None:
+    """Raise MeshFileError when an ascii OFF face references a missing vertex."""
+    with path.open("rb") as fh:
+        lines = (ln.split(b"#", 1)[0].split() for ln in fh)
+        lines = (ln for ln in lines if ln)
+        try:
+            first = next(lines)
+        except StopIteration:
+            return
+        if first[0].upper().endswith(b"OFF"):
+            if len(first) > 1 and first[1].upper() == b"BINARY":
+                return
+            first = first[1:] or next(lines, [])
+        try:
+            nv, nf = int(first[0]), int(first[1])
+        except (IndexError, ValueError):
+            return  # malformed header: pymeshlab reports it
+        for _ in range(nv):
+            if next(lines, None) is None:
+                return
+        for _ in range(nf):
+            row = next(lines, None)
+            if row is None:
+                return
+            try:
+                k = int(row[0])
+                idx = [int(t) for t in row[1:1 + k]]
+            except ValueError:
+                raise MeshFileError(f"{path}: a face line holds non-integer indices") from None
+            bad = [i for i in idx if i < 0 or i >= nv]
+            if bad:
+                raise MeshFileError(
+                    f"{path}: a face references vertex {bad[0]} but the file has {nv} vertices "
+                    f"(valid indices are 0..{nv - 1})")
+
+
+def _first_bad_vertex_line(path: Path) -> int | None:
+    """Error path only: the line number of the first vertex with bad coordinates."""
+    with path.open("rb") as fh:
+        for lineno, raw in enumerate(fh, start=1):
+            parts = raw.split()
+            if not parts:
+                continue
+            if parts[0] == b"v":
+                parts = parts[1:]
+            elif not re.match(rb"^[-+0-9.naie]", parts[0], re.I):
+                continue
+            try:
+                vals = [float(p) for p in parts[:3]]
+            except ValueError:
+                if parts and parts[0][:1] not in (b"f", b"#", b"e", b"p"):
+                    return lineno
+                continue
+            if len(vals) == 3 and not all(np.isfinite(vals)):
+                return lineno
+    return None
+
+
+def _first_out_of_range_obj_face(path: Path, nv: int) -> tuple[int, int] | None:
+    """Error path only: (line, index) of the first OBJ face index outside the file."""
+    with path.open("rb") as fh:
+        for lineno, raw in enumerate(fh, start=1):
+            parts = raw.split()
+            if not parts or parts[0] != b"f":
+                continue
+            for tok in parts[1:]:
+                try:
+                    idx = int(tok.split(b"/")[0])
+                except ValueError:
+                    continue
+                if idx > nv or idx < -nv or idx == 0:
+                    return lineno, idx
+    return None
+
+
+def _stl_has_nonfinite(path: Path) -> bool:
+    data = path.read_bytes()
+    if len(data) >= 84:
+        (n,) = struct.unpack("<I", data[80:84])
+        if 84 + 50 * n == len(data):
+            rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
+            arr = np.frombuffer(data, dtype=rec, count=n, offset=84)
+            return not np.isfinite(arr["v"]).all()
+    return re.search(rb"(?i)\b(nan|inf)", data) is not None
+
+
+# ---------------------------------------------------------------------------
+# Saving
+
+
+def atomic_path(path) -> "_AtomicPath":
+    """Context manager yielding a temporary path next to ``path``.
+
+    Write to the yielded path; on success it is renamed over ``path``, on any
+    exception it is removed, so ``path`` is either untouched or complete.
+    The temporary name keeps the extension, for writers that choose the
+    format by extension.
+    """
+    return _AtomicPath(Path(path))
+
+
+class _AtomicPath:
+    def __init__(self, target: Path):
+        self.target = target
+
+    def __enter__(self) -> Path:
+        folder = self.target.parent if str(self.target.parent) else Path(".")
+        if not folder.is_dir():
+            raise MeshFileError(f"{self.target}: the folder {folder} does not exist")
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.target.stem}.", suffix=f".tmp{self.target.suffix}",
+                                   dir=folder)
+        os.close(fd)
+        self.tmp = Path(tmp)
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            try:
+                mode = 0o666 & ~_umask()
+                os.chmod(self.tmp, mode)
+                os.replace(self.tmp, self.target)
+            except BaseException:
+                self.tmp.unlink(missing_ok=True)
+                raise
+        else:
+            self.tmp.unlink(missing_ok=True)
+        return False
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def save(mesh: Mesh, path, *, binary: bool = True) -> Path:
+    """Save a mesh atomically; the extension of ``path`` picks the format.
+
+    Parameters
+    ----------
+    mesh : Mesh or tuple (V, F)
+    path : str or path-like
+        Target file (.obj, .ply, .stl or .off).
+    binary : bool, default True
+        Binary PLY and STL (ignored by OBJ and OFF, which are text).
+
+    Returns
+    -------
+    Path
+        The written file.
+
+    Raises
+    ------
+    MeshFileError
+        Unknown extension, missing folder, or a write failure.
+    """
+    if not isinstance(mesh, Mesh):
+        V, F = mesh
+        mesh = Mesh(V, F)
+    path = Path(path)
+    fmt = _format_of(path)
+    ms = _meshlab.meshset_from_arrays(mesh.vertices, mesh.faces)
+    kwargs: dict = {}
+    if fmt in ("ply", "stl"):
+        kwargs["binary"] = bool(binary)
+    if fmt in ("ply", "obj", "off"):
+        # Geometry only: no normals, colours or quality that the Mesh does not hold.
+        kwargs.update(save_vertex_normal=False, save_vertex_color=False)
+        if fmt == "ply":
+            kwargs.update(save_vertex_quality=False, save_face_quality=False,
+                          save_face_color=False, save_wedge_texcoord=False)
+    try:
+        with atomic_path(path) as tmp:
+            _save_meshset(ms, tmp, kwargs)
+    except MeshFileError:
+        raise
+    except OSError as exc:
+        raise MeshFileError(f"{path}: cannot write ({exc.strerror or exc})") from exc
+    return path
+
+
+def _save_meshset(ms, tmp: Path, kwargs: dict) -> None:
+    try:
+        ms.save_current_mesh(str(tmp), **kwargs)
+    except Exception as first:
+        # Older pymeshlab versions lack some of the keyword arguments above.
+        try:
+            ms.save_current_mesh(str(tmp), **{k: v for k, v in kwargs.items() if k == "binary"})
+        except Exception as exc:
+            raise MeshFileError(f"{tmp}: pymeshlab could not write the file ({' '.join(str(exc).split())})") from first

@@ -1,0 +1,104 @@
+import numpy as np
+import pytest
+
+from spectral_relief import Mesh, ParameterError
+from spectral_relief.cleanup import decimate, describe, repair
+from spectral_relief.io import load
+from conftest import icosphere, shared_mesh, shared_mesh_paths
+
+
+def test_describe_sphere():
+    V, F = icosphere(3)
+    d = describe(Mesh(V, F))
+    assert (d.vertices, d.faces, d.components, d.boundary_edges) == (len(V), len(F), 1, 0)
+    assert d.genus == 0 and d.is_closed and d.is_two_manifold
+    assert d.area == pytest.approx(4 * np.pi, rel=0.02)
+
+
+def test_repair_merges_duplicates_and_drops_degenerate():
+    V, F = icosphere(1)
+    n = len(V)
+    # Duplicate every vertex of face 0, add a zero-area face and an unreferenced vertex.
+    V2 = np.vstack([V, V[F[0]], [[9, 9, 9]]])
+    F2 = np.vstack([F[1:], [[n, n + 1, n + 2]], [[0, 0, 1]]])
+    m, report = repair(Mesh(V2, F2))
+    d = describe(m)
+    assert m.n_vertices == n and m.n_faces == len(F)
+    assert d.duplicate_vertices == 0 and d.degenerate_faces == 0 and d.unreferenced_vertices == 0
+    assert d.genus == 0
+    assert report.vertices_before == n + 4 and report.vertices_after == n
+    assert report.steps["merge_duplicate_vertices"]["vertices"] == -3
+
+
+def test_repair_fixes_non_manifold_edge():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], float)
+    F = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
+    m, _ = repair(Mesh(V, F))
+    assert describe(m).non_manifold_edges == 0
+
+
+def test_repair_small_components():
+    V, F = icosphere(2)
+    Vs, Fs = icosphere(0)
+    m, report = repair(Mesh(np.vstack([V, Vs + 5]), np.vstack([F, Fs + len(V)])), min_component=50)
+    assert describe(m).components == 1 and m.n_faces == len(F)
+
+
+def test_decimate_targets_and_errors():
+    V, F = icosphere(4)
+    m = Mesh(V, F)
+    out = decimate(m, target_faces=500)
+    assert out.n_faces <= 500 and describe(out).non_manifold_edges == 0
+    assert decimate(m, ratio=0.25).n_faces <= round(0.25 * len(F))
+    assert decimate(m, target_faces=10**9) is m
+    fast = decimate(m, target_faces=500, method="clustering")
+    assert 0 < fast.n_faces < len(F)
+    for bad in [dict(), dict(target_faces=0), dict(ratio=0.0), dict(ratio=2.0),
+                dict(target_faces=10, ratio=0.5), dict(target_faces=10, method="magic")]:
+        with pytest.raises(ParameterError):
+            decimate(m, **bad)
+
+
+@pytest.mark.meshes
+@pytest.mark.parametrize("path", shared_mesh_paths(), ids=lambda p: p.name)
+def test_info_matches_pymeshlab(path, capsys):
+    import json
+    from types import SimpleNamespace
+
+    from spectral_relief import _meshlab
+    from spectral_relief.cli import main
+
+    assert main(["info", str(path), "--json"]) == 0
+    d = SimpleNamespace(**json.loads(capsys.readouterr().out))
+    ms = _meshlab.pymeshlab().MeshSet()
+    ms.load_new_mesh(str(path))
+    tm = ms.get_topological_measures()
+    assert d.vertices == tm["vertices_number"]
+    assert d.faces == tm["faces_number"]
+    assert d.edges == tm["edges_number"]
+    assert d.components == tm["connected_components_number"]
+    assert d.boundary_edges == tm["boundary_edges"]
+    # pymeshlab's own non_two_manifold_edges is not repeatable (suzanne: 1, 1, then 2
+    # in one process); the faces incident to them are, and pin our count down.
+    assert d.faces_on_non_manifold_edges == tm["incident_faces_on_non_two_manifold_edges"]
+    assert (d.non_manifold_edges == 0) == (tm["incident_faces_on_non_two_manifold_edges"] == 0)
+    assert d.non_manifold_vertices == tm["non_two_manifold_vertices"]
+    assert d.unreferenced_vertices == tm["unreferenced_vertices"]
+    assert d.is_two_manifold == tm["is_mesh_two_manifold"]
+    if tm["genus"] >= 0 and d.genus is not None:
+        assert d.genus == tm["genus"]
+    if tm["number_holes"] >= 0:
+        assert d.boundary_loops == tm["number_holes"]
+
+
+@pytest.mark.meshes
+def test_clean_decimate_bunny_to_2000(tmp_path):
+    from spectral_relief.cli import main
+
+    src = shared_mesh("stanford-bunny.obj")
+    out = tmp_path / "b.ply"
+    assert load(src).n_faces > 69000
+    assert main(["clean", str(src), "-o", str(out), "--decimate", "2000"]) == 0
+    d = describe(load(out))
+    assert 0 < d.faces <= 2000
+    assert d.non_manifold_edges == 0

@@ -1,0 +1,130 @@
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spectral_relief import Mesh, MeshError, MeshFileError
+from spectral_relief.io import MeshWarning, atomic_path, load, save
+from conftest import icosphere
+
+
+@pytest.fixture
+def sphere():
+    V, F = icosphere(2)
+    rng = np.random.default_rng(1)
+    return Mesh(V * (1 + 0.1 * rng.random((len(V), 1))), F, name="s")
+
+
+@pytest.mark.parametrize("ext,binary,tol", [
+    ("obj", True, 1e-12), ("ply", True, 0.0), ("ply", False, 1e-12),
+    ("off", True, 1e-12), ("stl", True, 1e-6), ("stl", False, 1e-6)])
+def test_round_trip(tmp_path, sphere, ext, binary, tol):
+    p = save(sphere, tmp_path / f"m.{ext}", binary=binary)
+    back = load(p)
+    assert back.n_vertices == sphere.n_vertices
+    assert back.n_faces == sphere.n_faces
+    if ext == "stl":
+        # STL stores corners per facet (float32): compare the triangles themselves.
+        np.testing.assert_allclose(back.V[back.F], sphere.V[sphere.F], atol=tol)
+    else:
+        np.testing.assert_allclose(back.V, sphere.V, atol=tol, rtol=0)
+        np.testing.assert_array_equal(back.F, sphere.F)
+    assert list(tmp_path.iterdir()) == [p]  # no temporary left behind
+
+
+def test_obj_keeps_vertex_order_and_unreferenced(tmp_path):
+    # Vertices deliberately out of face order, plus an unreferenced one.
+    text = "v 5 5 5\nv 0 0 0\nv 0 1 0\nv 1 0 0\nf 2 4 3\n"
+    p = tmp_path / "a.obj"
+    p.write_text(text)
+    m = load(p)
+    np.testing.assert_array_equal(m.V[0], [5, 5, 5])
+    np.testing.assert_array_equal(m.F, [[1, 3, 2]])
+
+
+def test_stl_corners_merged_by_exact_equality_in_first_use_order(tmp_path):
+    tri = ("facet normal 0 0 1\n outer loop\n  vertex {}\n  vertex {}\n  vertex {}\n"
+           " endloop\nendfacet\n")
+    text = ("solid t\n" + tri.format("0 0 0", "1 0 0", "0 1 0")
+            + tri.format("1 0 0", "1 1 0", "0 1 0") + "endsolid t\n")
+    p = tmp_path / "t.stl"
+    p.write_text(text)
+    m = load(p)
+    assert m.n_vertices == 4
+    np.testing.assert_array_equal(m.F, [[0, 1, 2], [1, 3, 2]])
+    np.testing.assert_array_equal(m.V[:3], [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+
+
+def test_quads_are_triangulated(tmp_path):
+    p = tmp_path / "q.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n")
+    m = load(p)
+    assert m.n_faces == 2 and m.n_vertices == 4
+
+
+BAD = {
+    "empty.obj": (b"", "the file is empty"),
+    "garbage.ply": (bytes(range(256)) * 8, "cannot read as PLY"),
+    "garbage.stl": (b"\x00\x01garbage" * 10, "cannot read as STL"),
+    "garbage2.stl": (b"solid x\n" + bytes(range(200)), "no facets"),
+    "garbage.off": (b"OFF\nnonsense here\n", "cannot read as OFF"),
+    "nan.obj": (b"v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n", "NaN, infinite or malformed"),
+    "nan.ply": (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                b"end_header\n0 0 0\n1 0 0\nnan 1 0\n3 0 1 2\n", "NaN, infinite or malformed"),
+    "nan.stl": (b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
+                b"vertex nan 1 0\nendloop\nendfacet\nendsolid x\n", "NaN or infinite"),
+    "nofaces.obj": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no faces"),
+    "range.obj": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "references vertex 9"),
+    "range.off": (b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n", "references vertex 9"),
+    "range.ply": (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                  b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                  b"end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n", "bad vertex index"),
+    "mesh.xyz": (b"1 2 3\n", "unknown mesh format"),
+    "noext": (b"1 2 3\n", "unknown mesh format"),
+}
+
+
+@pytest.mark.parametrize("fname", sorted(BAD))
+def test_bad_files_raise_one_clear_error(tmp_path, fname):
+    data, msg = BAD[fname]
+    p = tmp_path / fname
+    p.write_bytes(data)
+    with pytest.raises(MeshError) as info:
+        load(p)
+    text = str(info.value)
+    assert msg in text
+    assert str(p) in text and "\n" not in text
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(MeshFileError, match="no such file"):
+        load(tmp_path / "nope.obj")
+
+
+def test_degenerate_faces_dropped_by_reader_warn(tmp_path):
+    p = tmp_path / "d.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 1 2\n")
+    with pytest.warns(MeshWarning, match="dropped 1 of 2 faces"):
+        m = load(p)
+    assert m.n_faces == 1 and m.n_vertices == 3
+
+
+def test_save_is_atomic_on_failure(tmp_path, sphere):
+    target = tmp_path / "keep.ply"
+    target.write_bytes(b"old content")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_bytes(b"half")
+            raise RuntimeError("interrupted")
+    assert target.read_bytes() == b"old content"
+    assert sorted(os.listdir(tmp_path)) == ["keep.ply"]
+
+
+def test_save_errors(tmp_path, sphere):
+    with pytest.raises(MeshFileError, match="unknown mesh format"):
+        save(sphere, tmp_path / "x.abc")
+    with pytest.raises(MeshFileError, match="does not exist"):
+        save(sphere, tmp_path / "no" / "x.ply")
