@@ -54,7 +54,8 @@ def subdivided(name: str, target_vertices: int, scratch: Path) -> Path:
     Returns
     -------
     Path
-        ``scratch / "<stem>-loop<k>.ply"`` (binary PLY).
+        ``scratch / "<stem>-sub<k>.ply"`` (binary PLY; unreferenced vertices of
+        the source removed, so ``k = 0`` is a cleaned copy of the source).
     """
     import pymeshlab
 
@@ -63,9 +64,12 @@ def subdivided(name: str, target_vertices: int, scratch: Path) -> Path:
     scratch.mkdir(parents=True, exist_ok=True)
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(str(src))
+    # The bunny holds 1,113 vertices no face uses: each would be a component of
+    # its own (a singular Laplacian block), so drop them before subdividing.
+    ms.apply_filter("meshing_remove_unreferenced_vertices")
     n0 = ms.current_mesh().vertex_number()
     k = _iterations_for(n0, target_vertices)
-    out = scratch / f"{Path(name).stem}-loop{k}.ply"
+    out = scratch / f"{Path(name).stem}-sub{k}.ply"
     if out.is_file():
         return out
     for _ in range(k):
