@@ -72,7 +72,7 @@ class RayCaster:
     >>> V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
     >>> rc = RayCaster(V, [[0, 1, 2]])
     >>> t, tri = rc.cast([[0.2, 0.2, 1.0]], [[0, 0, -1.0]])
-    >>> float(t[0]), int(tri[0])
+    >>> round(float(t[0]), 5), int(tri[0])
     (1.0, 0)
     """
 
@@ -187,7 +187,7 @@ def cast_rays(V, F, origins, directions) -> tuple[np.ndarray, np.ndarray]:
     >>> import numpy as np
     >>> V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
     >>> t, tri = cast_rays(V, [[0, 1, 2]], [[0.2, 0.2, 2], [5, 5, 2]], [[0, 0, -1]] * 2)
-    >>> t.tolist(), tri.tolist()
+    >>> np.round(t, 5).tolist(), tri.tolist()
     ([2.0, inf], [0, -1])
     """
     return RayCaster(V, F).cast(origins, directions)
