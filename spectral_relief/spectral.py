@@ -26,12 +26,15 @@ Solvers (``method``)
 --------------------
 ``"arpack"``: scipy ``eigsh`` in shift-invert mode around a small negative
 ``sigma``, with ``OPinv`` from :func:`spectral_relief.solve.factorize` (CHOLMOD
-when installed).  ``"block"``: a block shift-invert LOBPCG
-(:mod:`spectral_relief.spectral_block`) that solves many right-hand sides at
-once and orthogonalises with matrix-matrix products; faster on large meshes
-and many pairs.  ``"dense"``: LAPACK on the full matrices, for small meshes
-(and the only way to get all ``n`` pairs).  ``"auto"`` picks dense for
-``n <= 1500`` or ``k >= n - 1``, block for ``n * k >= 2e7``, else arpack.
+when installed).  ``"block"``: block shift-invert Lanczos with full
+re-orthogonalisation (:func:`spectral_block.krylov_eigsh`), 8 right-hand
+sides per solve and all orthogonalisation as matrix-matrix products, polished
+by a shift-invert LOBPCG when its basis hits the memory cap; faster for many
+pairs (bunny, k = 200: 15.7 s vs ARPACK's 25.6 s; k = 50: 5.8 s vs 3.8 s,
+measured with other jobs on the machine).  ``"dense"``: LAPACK on the full
+matrices, for small meshes (and the only way to get all ``n`` pairs).
+``"auto"`` picks dense for ``n <= 1500`` or ``k >= n - 1``, block for
+``k >= 100``, else arpack.
 """
 
 from __future__ import annotations
@@ -253,7 +256,7 @@ def _default_sigma(M: sp.spmatrix) -> float:
 
 
 def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None = None,
-                  tol: float = 1e-10, seed: int = 0, backend: str = "auto",
+                  tol: float | None = None, seed: int = 0, backend: str = "auto",
                   method: str = "auto", cache=None, start: "SpectralBasis | None" = None,
                   threads: int | None = 1, maxiter: int | None = None) -> SpectralBasis:
     """The lowest ``k`` eigenpairs of the mesh Laplacian.
@@ -269,9 +272,11 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
     sigma : float, optional
         Shift (must be negative, so ``L - sigma M`` is positive definite);
         default a tenth of the Weyl estimate of the first non-zero eigenvalue.
-    tol : float
-        Convergence tolerance (ARPACK's relative Ritz tolerance, or the block
-        solver's relative residual ``|L phi - lambda M phi| / |lambda M phi|``).
+    tol : float, optional
+        Convergence tolerance: ARPACK's relative Ritz-value tolerance
+        (default 1e-10), or the block solver's relative residual
+        ``|L phi - lambda M phi| / |lambda M phi|`` (default 1e-8, which puts
+        the eigenvalues' relative error near 1e-14).  Ignored by dense.
     seed : int
         Seed of the start vector(s): same input, same output.
     backend : {"auto", "cholmod", "superlu"}
@@ -288,7 +293,8 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
     threads : int or None
         BLAS threads during the solve (see :func:`eigenpairs`).
     maxiter : int, optional
-        Iteration limit (ARPACK restarts, or block iterations, default 100).
+        Iteration limit: ARPACK restarts; for the block solver, 8 * maxiter
+        is the largest Krylov basis and maxiter the polishing iterations.
 
     Returns
     -------
@@ -324,7 +330,7 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
     if sigma is not None and not (np.isfinite(sigma) and sigma < 0):
         raise ParameterError(f"sigma must be a negative number (L - sigma M must be positive "
                              f"definite), got {sigma}")
-    if not (0 < tol < 1):
+    if tol is not None and not (0 < tol < 1):
         raise ParameterError(f"tol must be in (0, 1), got {tol}")
 
     h = mesh_hash(V, F)
@@ -382,7 +388,7 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
     return basis
 
 
-def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float = 1e-10, seed: int = 0,
+def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = None, seed: int = 0,
                backend: str = "auto", method: str = "auto", labels: np.ndarray | None = None,
                start: np.ndarray | None = None, threads: int | None = 1,
                maxiter: int | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -422,7 +428,7 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float = 1e-10, 
     if method == "auto":
         if n <= _DENSE_MAX_N or k >= n - 1:
             method = "dense"
-        elif n * k >= 2e7 and _is_diagonal(M):
+        elif k >= 100 and _is_diagonal(M):
             method = "block"
         else:
             method = "arpack"
@@ -430,6 +436,8 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float = 1e-10, 
         raise ParameterError(f"method {method!r} needs k < n - 1 (got k={k}, n={n}); use method='dense'")
     if method == "block" and not _is_diagonal(M):
         raise ParameterError("method 'block' needs a diagonal (lumped) mass matrix")
+    if tol is None:
+        tol = 1e-8 if method == "block" else 1e-10
     info: dict = {"method": method, "sigma": float(sigma), "tol": tol, "seed": seed}
     t0 = time.perf_counter()
     if method == "dense":
@@ -454,19 +462,7 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float = 1e-10, 
             if method == "arpack":
                 lam, phi = _arpack(L, M, k, sigma, fac, tol, seed, labels, info, maxiter)
             else:
-                from .spectral_block import block_eigsh
-
-                lam, phi, binfo = block_eigsh(L, M.diagonal(), k, sigma=sigma, solve=fac.solve,
-                                              tol=max(tol, 1e-12), seed=seed, start=start,
-                                              maxiter=maxiter or 100)
-                info.update(binfo)
-                if not binfo["converged"]:
-                    lam, phi = _finish(L, M, lam, phi, labels, seed)
-                    raise SolverError(
-                        f"block eigensolver: {binfo['n_converged']} of {k} pairs converged in "
-                        f"{binfo['iterations']} iterations; raise maxiter or loosen tol",
-                        partial=SpectralBasis(lam[:binfo['n_converged']], phi[:, :binfo['n_converged']],
-                                              M, "unknown", "", info))
+                lam, phi = _block(L, M, k, sigma, fac, tol, seed, labels, info, maxiter, start)
     info["eig_seconds"] = time.perf_counter() - t0
     lam, phi = _finish(L, M, lam, phi, labels, seed)
     return lam, phi, info
@@ -475,6 +471,31 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float = 1e-10, 
 def _is_diagonal(M: sp.spmatrix) -> bool:
     M = sp.csr_matrix(M)
     return M.nnz == np.count_nonzero(M.diagonal()) and (M - sp.diags(M.diagonal())).nnz == 0
+
+
+def _block(L, M, k, sigma, fac, tol, seed, labels, info, maxiter, start):
+    from .spectral_block import block_eigsh, krylov_eigsh
+
+    rtol = tol
+    mdiag = M.diagonal()
+    if start is None:
+        max_dim = None if maxiter is None else 8 * maxiter
+        lam, phi, binfo = krylov_eigsh(L, mdiag, k, sigma=sigma, solve=fac.solve, tol=rtol, seed=seed,
+                                       max_dim=max_dim)
+        info.update(binfo)
+        if binfo["converged"]:
+            return lam, phi
+        start = phi  # basis too large for memory: polish the Ritz vectors
+    lam, phi, binfo = block_eigsh(L, mdiag, k, sigma=sigma, solve=fac.solve, tol=rtol, seed=seed,
+                                  start=start, maxiter=maxiter or 100)
+    info.update({f"polish_{key}": v for key, v in binfo.items()})
+    info["converged"] = binfo["converged"]
+    if not binfo["converged"]:
+        nc = binfo["n_converged"]
+        lam, phi = _finish(L, M, lam, phi, labels, seed)
+        raise SolverError(f"block eigensolver: {nc} of {k} pairs converged; raise maxiter or "
+                          "loosen tol", partial=SpectralBasis(lam[:nc], phi[:, :nc], M, "unknown", "", info))
+    return lam, phi
 
 
 def _arpack(L, M, k, sigma, fac, tol, seed, labels, info, maxiter):

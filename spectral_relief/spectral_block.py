@@ -23,7 +23,7 @@ import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
 
-__all__ = ["block_eigsh"]
+__all__ = ["krylov_eigsh", "block_eigsh"]
 
 _ROWS = 16384  # row chunk of the in-place dense updates
 
@@ -198,3 +198,132 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
     X = Y[:, :k] * isq[:, None]
     del wnorm
     return theta[:k].copy(), X, info
+
+
+def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float = 1e-8,
+                 seed: int = 0, block: int = 8, max_dim: int | None = None,
+                 ) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Lowest ``k`` eigenpairs by block shift-invert Lanczos with full re-orthogonalisation.
+
+    The Krylov space of ``T = M^(1/2) (L - sigma M)^-1 M^(1/2)`` grows by
+    ``block`` vectors at a time (one multi-RHS solve); each new block is
+    orthogonalised against the whole basis twice with matrix-matrix products
+    (BLAS-3, where ARPACK's one-vector-at-a-time Gram-Schmidt is memory-bound),
+    and ``Q^T (M^(-1/2) L M^(-1/2)) Q`` is extended at each check with one
+    matrix-matrix product, so a Rayleigh-Ritz step is a small dense
+    eigenproblem.  Residuals of the first ``k`` Ritz
+    pairs are checked explicitly from time to time; when the basis reaches
+    ``max_dim`` without convergence, the Ritz vectors are handed back with
+    ``converged=False`` (the caller polishes them with :func:`block_eigsh`).
+
+    Parameters
+    ----------
+    L, mdiag, k, sigma, solve, tol, seed
+        As for :func:`block_eigsh`.
+    block : int
+        Right-hand sides per solve.
+    max_dim : int, optional
+        Largest basis, default ``max(4 k, k + 200)`` (memory: ``8 n max_dim`` bytes).
+
+    Returns
+    -------
+    eigenvalues, eigenvectors, info
+        As for :func:`block_eigsh`.
+    """
+    n = L.shape[0]
+    mdiag = np.asarray(mdiag, dtype=np.float64)
+    sq = np.sqrt(mdiag)
+    isq = 1.0 / sq
+    Dm = sp.diags(isq)
+    Ls = (Dm @ sp.csr_matrix(L) @ Dm).tocsr()
+    if max_dim is None:
+        max_dim = max(4 * k, k + 200)
+    max_dim = int(min(max_dim, n - 1))
+    b = int(block)
+    t_solve = t_spmm = t_check = 0.0
+    t_all = time.perf_counter()
+    # Fortran order: columns not reached yet are never touched (no memory).
+    Q = np.empty((n, max_dim + b), order="F")
+    A = np.zeros((max_dim + b, max_dim + b))
+    rng = np.random.default_rng(seed)
+    Q[:, :b] = la.qr(rng.standard_normal((n, b)), mode="economic")[0]
+    m = b
+    a_done = 0  # columns of A = Q^T L' Q filled so far
+    next_check = k + max(2 * b, k // 2)
+    checks = 0
+    res = np.full(k, np.inf)
+    theta = C = None
+    j0 = 0  # leading Ritz pairs known to be converged
+    while True:
+        if m >= next_check or m + b > max_dim:
+            checks += 1
+            t_c = time.perf_counter()
+            # Q^T L' Q for the columns added since the last check, in one
+            # matrix-matrix product (BLAS-3) instead of one per block.
+            t = time.perf_counter()
+            LW = Ls @ Q[:, a_done:m]
+            t_spmm += time.perf_counter() - t
+            A[:m, a_done:m] = Q[:, :m].T @ LW
+            A[a_done:m, :a_done] = A[:a_done, a_done:m].T
+            del LW
+            a_done = m
+            Am = A[:m, :m]
+            theta, C = la.eigh((Am + Am.T) / 2, subset_by_index=[0, min(k, m) - 1])
+            # Ritz pairs only improve as the space grows: residuals of the
+            # leading pairs that converged at an earlier check are not redone.
+            num = np.empty(theta.size - j0)
+            den = np.empty(theta.size - j0)
+            for c in range(j0, theta.size, 64):  # column chunks bound the memory
+                Y = Q[:, :m] @ C[:, c:c + 64]
+                t = time.perf_counter()
+                R = Ls @ Y
+                t_spmm += time.perf_counter() - t
+                R -= Y * theta[c:c + 64]
+                num[c - j0:c - j0 + Y.shape[1]] = np.sqrt(np.einsum("ij,ij,i->j", R, R, mdiag))
+                den[c - j0:c - j0 + Y.shape[1]] = np.sqrt(np.einsum("ij,ij,i->j", Y, Y, mdiag))
+                del R, Y
+            pos = theta[theta > 1e-12 * max(1.0, abs(theta).max())]
+            floor = pos.min() if pos.size else 1.0
+            res[j0:theta.size] = num / (np.maximum(np.abs(theta[j0:]), floor) * den)
+            ok = res[j0:theta.size] < tol
+            j0 += int(ok.size if ok.all() else np.argmin(ok))
+            t_check += time.perf_counter() - t_c
+            if j0 >= k:
+                break
+            if m + b > max_dim:
+                break
+            # grow by a quarter of k (at least 4 blocks) before the next check
+            next_check = m + max(4 * b, k // 4)
+        t = time.perf_counter()
+        W = Q[:, m - b:m] * sq[:, None]
+        W = np.asarray(solve(W)).reshape(n, b)
+        W *= sq[:, None]
+        t_solve += time.perf_counter() - t
+        # Lanczos: T Q_j lies, up to round-off, in span(Q_{j-1}, Q_j, Q_{j+1}),
+        # so orthogonalise against the last two blocks first (cheap), then one
+        # full pass removes the small rest (full re-orthogonalisation).
+        lo = max(0, m - 2 * b)
+        W -= Q[:, lo:m] @ (Q[:, lo:m].T @ W)
+        before = np.linalg.norm(W, axis=0)
+        W -= Q[:, :m] @ (Q[:, :m].T @ W)
+        Qw, Rw = la.qr(W, mode="economic")
+        if np.abs(np.diag(Rw)).min() < 1e-10 * np.abs(np.diag(Rw)).max():
+            # (nearly) invariant subspace: continue with fresh random directions
+            W = rng.standard_normal((n, b))
+            for _ in range(2):
+                W -= Q[:, :m] @ (Q[:, :m].T @ W)
+            Qw = la.qr(W, mode="economic")[0]
+        else:
+            # a second full pass only if the new block lost much of its norm
+            if (np.abs(np.diag(Rw)) < 0.5 * before).any():
+                W = Qw - Q[:, :m] @ (Q[:, :m].T @ Qw)
+                Qw = la.qr(W, mode="economic")[0]
+        Q[:, m:m + b] = Qw
+        m += b
+    X = Q[:, :m] @ C
+    del Q
+    info = {"converged": j0 >= k, "n_converged": int(min(j0, k)),
+            "iterations": m // b, "krylov_dim": m, "checks": checks, "solves": m - b, "block": b,
+            "max_residual": float(res.max()), "solve_seconds": t_solve, "spmm_seconds": t_spmm,
+            "check_seconds": t_check, "block_seconds": time.perf_counter() - t_all}
+    return theta[:k].copy(), X[:, :k] * isq[:, None], info

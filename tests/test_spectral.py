@@ -40,15 +40,14 @@ def _check_sphere(B, count):
 
 def test_sphere_anchor_small():
     # 2562 vertices resolve l <= 4 (25 pairs) to 1%; l = 5 is 1.07% off here,
-    # the 40k-vertex sphere of the slow test holds all 36.
+    # the 40k-vertex sphere of the next test holds all 36.
     V, F = icosphere(4)
     B = compute_basis(V, F, 36)
     assert B.info["method"] == "arpack"
     _check_sphere(B, 25)
 
 
-@pytest.mark.slow
-def test_sphere_anchor_40k():
+def test_sphere_anchor_40k():  # ~8 s here
     V, F = icosphere(6)  # 40962 vertices
     B = compute_basis(V, F, 36)
     _check_sphere(B, 36)

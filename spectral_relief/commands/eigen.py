@@ -17,7 +17,7 @@ from ._common import emit, json_option
 @click.option("--backend", type=click.Choice(["auto", "cholmod", "superlu"]), default="auto",
               show_default=True, help="Sparse factorisation of L - sigma M.")
 @click.option("--sigma", type=float, default=None, help="Negative shift (default: automatic).")
-@click.option("--tol", type=float, default=1e-10, show_default=True, help="Convergence tolerance.")
+@click.option("--tol", type=float, default=None, help="Convergence tolerance (default: 1e-10 arpack, 1e-8 block).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the start vector.")
 @click.option("--cache/--no-cache", default=False, show_default=True,
               help="Reuse/store the basis in the on-disk cache ($SPECTRAL_RELIEF_CACHE).")
