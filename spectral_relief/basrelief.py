@@ -352,19 +352,52 @@ def _divergence_rhs(gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
     return b
 
 
-def _interp_1d(n: int) -> sp.csr_matrix:
-    """Linear interpolation from every other point (0, 2, 4, ...) to all n points."""
+def _parents_1d(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Linear interpolation from the points 0, 2, 4, ... to all n points of a line.
+
+    Returns, per fine point, two coarse parents and their weights (the second
+    weight is 0 where the point coincides with a coarse one, and a trailing
+    odd point copies the last coarse value).
+    """
     nc = (n + 1) // 2
-    rows, cols, vals = [np.arange(0, n, 2)], [np.arange(nc)], [np.ones(nc)]
-    odd = np.arange(1, n, 2)
-    left = odd // 2
-    has_right = left + 1 < nc
-    rows += [odd, odd[has_right]]
-    cols += [left, left[has_right] + 1]
-    # Halves where both neighbours exist; at a trailing odd point, copy the last.
-    vals += [np.where(has_right, 0.5, 1.0), np.full(int(has_right.sum()), 0.5)]
-    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(n, nc))
+    i = np.arange(n)
+    p0 = i // 2
+    odd = (i % 2 == 1) & (p0 + 1 < nc)
+    p1 = np.where(odd, p0 + 1, p0)
+    w0 = np.where(odd, 0.5, 1.0)
+    w1 = np.where(odd, 0.5, 0.0)
+    return p0, p1, w0, w1
+
+
+def _interpolation(act: np.ndarray, coarse_act: np.ndarray) -> sp.csr_matrix:
+    """Bilinear interpolation from the active coarse points to the active fine points.
+
+    Built directly in CSR (rows: fine active points in row-major order; each
+    row's up to four parents come in increasing column order), which is
+    several times faster than a Kronecker product followed by row and column
+    selection on 4 M points.
+    """
+    H, W = act.shape
+    r0, r1, rw0, rw1 = _parents_1d(H)
+    c0, c1, cw0, cw1 = _parents_1d(W)
+    n = int(np.count_nonzero(act))
+    nc = int(np.count_nonzero(coarse_act))
+    it = np.int32 if 4 * n < 2**31 - 1 else np.int64
+    cidx = np.full(coarse_act.shape, -1, dtype=it)
+    cidx[coarse_act] = np.arange(nc, dtype=it)
+    cols = np.empty((n, 4), dtype=it)
+    # Weights are 1, 1/2, 1/4: exact in float32, the precision of the V-cycle.
+    vals = np.empty((n, 4), dtype=np.float32)
+    # Row and column takes on the whole grid, then one boolean selection per
+    # parent slot: much cheaper than 2D fancy indexing per active point.
+    for k, (pr, pc, wr, wc) in enumerate(((r0, c0, rw0, cw0), (r0, c1, rw0, cw1),
+                                          (r1, c0, rw1, cw0), (r1, c1, rw1, cw1))):
+        cols[:, k] = cidx.take(pr, axis=0).take(pc, axis=1)[act]
+        vals[:, k] = np.multiply.outer(wr.astype(np.float32), wc.astype(np.float32))[act]
+    keep = (cols >= 0) & (vals > 0)
+    indptr = np.zeros(n + 1, dtype=it)
+    np.cumsum(keep.view(np.int8).sum(axis=1, dtype=it), out=indptr[1:])
+    return sp.csr_matrix((vals[keep], cols[keep], indptr), shape=(n, nc))
 
 
 def _matvec(A: sp.csr_matrix, x: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -405,6 +438,7 @@ class _Multigrid:
         act = mask
         k = 0
         dt = np.float32
+        A = A.astype(dt)
         while True:
             lev = _Level()
             n = A.shape[0]
@@ -413,19 +447,18 @@ class _Multigrid:
             # coarse Galerkin operators get a power-iteration estimate.
             rho = 2.0 if k == 0 else _jacobi_radius(A, dinv)
             lev.wd = (4.0 / (3.0 * rho) * dinv).astype(dt)
-            lev.A = A.astype(dt)
+            lev.A = A
             lev.P = lev.R = None
             lev.x, lev.r, lev.t, lev.b = (np.zeros(n, dt) for _ in range(4))
             self.levels.append(lev)
             if n <= coarse_size or len(self.levels) >= max_levels or min(act.shape) < 3:
                 break
-            H, W = act.shape
             coarse_act = act[::2, ::2]
-            P = sp.kron(_interp_1d(H), _interp_1d(W), format="csr")
-            P = P[act.ravel()][:, coarse_act.ravel()].tocsr()
-            lev.P = P.astype(dt)
-            lev.R = P.T.tocsr().astype(dt)
-            A = (P.T.tocsr() @ (A @ P)).tocsr()
+            # The whole hierarchy is built in float32, the precision of the cycle.
+            P = _interpolation(act, coarse_act)
+            lev.P = P
+            lev.R = P.T.tocsr()
+            A = (lev.R @ (A @ P)).tocsr()
             act = coarse_act
             k += 1
         from scipy.linalg import cho_factor
@@ -606,11 +639,13 @@ def _mg_cg(A, mask, b, *, tol, maxiter):
     r = b.copy()
     z = mg(r)
     p = z.copy()
+    Ap = np.empty_like(b)
     rz = float(r @ z)
     it = 0
     for it in range(1, maxiter + 1):
-        Ap = A @ p
+        _matvec(A, p, Ap)
         step = rz / float(p @ Ap)
+        # In place: fresh 30 MB temporaries per step cost more than the arithmetic.
         x += step * p
         r -= step * Ap
         if np.linalg.norm(r) <= tol * nb:

@@ -223,3 +223,44 @@ def test_shared_meshes_give_watertight_solids_and_png(tmp_path, name, view, up):
     back, meta = read_png16(tmp_path / "relief.png")
     assert meta["bit_depth"] == 16
     assert np.abs(back - res.height).max() <= info["z_scale"]
+
+
+def test_cli_mesh_to_solid_and_depth_to_png(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from spectral_relief import topology
+    from spectral_relief.cli import cli
+    from spectral_relief.heightfield import read_png16
+    from spectral_relief.io import load, save
+
+    V, F = icosphere(3)
+    save((V * [1.0, 0.7, 0.5], F), tmp_path / "blob.ply")
+    runner = CliRunner()
+    r = runner.invoke(cli, ["basrelief", str(tmp_path / "blob.ply"), "-o", str(tmp_path / "r.stl"),
+                            "--resolution", "64", "--base", "2", "--height", "4", "--json"])
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.output)
+    assert rep["mesh"]["watertight"] and rep["image"]["height_mm"] == pytest.approx(4.0)
+    m = load(tmp_path / "r.stl")
+    assert topology.boundary_edge_count(m.F) == 0
+    assert np.ptp(m.V[:, 2]) == pytest.approx(6.0, rel=1e-6)  # 4 mm relief + 2 mm plate
+    # A depth image from elsewhere: .npy distances with inf background.
+    n = 80
+    _, _, r2 = _disc(n)
+    depth = np.where(r2 < 1, 5 - np.sqrt(np.clip(1.2 - r2, 0, None)), np.inf)
+    np.save(tmp_path / "d.npy", depth)
+    out = tmp_path / "d.png"
+    r = runner.invoke(cli, ["basrelief", "--from-depth", str(tmp_path / "d.npy"), "-o", str(out),
+                            "--pixel-size", str(2.5 / n), "--width", "50", "--json"])
+    assert r.exit_code == 0, r.output
+    h, info = read_png16(out)
+    assert h.shape == (n, n) and info["pixel_size"] == pytest.approx(50 / n)
+    assert h.max() == pytest.approx(5.0, abs=1e-3)
+    # The dome's top is the highest point.
+    assert np.unravel_index(np.argmax(h), h.shape) in {(39, 39), (39, 40), (40, 39), (40, 40)}
+    # Bad usage is one line and exit code 1 through main().
+    from spectral_relief.cli import main
+
+    assert main(["basrelief", "-o", str(tmp_path / "x.png")]) == 1

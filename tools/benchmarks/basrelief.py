@@ -1,0 +1,173 @@
+"""Benchmark of the bas-relief Poisson solve (issue 5): multigrid-CG vs direct solvers.
+
+The systems are the real ones of the pipeline: the mask and right-hand side of
+the Stanford bunny's bas relief at 1024 and 2048 pixels, plus the worst case of
+a full 2048 x 2048 image less one background pixel (4.2 M unknowns; the
+all-pixels image itself is solved by DCT).  Solvers: the package's
+multigrid-preconditioned CG (``poisson_solve``), CHOLMOD through
+``spectral_relief.solve.factorize`` (factor + solve), and scipy's plain
+``spsolve`` (SuperLU, default COLAMD ordering) on the 1024 system only.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+BUNNY = ROOT.parent / "shared" / "meshes" / "stanford-bunny.obj"
+
+
+def _machine() -> str:
+    import datetime
+    import platform
+
+    import scipy
+
+    cpu = platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    return (f"{os.cpu_count()} cores ({cpu}), {mem:.0f} GiB, Python {platform.python_version()}, "
+            f"numpy {np.__version__}, scipy {scipy.__version__}, "
+            f"{datetime.date.today().isoformat()}")
+
+
+def _system(res: int):
+    """Mask and right-hand side of the bunny's bas relief at ``res`` pixels."""
+    from spectral_relief import basrelief as br
+    from spectral_relief.io import load
+    from spectral_relief.raycast import depth_map
+
+    m = load(BUNNY)
+    dm = depth_map(m.V, m.F, resolution=res)
+    mask = dm.mask
+    h = np.where(mask, -dm.depth, 0.0)
+    gx, gy, vx, vy = br.edge_gradients(h, mask, pixel_size=dm.pixel_size)
+    cx, cy = vx & (np.abs(gx) > 5.0), vy & (np.abs(gy) > 5.0)
+    gx, gy = np.where(cx, 0, gx), np.where(cy, 0, gy)
+    gx, gy = br._compress_field(gx, gy, vx & ~cx, vy & ~cy, 4.0)
+    return mask, br._divergence_rhs(gx, gy)
+
+
+def _timed(fn):
+    gc.collect()
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w0, time.process_time() - c0
+
+
+def _mg(mask, b):
+    from spectral_relief.basrelief import poisson_solve
+
+    (h, info), wall, cpu = _timed(lambda: poisson_solve(mask, b, method="multigrid", tol=1e-10))
+    return h, wall, cpu, f"{info['iterations']} it, res {info['residual']:.1e}"
+
+
+def _cholmod(mask, b):
+    from threadpoolctl import threadpool_limits
+
+    from spectral_relief.basrelief import poisson_matrix
+    from spectral_relief.solve import factorize
+
+    A = poisson_matrix(mask).tocsc()
+
+    def run():
+        with threadpool_limits(1):
+            return np.asarray(factorize(A, backend="cholmod").solve(b[mask])).reshape(-1)
+
+    x, wall, cpu = _timed(run)
+    res = np.linalg.norm(A @ x - b[mask]) / np.linalg.norm(b[mask])
+    h = np.zeros(mask.shape)
+    h[mask] = x
+    return h, wall, cpu, f"res {res:.1e}"
+
+
+def _spsolve(mask, b):
+    from scipy.sparse.linalg import spsolve
+
+    from spectral_relief.basrelief import poisson_matrix
+
+    A = poisson_matrix(mask).tocsc()
+    x, wall, cpu = _timed(lambda: spsolve(A, b[mask]))
+    res = np.linalg.norm(A @ x - b[mask]) / np.linalg.norm(b[mask])
+    h = np.zeros(mask.shape)
+    h[mask] = x
+    return h, wall, cpu, f"res {res:.1e}"
+
+
+def run(scratch: Path, quick: bool) -> str:
+    from spectral_relief.basrelief import poisson_solve
+
+    sizes = [256] if quick else [1024, 2048]
+    # Warm up imports and first-use costs, so they are not charged to a solver.
+    wm, wb = _system(64) if BUNNY.is_file() else (np.ones((64, 64), bool), np.zeros((64, 64)))
+    wm[0, 0] = False
+    poisson_solve(wm, np.random.default_rng(0).standard_normal(wm.shape))
+
+    rows = []
+    load0 = os.getloadavg()[0]
+    cases = []
+    if BUNNY.is_file():
+        for n in sizes:
+            cases.append((f"bunny mask {n}", *_system(n)))
+    n = sizes[-1]
+    full = np.ones((n, n), bool)
+    full[0, 0] = False
+    cases.append((f"full image {n} minus 1 px", full,
+                  np.random.default_rng(1).standard_normal((n, n))))
+    for name, mask, b in cases:
+        unknowns = int(mask.sum())
+        ref, wall, cpu, note = _mg(mask, b)
+        rows.append((name, unknowns, "multigrid-CG (ours)", wall, cpu, note))
+        h, wall, cpu, note = _cholmod(mask, b)
+        err = np.abs(h - ref).max() / np.abs(ref).max()
+        rows.append((name, unknowns, "CHOLMOD (solve.factorize)", wall, cpu,
+                     f"{note}, vs ours {err:.1e}"))
+        del h
+        if name.startswith("bunny") and (quick or "1024" in name):
+            h, wall, cpu, note = _spsolve(mask, b)
+            err = np.abs(h - ref).max() / np.abs(ref).max()
+            rows.append((name, unknowns, "scipy spsolve (plain)", wall, cpu,
+                         f"{note}, vs ours {err:.1e}"))
+            del h
+        gc.collect()
+    load1 = os.getloadavg()[0]
+
+    lines = [
+        "## Bas relief: Poisson solve (issue 5)",
+        "",
+        f"Machine: {_machine()}.",
+        f"Measured while other sessions shared the machine (1-minute load average "
+        f"{load0:.1f} at the start, {load1:.1f} at the end, on 2 cores), so wall times "
+        "are inflated; CPU time is this process's own.",
+        "",
+        "System: 5-point Laplacian on the mask pixels, background held at 0, right-hand "
+        "side = divergence of the compressed gradients of the bunny's depth map "
+        "(alpha 4, silhouette 5); the full-image case has a random right-hand side. "
+        "Times include building the hierarchy or the factorisation; relative residual "
+        "target 1e-10 for CG. Plain `spsolve` (SuperLU, COLAMD) only on the 1024 "
+        "system: at 2048 it is the same method on 4x the unknowns with super-linear fill.",
+        "",
+        "| system | unknowns | solver | wall s | CPU s | notes |",
+        "|---|---:|---|---:|---:|---|",
+    ]
+    for name, unknowns, solver, wall, cpu, note in rows:
+        lines.append(f"| {name} | {unknowns:,} | {solver} | {wall:.2f} | {cpu:.2f} | {note} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(run(Path("scratch"), "--quick" in sys.argv))
