@@ -1,0 +1,85 @@
+"""Quality metrics of a relief (DESIGN.md section 9).
+
+All functions take plain arrays; :func:`relief_metrics` gathers them into
+the dictionary that every relief result carries.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["vertex_normals", "normal_deviation", "depth_order_preserved",
+           "differential_residual", "depth_range", "PeakMemory"]
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals, ``(n, 3)`` (zero for unreferenced vertices)."""
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # 2 * area * normal
+    n = V.shape[0]
+    idx = F.reshape(-1)
+    N = np.stack([np.bincount(idx, weights=np.repeat(fn[:, c], 3), minlength=n)
+                  for c in range(3)], axis=1)
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
+
+
+def normal_deviation(N_ref: np.ndarray, N: np.ndarray, mask=None) -> dict:
+    """Angle between two sets of unit normals, in degrees: mean and 95th percentile."""
+    ok = (np.linalg.norm(N_ref, axis=1) > 0) & (np.linalg.norm(N, axis=1) > 0)
+    if mask is not None:
+        ok &= np.asarray(mask, bool)
+    if not ok.any():
+        return {"mean_deg": float("nan"), "p95_deg": float("nan")}
+    c = np.clip(np.einsum("ij,ij->i", N_ref[ok], N[ok]), -1.0, 1.0)
+    ang = np.degrees(np.arccos(c))
+    return {"mean_deg": float(ang.mean()), "p95_deg": float(np.percentile(ang, 95))}
+
+
+def depth_order_preserved(edges: np.ndarray, z_ref: np.ndarray, z: np.ndarray, mask=None,
+                          *, tol: float = 0.0) -> float:
+    """Share of edges ``(i, j)`` whose depth order (sign of ``z_i - z_j``) is unchanged.
+
+    Edges whose reference depths differ by at most ``tol`` (ties) are left out.
+    """
+    i, j = edges[:, 0], edges[:, 1]
+    ok = np.abs(z_ref[i] - z_ref[j]) > tol
+    if mask is not None:
+        m = np.asarray(mask, bool)
+        ok &= m[i] & m[j]
+    if not ok.any():
+        return float("nan")
+    return float(np.mean(np.sign(z_ref[i] - z_ref[j])[ok] == np.sign(z[i] - z[j])[ok]))
+
+
+def differential_residual(L, X: np.ndarray, delta: np.ndarray, mask=None) -> float:
+    """Relative RMS residual ``|L X - delta| / |delta|`` over the rows in ``mask``."""
+    R = L @ X - delta
+    if mask is not None:
+        m = np.asarray(mask, bool)
+        R, delta = R[m], delta[m]
+    den = float(np.sqrt(np.mean(delta * delta))) if delta.size else 0.0
+    num = float(np.sqrt(np.mean(R * R))) if R.size else 0.0
+    return num / den if den > 0 else num
+
+
+def depth_range(z: np.ndarray, mask=None) -> float:
+    """``max(z) - min(z)`` over ``mask``."""
+    if mask is not None:
+        z = z[np.asarray(mask, bool)]
+    return float(z.max() - z.min()) if z.size else 0.0
+
+
+class PeakMemory:
+    """Peak resident memory of this process (MiB), read from the OS.
+
+    ``ru_maxrss`` is a high-water mark over the whole process life; the value
+    reported is that mark when :meth:`read` is called.
+    """
+
+    @staticmethod
+    def read() -> float:
+        import resource
+        import sys
+
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        return rss / 1024.0 if sys.platform != "darwin" else rss / 2**20

@@ -1,0 +1,650 @@
+"""The high-relief pipeline (DESIGN.md section 4).
+
+:func:`high_relief` runs all stages on a mesh and returns a
+:class:`ReliefResult`:
+
+1. place the scene in the relief frame (plane ``z = 0``, viewer on +z),
+2. one-point forced perspective toward a vanishing point,
+3. visibility of every vertex from the viewpoint (open3d ray casting),
+4. attenuation points by k-means on x, y and visibility,
+5. their migration toward the plane (log-regularised),
+6. reconstruction of the whole scene from its differential coordinates with
+   the attenuation points as hard (default) or soft constraints,
+7. scenes of several parts: every part constrained, optional pseudo-edges,
+   parts hidden from the viewer dropped and counted,
+8. what lies behind the plane removed, crossing triangles cut at the plane,
+9. the depth budget met by a detail-keeping range compression,
+10. physical size and an optional printable solid with a backing plate;
+    metrics of section 9 with every result.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field, replace
+from typing import Callable, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import metrics as _m
+from ._validate import check_mesh_arrays
+from .attenuation import Attenuation, cluster_xy, migrate, visible_vertices
+from .errors import MeshError, ParameterError
+from .mesh import Mesh
+from .perspective import forced_perspective, vanishing_point_for_strength
+
+__all__ = ["ReliefParams", "ReliefResult", "high_relief", "relief_frame", "compress_depth",
+           "nearest_component_pairs"]
+
+
+@dataclass(frozen=True)
+class ReliefParams:
+    """Parameters of the high-relief pipeline.  The CLI options map one to one.
+
+    Attributes
+    ----------
+    k : int, default 64
+        Number of k-means clusters, hence of attenuation points (>= 1, at
+        most the number of visible vertices).  More points pull more of the
+        scene toward the plane: the relief gets flatter as k grows.
+    beta : float or sequence of k floats, default 0.1
+        Depth scale of the attenuation points (> 0), per cluster when a
+        sequence (seed: ``s_i = [1, 1, beta_i]``).
+    view : str or (3,) floats, default "front"
+        Direction the viewer looks along, in the input's coordinates: a
+        named axis (``front`` looks along -z, ``back``, ``left``, ``right``,
+        ``top``, ``bottom``), ``"x,y,z"`` or a vector.
+    viewpoint : (3,) floats, optional
+        The viewer's position, in the input's coordinates.  Default: on the
+        view axis through the scene's centre, 2.5 bounding-box diagonals in
+        front of the scene.  It must be in front of every vertex.
+    perspective : bool, default True
+        Apply the forced perspective.
+    vanishing : (3,) floats, optional
+        The vanishing point, in the input's coordinates.  Default: on the
+        view axis, placed so that the back of the scene's bounding box
+        shrinks by ``perspective_strength`` toward it.
+    perspective_strength : float, default 0.2
+        In (0, 1); used when ``vanishing`` is not given.
+    plane_offset : float, default 0.0
+        Where the relief plane cuts the scene, as a fraction of the visible
+        depth range: 0 puts it behind the deepest visible point, 0.5 halfway
+        into the scene (what lies behind it is removed).  In [0, 1).
+    depth : float, optional
+        Depth budget (> 0): the relief's maximum depth, in model units, or in
+        millimetres when ``width`` is given.  Deeper results are compressed
+        by a detail-keeping range compression.  None: no budget.
+    width : float, optional
+        Physical width of the result in mm (> 0): the result is scaled so its
+        extent along the frame's x axis is ``width``.
+    base : float, optional
+        Thickness of the backing plate of the printable solid (> 0), in the
+        output's units.  None: no solid.
+    laplacian : {"uniform", "cotan"}, default "uniform"
+        Operator of the differential coordinates (the seed uses uniform).
+    constraints : {"hard", "soft"}, default "hard"
+    weight : float, default 10.0
+        Weight ``w`` of soft constraints (> 0).
+    connect : {"none", "nearest"}, default "none"
+        ``"nearest"`` ties each part of the scene to its nearest parts with
+        weak pseudo-edges, so their relative placement is kept.
+    pseudo_weight : float, default 0.1
+        Weight of the pseudo-edges (> 0).
+    seed : int, default 0
+        Seed of k-means.
+    visibility_tol : float, default 1e-4
+        Visibility tolerance, a fraction of the bounding-box diagonal.
+    detail_scale : float, default 0.02
+        Depth compression: features smaller than this fraction of the
+        bounding-box diagonal count as detail and keep their depth.
+    solid_resolution : int, default 512
+        Grid points on the long side of the solid's relief surface.
+    backend : {"auto", "cholmod", "superlu"}, default "auto"
+        Sparse direct solver.
+    """
+
+    k: int = 64
+    beta: float | Sequence[float] = 0.1
+    view: str | Sequence[float] = "front"
+    viewpoint: Sequence[float] | None = None
+    perspective: bool = True
+    vanishing: Sequence[float] | None = None
+    perspective_strength: float = 0.2
+    plane_offset: float = 0.0
+    depth: float | None = None
+    width: float | None = None
+    base: float | None = None
+    laplacian: str = "uniform"
+    constraints: str = "hard"
+    weight: float = 10.0
+    connect: str = "none"
+    pseudo_weight: float = 0.1
+    seed: int = 0
+    visibility_tol: float = 1e-4
+    detail_scale: float = 0.02
+    solid_resolution: int = 512
+    backend: str = "auto"
+
+    def validate(self) -> "ReliefParams":
+        """Check every field; raise ParameterError naming the first bad one."""
+        def positive(name, v, allow_none=True):
+            if v is None and allow_none:
+                return
+            if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} must be > 0, got {v!r}")
+
+        if not isinstance(self.k, (int, np.integer)) or self.k < 1:
+            raise ParameterError(f"k must be an integer >= 1, got {self.k!r}")
+        b = np.asarray(self.beta, dtype=np.float64)
+        if b.ndim > 1 or (b.ndim == 1 and b.size != self.k):
+            raise ParameterError(f"beta must be one number or k = {self.k} numbers, got {b.size}")
+        if not np.all(np.isfinite(b)) or np.any(b <= 0):
+            raise ParameterError(f"beta must be > 0, got {self.beta!r}")
+        for name in ("depth", "width", "base"):
+            positive(name, getattr(self, name))
+        positive("weight", self.weight, allow_none=False)
+        positive("pseudo_weight", self.pseudo_weight, allow_none=False)
+        positive("visibility_tol", self.visibility_tol, allow_none=False)
+        positive("detail_scale", self.detail_scale, allow_none=False)
+        if not 0.0 < self.perspective_strength < 1.0:
+            raise ParameterError(f"perspective_strength must be in (0, 1), got {self.perspective_strength}")
+        if not 0.0 <= self.plane_offset < 1.0:
+            raise ParameterError(f"plane_offset must be in [0, 1), got {self.plane_offset}")
+        for name, allowed in (("laplacian", ("uniform", "cotan")), ("constraints", ("hard", "soft")),
+                              ("connect", ("none", "nearest")),
+                              ("backend", ("auto", "cholmod", "superlu"))):
+            if getattr(self, name) not in allowed:
+                raise ParameterError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if int(self.solid_resolution) < 8:
+            raise ParameterError(f"solid_resolution must be >= 8, got {self.solid_resolution}")
+        return self
+
+
+@dataclass(frozen=True)
+class ReliefResult:
+    """What :func:`high_relief` returns.
+
+    Attributes
+    ----------
+    surface : Mesh
+        The relief surface, clipped at the plane, within the depth budget, in
+        the relief frame and the output's units (mm when ``width`` is given).
+    solid : Mesh or None
+        The printable solid (when ``base`` is given).
+    rotation : (3, 3) float array
+    translation : (3,) float array
+        The rigid map into the relief frame: ``frame = rotation @ (v - translation)``.
+    scale : float
+        Model units to output units (1 without ``width``).
+    visible : (n,) bool array
+        Visibility of each input vertex from the viewpoint.
+    attenuation : Attenuation
+        The attenuation points (indices into the input's vertices).
+    constrained : (c,) int array
+        Every constrained vertex (attenuation points plus one per part that
+        had none).
+    vertex_map : (n,) int array
+        Index in ``surface`` of each input vertex, -1 where removed.
+    metrics : dict
+        DESIGN.md section 9: depth ranges and ratio, visible vertices kept,
+        residuals, normal deviation, depth order, counts, timings, peak memory.
+    params : ReliefParams
+    """
+
+    surface: Mesh
+    solid: Mesh | None
+    rotation: np.ndarray
+    translation: np.ndarray
+    scale: float
+    visible: np.ndarray
+    attenuation: Attenuation
+    constrained: np.ndarray
+    vertex_map: np.ndarray
+    metrics: dict
+    params: ReliefParams
+
+
+def relief_frame(view) -> np.ndarray:
+    """Rotation taking input coordinates into the relief frame, where the
+    viewer looks along -z; rows are the frame's x, y, z axes."""
+    from .raycast import _frame, view_direction
+
+    forward = view_direction(view)
+    right, up = _frame(forward, None)
+    return np.stack([right, up, -forward])
+
+
+def _point(p, name):
+    arr = np.asarray(p, dtype=np.float64).reshape(-1)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name} must be three finite numbers, got {p!r}")
+    return arr
+
+
+def nearest_component_pairs(V: np.ndarray, labels: np.ndarray, *, samples: int = 256,
+                            neighbours: int = 8) -> np.ndarray:
+    """Vertex pairs joining each connected part to its nearest other parts.
+
+    Each part is tied to its nearest neighbouring part, and the part graph is
+    made connected by a minimum spanning tree over the nearest pairs.  Parts
+    are represented by up to ``samples`` of their vertices (evenly by index),
+    so the cost is O(parts * samples * log), not O(n^2).
+
+    Returns
+    -------
+    (p, 2) int array
+        Vertex pairs ``(i, j)`` with ``labels[i] != labels[j]``.
+    """
+    from scipy.sparse.csgraph import minimum_spanning_tree
+    from scipy.spatial import cKDTree
+
+    ncomp = int(labels.max()) + 1 if labels.size else 0
+    if ncomp < 2:
+        return np.zeros((0, 2), np.int64)
+    order = np.argsort(labels, kind="stable")
+    starts = np.searchsorted(labels[order], np.arange(ncomp))
+    ends = np.r_[starts[1:], order.size]
+    picks = []
+    for c in range(ncomp):  # loop over parts, not vertices
+        members = order[starts[c]:ends[c]]
+        step = max(1, members.size // samples)
+        picks.append(members[::step])
+    S = np.concatenate(picks)
+    tree = cKDTree(V[S])
+    kq = min(neighbours * 4, S.size)
+    dist, nb = tree.query(V[S], k=kq)
+    src = np.repeat(np.arange(S.size), kq)
+    dst = nb.reshape(-1)
+    d = dist.reshape(-1)
+    other = labels[S[src]] != labels[S[dst]]
+    src, dst, d = src[other], dst[other], d[other]
+    if src.size == 0:
+        # Parts far apart relative to the sampling: fall back to part centroids.
+        cent = np.stack([V[order[starts[c]:ends[c]]].mean(0) for c in range(ncomp)])
+        D = np.linalg.norm(cent[:, None] - cent[None], axis=2)
+        np.fill_diagonal(D, np.inf)
+        mst = minimum_spanning_tree(sp.csr_matrix(D + 1e-12 * (D == 0)))
+        ii, jj = mst.nonzero()
+        reps = [order[starts[c]] for c in range(ncomp)]
+        return np.array([[reps[a], reps[b]] for a, b in zip(ii, jj)], np.int64)
+    ca, cb = labels[S[src]], labels[S[dst]]
+    # Best pair per (part a, part b).
+    key = np.minimum(ca, cb) * ncomp + np.maximum(ca, cb)
+    o = np.lexsort((d, key))
+    key_s = key[o]
+    first = o[np.r_[True, key_s[1:] != key_s[:-1]]]
+    pa, pb, pd = ca[first], cb[first], d[first]
+    G = sp.coo_matrix((pd + 1e-12, (np.minimum(pa, pb), np.maximum(pa, pb))), shape=(ncomp, ncomp))
+    mst = minimum_spanning_tree(G.tocsr()).tocoo()
+    chosen = set(zip(mst.row.tolist(), mst.col.tolist()))
+    # Each part's nearest neighbour as well.
+    for c in range(ncomp):
+        sel = np.flatnonzero((pa == c) | (pb == c))
+        if sel.size:
+            best = sel[np.argmin(pd[sel])]
+            chosen.add((int(min(pa[best], pb[best])), int(max(pa[best], pb[best]))))
+    pairs = []
+    pk = np.minimum(pa, pb) * ncomp + np.maximum(pa, pb)
+    for a, b in sorted(chosen):
+        j = first[np.flatnonzero(pk == a * ncomp + b)[0]]
+        pairs.append((S[src[j]], S[dst[j]]))
+    return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+
+
+def compress_depth(V: np.ndarray, F: np.ndarray, depth: float, *, detail_scale: float = 0.02,
+                   backend: str = "auto") -> tuple[np.ndarray, dict]:
+    """Bring the part in front of the plane within ``depth``, keeping its detail.
+
+    The depth ``z`` (clamped at 0) splits into a smooth base ``b`` (implicit
+    heat smoothing, ``(M + t L) b = M z`` with the cotangent Laplacian and
+    ``t = (detail_scale * diagonal)^2``) and the detail ``z - b``.  Only the
+    base is scaled, by the largest ``s`` in [0, 1] for which
+    ``max(s b + detail) <= depth``; the detail keeps its depth.  When even
+    ``s = 0`` leaves the detail deeper than the budget, the detail is scaled
+    too.  Vertices behind the plane are left as they are (they are clipped).
+
+    Returns
+    -------
+    V_out : (n, 3) float array
+    info : dict
+        ``applied``, ``base_scale``, ``detail_scale_factor``.
+    """
+    from .laplacian import cotangent_laplacian, mass_matrix
+    from .solve import factorize
+
+    z = V[:, 2]
+    front = z >= 0
+    zmax = float(z[front].max()) if front.any() else 0.0
+    if zmax <= depth:
+        return V.copy(), {"applied": False, "base_scale": 1.0, "detail_scale_factor": 1.0}
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    t = (detail_scale * diag) ** 2
+    L = cotangent_laplacian(V, F)
+    M = mass_matrix(V, F, kind="voronoi")
+    zp = np.maximum(z, 0.0)
+    b = factorize(sp.csr_matrix(M + t * L), backend=backend).solve(M @ zp)
+    b = np.maximum(b, 0.0)
+    d = zp - b
+    fm = front
+
+    def top(s):
+        return float((s * b[fm] + d[fm]).max())
+
+    detail_factor = 1.0
+    if top(0.0) > depth:
+        s = 0.0
+        detail_factor = depth / top(0.0)
+    else:
+        lo, hi = 0.0, 1.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if top(mid) <= depth:
+                lo = mid
+            else:
+                hi = mid
+        s = lo
+    out = V.copy()
+    znew = np.minimum(s * b + detail_factor * d, depth)
+    out[fm, 2] = znew[fm]
+    return out, {"applied": True, "base_scale": s, "detail_scale_factor": detail_factor}
+
+
+def high_relief(V, F, *, params: ReliefParams | None = None,
+                progress: Callable[[str], None] | None = None) -> ReliefResult:
+    """Turn a 3D scene into a high relief.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+        The scene, in any placement (see ``params.view``); repair it first
+        (:func:`spectral_relief.cleanup.repair`) when it has defects.
+    params : ReliefParams, optional
+        Defaults give a relief with 64 attenuation points and forced perspective.
+    progress : callable, optional
+        Called with the name of each stage as it starts.
+
+    Returns
+    -------
+    ReliefResult
+
+    Raises
+    ------
+    ParameterError
+        Bad parameters: k < 1 or more than the visible vertices, beta <= 0,
+        depth <= 0, the vanishing point at the viewpoint's depth, a viewpoint
+        inside or behind the scene, ...
+    MeshError
+        A mesh with nothing visible from the viewpoint.
+
+    Examples
+    --------
+    >>> import spectral_relief as sr                                # doctest: +SKIP
+    >>> res = high_relief(*sr.load("data/scene.ply"), params=ReliefParams(depth=0.5))
+    >>> res.metrics["output_depth_range"] <= 0.5
+    True
+    """
+    p = (params or ReliefParams()).validate()
+    V, F = check_mesh_arrays(V, F)
+    if F.shape[0] == 0:
+        raise MeshError("the scene has no faces")
+    n = V.shape[0]
+    timings: dict[str, float] = {}
+    say = progress or (lambda stage: None)
+    clock = time.perf_counter
+
+    # 1. Relief frame: rotate so the viewer looks along -z.
+    t0 = clock()
+    say("frame")
+    R = relief_frame(p.view)
+    Vr = V @ R.T
+    referenced = np.zeros(n, bool)
+    referenced[F.reshape(-1)] = True
+    lo, hi = Vr[referenced].min(0), Vr[referenced].max(0)
+    diag = float(np.linalg.norm(hi - lo))
+    if diag == 0:
+        raise MeshError("the scene has no extent (all vertices coincide)")
+    center = 0.5 * (lo + hi)
+    if p.viewpoint is not None:
+        u = R @ _point(p.viewpoint, "viewpoint")
+    else:
+        u = np.array([center[0], center[1], hi[2] + 2.5 * diag])
+    if u[2] <= hi[2] + 1e-9 * diag:
+        raise ParameterError(
+            "the viewpoint is inside or behind the scene: it must be in front of every vertex "
+            f"along the view direction (its depth {u[2]:.6g} <= the scene's front {hi[2]:.6g})")
+
+    # 2. Forced perspective.
+    if p.perspective:
+        if p.vanishing is not None:
+            a = R @ _point(p.vanishing, "vanishing point")
+        else:
+            a = vanishing_point_for_strength(center[:2], u[2] - lo[2], p.perspective_strength)
+            a[2] += lo[2]
+        if abs(a[2] - u[2]) <= 1e-12 * diag:
+            raise ParameterError("the vanishing point is at the viewpoint's depth (a_z == u_z); "
+                                 "put it behind the relief plane")
+        if a[2] > u[2]:
+            raise ParameterError("the vanishing point is in front of the viewpoint; put it "
+                                 "behind the relief plane, on the far side of the scene")
+        Vp = forced_perspective(Vr, viewpoint=u, vanishing=a)
+    else:
+        a = None
+        Vp = Vr.copy()
+    timings["frame_perspective"] = clock() - t0
+
+    # 3. Visibility.
+    t0 = clock()
+    say("visibility")
+    visible = visible_vertices(Vp, F, u, tol=p.visibility_tol)
+    nvis = int(visible.sum())
+    if nvis == 0:
+        raise MeshError("no vertex is visible from the viewpoint; check the view direction")
+    if p.k > nvis:
+        raise ParameterError(f"k = {p.k} is more than the {nvis} visible vertices; lower k")
+    timings["visibility"] = clock() - t0
+
+    # Parts: edge-connected components of the faces (as MeshLab counts them);
+    # parts with no visible vertex are dropped.
+    from .topology import face_components
+
+    nparts_all, face_part = face_components(n, F)
+    part_visible = np.zeros(nparts_all, bool)
+    part_visible[face_part[visible[F].any(axis=1)]] = True
+    dropped_parts = int(np.count_nonzero(~part_visible))
+    keep_f = part_visible[face_part]
+    keep_v = np.zeros(n, bool)
+    keep_v[F[keep_f].reshape(-1)] = True
+    sub = np.flatnonzero(keep_v)
+    old2new = np.full(n, -1, np.int64)
+    old2new[sub] = np.arange(sub.size)
+    Fs = old2new[F[keep_f]]
+    Vs = Vp[sub]
+    vis_s = visible[sub]
+    # A part label per vertex (a vertex shared by two parts takes one of them).
+    face_part_s = np.unique(face_part[keep_f], return_inverse=True)[1].reshape(-1)
+    nparts = int(face_part_s.max()) + 1
+    comp_s = np.empty(sub.size, np.int64)
+    comp_s[Fs.reshape(-1)] = np.repeat(face_part_s, 3)
+
+    # The relief plane: behind the deepest visible point, moved by the offset.
+    zvis = Vs[vis_s, 2]
+    z_plane = float(zvis.min() + p.plane_offset * (zvis.max() - zvis.min()))
+    shift = np.array([center[0], center[1], z_plane])
+    Vs = Vs - shift
+    u_f = u - shift
+    Vin = Vr[sub] - shift  # the undeformed scene in the frame, for metrics
+    zs = Vs[:, 2]
+
+    # 4-5. Attenuation points and migration.
+    t0 = clock()
+    say("attenuation")
+    labels = cluster_xy(Vs[:, :2], p.k, seed=p.seed)
+    att = migrate(np.maximum(zs, 0.0), labels, vis_s, p.k, beta=p.beta)
+    C = att.vertices
+    C_depth = att.new_depth
+    # 7. Every part gets at least one constraint: its visible vertex closest
+    # to the plane, migrated with its cluster's factor.
+    has = np.zeros(nparts, bool)
+    has[comp_s[C]] = True
+    extra_v = []
+    if not has.all():
+        vi = np.flatnonzero(vis_s & ~has[comp_s])
+        o = np.lexsort((vi, zs[vi], comp_s[vi]))
+        cs = comp_s[vi][o]
+        extra_v = vi[o][np.r_[True, cs[1:] != cs[:-1]]]
+        cl_f = np.zeros(p.k)
+        cl_f[att.clusters] = att.f
+        beta_k = np.broadcast_to(np.asarray(p.beta, float), (p.k,))
+        lab = labels[extra_v]
+        extra_depth = (1.0 - cl_f[lab]) * beta_k[lab] * np.maximum(zs[extra_v], 0.0)
+        C = np.concatenate([C, extra_v])
+        C_depth = np.concatenate([C_depth, extra_depth])
+    targets = np.column_stack([Vs[C, 0], Vs[C, 1], C_depth])
+    timings["attenuation"] = clock() - t0
+
+    # 6. Reconstruction from differential coordinates.
+    t0 = clock()
+    say("reconstruction")
+    from .laplacian import cotangent_laplacian, uniform_laplacian
+    from .solve import ConstrainedSolver
+
+    L = (uniform_laplacian if p.laplacian == "uniform" else cotangent_laplacian)(Vs, Fs)
+    delta = L @ Vs
+    pseudo = None
+    offsets = None
+    if p.connect == "nearest" and nparts > 1:
+        pseudo = nearest_component_pairs(Vs, comp_s)
+        # Keep the parts' relative placement as the migration would scale it.
+        ratio = float(np.median(C_depth / np.maximum(zs[C], 1e-12 * diag)))
+        offsets = Vs[pseudo[:, 0]] - Vs[pseudo[:, 1]]
+        offsets[:, 2] *= min(max(ratio, 0.0), 1.0)
+    solver = ConstrainedSolver(L, C, mode=p.constraints, weight=p.weight, backend=p.backend,
+                               pseudo_edges=pseudo, pseudo_weight=p.pseudo_weight)
+    X = solver.solve(delta, targets, pseudo_offsets=offsets)
+    # A visible part that the solve left wholly behind the plane would vanish:
+    # anchor it by its visible vertex nearest the viewer at beta times its
+    # depth, and solve once more (only scenes that need it pay for this).
+    anchored = 0
+    part_front = np.full(nparts, -np.inf)
+    np.maximum.at(part_front, comp_s, X[:, 2])
+    lost = np.flatnonzero(part_front <= 0)
+    if lost.size:
+        vi = np.flatnonzero(vis_s & np.isin(comp_s, lost) & ~np.isin(np.arange(sub.size), C))
+        o = np.lexsort((vi, -zs[vi], comp_s[vi]))
+        cs = comp_s[vi][o]
+        anchors = vi[o][np.r_[True, cs[1:] != cs[:-1]]] if vi.size else vi
+        if anchors.size:
+            beta_k = np.broadcast_to(np.asarray(p.beta, float), (p.k,))
+            C = np.concatenate([C, anchors])
+            C_depth = np.concatenate([C_depth, beta_k[labels[anchors]] * np.maximum(zs[anchors], 0)])
+            targets = np.column_stack([Vs[C, 0], Vs[C, 1], C_depth])
+            solver = ConstrainedSolver(L, C, mode=p.constraints, weight=p.weight,
+                                       backend=p.backend, pseudo_edges=pseudo,
+                                       pseudo_weight=p.pseudo_weight)
+            X = solver.solve(delta, targets, pseudo_offsets=offsets)
+            anchored = int(anchors.size)
+    timings["reconstruction"] = clock() - t0
+    recon_residual = _m.differential_residual(L, X, delta)
+
+    # 10 (scale first, so the budget is in the output's units).
+    front = X[:, 2] >= 0
+    scale = 1.0
+    if p.width is not None:
+        xs = X[front, 0] if front.any() else X[:, 0]
+        ext = float(xs.max() - xs.min())
+        if ext <= 0:
+            raise MeshError("the relief has no width to scale")
+        scale = p.width / ext
+
+    # 9. Depth budget.
+    t0 = clock()
+    say("depth budget")
+    comp_info = {"applied": False, "base_scale": 1.0, "detail_scale_factor": 1.0}
+    Xc = X
+    if p.depth is not None:
+        Xc, comp_info = compress_depth(X, Fs, p.depth / scale, detail_scale=p.detail_scale,
+                                       backend=p.backend)
+    timings["depth_budget"] = clock() - t0
+
+    # 8. Behind the plane: remove, cut at the plane.
+    t0 = clock()
+    say("clip")
+    from .solid import clip_at_plane
+
+    clip = clip_at_plane(Xc, Fs)
+    if clip.faces.shape[0] == 0:
+        raise MeshError("nothing of the relief is left in front of the plane")
+    surface = Mesh(clip.vertices * scale, clip.faces)
+    timings["clip"] = clock() - t0
+
+    solid = None
+    if p.base is not None:
+        t0 = clock()
+        say("solid")
+        from .solid import relief_solid
+
+        Vsol, Fsol = relief_solid(surface.vertices, surface.faces, base=p.base,
+                                  resolution=p.solid_resolution)
+        solid = Mesh(Vsol, Fsol)
+        timings["solid"] = clock() - t0
+
+    # Metrics (DESIGN.md 9), on the input's kept vertices.
+    t0 = clock()
+    kept = clip.kept
+    from .topology import unique_edges
+
+    E = unique_edges(Fs)
+    z_in = Vin[:, 2]
+    in_front = z_in >= 0
+    N_in = _m.vertex_normals(Vin, Fs)
+    N_out = _m.vertex_normals(Xc, Fs)
+    vis_kept = int(np.count_nonzero(vis_s & kept))
+    in_range = _m.depth_range(np.maximum(z_in, 0.0), in_front)
+    out_range = float(surface.vertices[:, 2].max() - surface.vertices[:, 2].min())
+    vertex_map = np.full(n, -1, np.int64)
+    vertex_map[sub] = clip.vertex_map
+    metrics = {
+        "vertices_in": n, "faces_in": int(F.shape[0]),
+        "vertices_out": surface.n_vertices, "faces_out": surface.n_faces,
+        "input_depth_range": in_range * scale,
+        "output_depth_range": out_range,
+        "depth_ratio": out_range / (in_range * scale) if in_range > 0 else float("nan"),
+        "visible_vertices": nvis,
+        "visible_kept": vis_kept,
+        "visible_clipped": nvis - vis_kept - int(np.count_nonzero(visible & ~keep_v)),
+        "visible_kept_fraction": vis_kept / nvis,
+        "reconstruction_residual": recon_residual,
+        "differential_residual": _m.differential_residual(L, Xc, delta, kept),
+        "normal_deviation": _m.normal_deviation(N_in, N_out, kept & vis_s),
+        "depth_order_preserved": _m.depth_order_preserved(E, z_in, Xc[:, 2], kept),
+        "attenuation_points": int(att.vertices.size),
+        "extra_part_constraints": int(len(extra_v)),
+        "parts": int(nparts_all),
+        "parts_anchored": anchored,
+        "parts_dropped_hidden": dropped_parts,
+        "pseudo_edges": 0 if pseudo is None else int(pseudo.shape[0]),
+        "cut_vertices": clip.cut_vertices,
+        "depth_budget": p.depth,
+        "depth_compression": comp_info,
+        "scale": scale,
+        "units": "mm" if p.width is not None else "model",
+        "backend": solver.backend,
+        "vanishing_point_frame": None if a is None else (a - shift).tolist(),
+        "viewpoint_frame": u_f.tolist(),
+    }
+    if solid is not None:
+        metrics["solid_vertices"] = solid.n_vertices
+        metrics["solid_faces"] = solid.n_faces
+    timings["metrics"] = clock() - t0
+    metrics["timings"] = timings
+    metrics["total_time"] = float(sum(timings.values()))
+    metrics["peak_memory_mib"] = _m.PeakMemory.read()
+
+    # Attenuation and constraints as indices into the input's vertices.
+    att_in = replace(att, vertices=sub[att.vertices])
+    return ReliefResult(
+        surface=surface, solid=solid, rotation=R, translation=R.T @ shift, scale=scale,
+        visible=visible, attenuation=att_in, constrained=sub[C], vertex_map=vertex_map,
+        metrics=metrics, params=p)

@@ -1,0 +1,200 @@
+import json
+
+import numpy as np
+import pytest
+
+import spectral_relief as sr
+from spectral_relief import MeshError, ParameterError, metrics as M
+from spectral_relief.cleanup import describe, repair
+from spectral_relief.laplacian import uniform_laplacian
+from spectral_relief.relief import ReliefParams, high_relief, nearest_component_pairs, relief_frame
+from spectral_relief.solid import is_watertight
+from spectral_relief.solve import ConstrainedSolver
+from spectral_relief.topology import face_components
+from conftest import grid, icosphere, shared_mesh
+
+
+def small_scene():
+    """A bumpy ground sheet with a sphere resting above it (two parts)."""
+    Vg, Fg = grid(30, 30, size=4.0)
+    Vg[:, :2] -= 2.0
+    Vg[:, 2] = 0.1 * np.sin(3 * Vg[:, 0]) * np.cos(2 * Vg[:, 1])
+    Vs, Fs = icosphere(2, radius=0.8)
+    Vs += [0.3, -0.2, 1.2]
+    return np.vstack([Vg, Vs]), np.vstack([Fg, Fs + len(Vg)]), len(Vg)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return small_scene()
+
+
+def test_relief_within_budget_and_in_front(scene):
+    V, F, _ = scene
+    res = high_relief(V, F, params=ReliefParams(k=16, depth=0.4, base=0.1, solid_resolution=64))
+    z = res.surface.vertices[:, 2]
+    assert z.min() >= 0.0 and z.max() <= 0.4 + 1e-12
+    m = res.metrics
+    assert m["depth_compression"]["applied"]
+    assert m["visible_kept"] + m["visible_clipped"] == m["visible_vertices"]
+    assert m["attenuation_points"] <= 16 and m["parts"] == 2
+    assert 0 < m["depth_order_preserved"] <= 1
+    assert set(m["timings"]) >= {"visibility", "attenuation", "reconstruction", "clip", "solid"}
+    assert is_watertight(*res.solid)
+    # Every part has a constraint; constraints are visible input vertices.
+    assert res.visible[res.constrained].all()
+
+
+def test_constraints_at_their_positions_reconstruct_the_scene(scene):
+    # Stage 6 alone: hard constraints at the original positions return the input.
+    V, F, _ = scene
+    L = uniform_laplacian(V, F)
+    C = np.array([5, 900, 1000])  # one in each part (ground: 0..899; sphere: 900..)
+    X = ConstrainedSolver(L, C).solve(L @ V, V[C])
+    np.testing.assert_allclose(X, V, atol=1e-9 * np.abs(V).max())
+
+
+def test_soft_and_cotan_and_no_perspective(scene):
+    V, F, _ = scene
+    for params in (ReliefParams(k=8, constraints="soft", weight=100.0),
+                   ReliefParams(k=8, laplacian="cotan", perspective=False)):
+        res = high_relief(V, F, params=params)
+        assert res.surface.vertices[:, 2].min() >= 0
+        assert np.isfinite(res.surface.vertices).all()
+
+
+def test_perspective_shrinks_the_back(scene):
+    V, F, n0 = scene
+    flat = high_relief(V, F, params=ReliefParams(k=8, perspective=False))
+    persp = high_relief(V, F, params=ReliefParams(k=8, perspective_strength=0.4))
+    w_flat = np.ptp(flat.surface.vertices[:, 0])
+    w_persp = np.ptp(persp.surface.vertices[:, 0])
+    assert w_persp < 0.9 * w_flat
+
+
+def test_width_scales_to_mm(scene):
+    V, F, _ = scene
+    res = high_relief(V, F, params=ReliefParams(k=8, width=120.0, depth=6.0))
+    S = res.surface.vertices
+    assert np.ptp(S[:, 0]) == pytest.approx(120.0, rel=0.02)
+    assert S[:, 2].max() <= 6.0 + 1e-9
+    assert res.metrics["units"] == "mm"
+
+
+def test_connect_nearest_adds_pseudo_edges(scene):
+    V, F, n0 = scene
+    res = high_relief(V, F, params=ReliefParams(k=8, connect="nearest"))
+    assert res.metrics["pseudo_edges"] >= 1
+    labels = np.r_[np.zeros(n0, int), np.ones(len(V) - n0, int)]
+    pairs = nearest_component_pairs(V, labels)
+    assert pairs.shape[1] == 2 and np.all(labels[pairs[:, 0]] != labels[pairs[:, 1]])
+
+
+def test_hidden_part_is_dropped_and_counted(scene):
+    V, F, n0 = scene
+    Vh, Fh = icosphere(1, radius=0.1)
+    Vh += [0.3, -0.2, 1.2]  # inside the sphere: nothing of it can be seen
+    V2 = np.vstack([V, Vh])
+    F2 = np.vstack([F, Fh + len(V)])
+    res = high_relief(V2, F2, params=ReliefParams(k=8))
+    assert res.metrics["parts_dropped_hidden"] == 1
+    assert np.all(res.vertex_map[len(V):] == -1)
+
+
+@pytest.mark.parametrize("params,msg", [
+    (dict(k=0), "k must be"), (dict(beta=0.0), "beta must be"), (dict(depth=-1.0), "depth must be"),
+    (dict(k=10**6), "visible vertices"), (dict(viewpoint=(0, 0, 0.5)), "inside or behind"),
+    (dict(viewpoint=(0, 0, 10.0), vanishing=(0, 0, 10.0)), "a_z == u_z"),
+    (dict(plane_offset=1.5), "plane_offset"), (dict(connect="all"), "connect"),
+])
+def test_bad_parameters(scene, params, msg):
+    V, F, _ = scene
+    with pytest.raises(ParameterError, match=msg):
+        high_relief(V, F, params=ReliefParams(**params))
+
+
+def test_cli_bad_parameters_write_nothing(tmp_path, scene, capsys):
+    from spectral_relief.cli import main
+
+    V, F, _ = scene
+    src = sr.save(sr.Mesh(V, F), tmp_path / "scene.ply")
+    out = tmp_path / "out.stl"
+    for args in (["--k", "0"], ["--beta", "-1"], ["--depth", "0"], ["--k", "100000"],
+                 ["--viewpoint", "0,0,0.5"], ["--viewpoint", "0,0,9", "--vanishing", "0,0,9"]):
+        assert main(["relief", str(src), "-o", str(out), *args]) == 1
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("spectral-relief: error:")
+        assert not out.exists()
+    assert main(["relief", str(src), "-o", str(tmp_path / "o.xyz")]) == 1
+    assert main(["relief", str(src), "-o", str(out), "--k", "8", "--depth", "0.5", "--base", "0.1",
+                 "--solid-resolution", "64", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert out.is_file() and report["output_depth_range"] <= 0.5 + 1e-9
+    assert is_watertight(*sr.load(out))
+
+
+# -- real scans -------------------------------------------------------------
+
+def _scan(name):
+    mesh, _ = repair(sr.load(shared_mesh(name)))
+    return mesh
+
+
+def _linear_baseline(V, F, visible, depth):
+    R = relief_frame("front")
+    Vin = V @ R.T
+    Vin[:, 2] -= Vin[visible, 2].min()
+    lin = Vin.copy()
+    lin[:, 2] *= depth / Vin[:, 2].max()
+    L = uniform_laplacian(Vin, F)
+    return (M.differential_residual(L, lin, L @ Vin, lin[:, 2] >= 0),
+            M.normal_deviation(M.vertex_normals(Vin, F), M.vertex_normals(lin, F), visible)["mean_deg"])
+
+
+@pytest.mark.meshes
+@pytest.mark.parametrize("name", ["stanford-bunny.obj", "horse.ply", "homer.obj", "cheburashka.obj"])
+def test_scans_ten_percent_depth(name):
+    from spectral_relief import _meshlab
+
+    mesh = _scan(name)
+    V, F = mesh
+    z = (V @ relief_frame("front").T)[:, 2]
+    depth = 0.1 * float(np.ptp(z))
+    res = high_relief(V, F, params=ReliefParams(depth=depth, base=0.05 * depth * 10,
+                                                 perspective=False, solid_resolution=256))
+    S = res.surface.vertices
+    m = res.metrics
+    assert S[:, 2].min() >= 0.0 and S[:, 2].max() <= depth * (1 + 1e-9)
+    assert m["visible_kept"] + m["visible_clipped"] == m["visible_vertices"]
+    assert m["visible_kept_fraction"] > 0.5
+    assert is_watertight(*res.solid)
+    ms = _meshlab.meshset_from_arrays(*res.solid)
+    tm = ms.get_topological_measures()
+    assert tm["boundary_edges"] == 0 and tm["is_mesh_two_manifold"]
+    lin_res, lin_normals = _linear_baseline(V, F, res.visible, depth)
+    assert m["differential_residual"] < lin_res
+    assert m["normal_deviation"]["mean_deg"] < lin_normals
+
+
+@pytest.mark.meshes
+@pytest.mark.parametrize("connect", ["none", "nearest"])
+def test_teapot_every_visible_part_present(connect):
+    V, F = sr.load(shared_mesh("teapot.obj"))
+    res = high_relief(V, F, params=ReliefParams(k=64, connect=connect, perspective=False))
+    count, labels = face_components(len(V), F)
+    assert count == 19
+    for c in range(count):
+        verts = np.unique(F[labels == c])
+        if res.visible[verts].any():
+            assert (res.vertex_map[verts] >= 0).any(), f"visible part {c} missing"
+
+
+@pytest.mark.meshes
+def test_bunny_depth_shrinks_as_k_grows():
+    V, F = _scan("stanford-bunny.obj")
+    ranges = []
+    for k in (1, 4, 16, 64, 256):
+        res = high_relief(V, F, params=ReliefParams(k=k, perspective=False))
+        ranges.append(res.metrics["output_depth_range"])
+    assert ranges[-1] < 0.5 * ranges[0]
+    assert all(b <= a * 1.05 for a, b in zip(ranges, ranges[1:])), ranges
