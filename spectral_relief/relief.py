@@ -102,6 +102,30 @@ class ReliefParams:
         Grid points on the long side of the solid's relief surface.
     backend : {"auto", "cholmod", "superlu"}, default "auto"
         Sparse direct solver.
+    solver : {"full", "reduced"}, default "full"
+        Stage 6 on the full sparse system, or in a truncated spectral basis
+        (:mod:`spectral_relief.reduced`: ``V' = V + Phi Y``, an m x m solve
+        with the attenuation points as weighted rows, the seed's soft energy
+        with weight ``weight``; ``constraints`` is then not used).
+    basis_size : int, default 300
+        Reduced solver: number of basis vectors ``m`` (>= 1, at most the
+        number of vertices).
+    spectral_compression : float, default 0.0
+        Reduced solver: strength ``s`` in [0, 1] of the spectral
+        depth-compression curve ``g(lambda) = 1 - s / (1 + t lambda)``
+        (``t = (detail_scale * diagonal)^2``) applied to the depth
+        coefficients of the solution: low frequencies are flattened by up to
+        ``1 - s``, detail finer than ``detail_scale`` keeps its depth.
+        0 disables it.
+    basis : {"auto", "exact", "proxy"}, default "auto"
+        Reduced solver: the eigenbasis of the mesh itself, or one computed on
+        a decimated proxy and lifted to the mesh (:mod:`spectral_relief.prolongation`).
+        ``auto`` takes the exact basis up to 60,000 vertices.
+    proxy_vertices : int, default 20000
+        Reduced solver: target vertex count of the proxy (>= 100).
+    proxy_method : {"clustering", "clustering+quadric", "quadric"}, default "clustering"
+        Reduced solver: how the proxy is decimated (vertex clustering is O(n);
+        quadric edge collapse is better and much slower on large meshes).
     """
 
     k: int = 64
@@ -125,6 +149,12 @@ class ReliefParams:
     detail_scale: float = 0.02
     solid_resolution: int = 512
     backend: str = "auto"
+    solver: str = "full"
+    basis_size: int = 300
+    spectral_compression: float = 0.0
+    basis: str = "auto"
+    proxy_vertices: int = 20000
+    proxy_method: str = "clustering"
 
     def validate(self) -> "ReliefParams":
         """Check every field; raise ParameterError naming the first bad one."""
@@ -153,9 +183,22 @@ class ReliefParams:
             raise ParameterError(f"plane_offset must be in [0, 1), got {self.plane_offset}")
         for name, allowed in (("laplacian", ("uniform", "cotan")), ("constraints", ("hard", "soft")),
                               ("connect", ("none", "nearest")),
-                              ("backend", ("auto", "cholmod", "superlu"))):
+                              ("backend", ("auto", "cholmod", "superlu")),
+                              ("solver", ("full", "reduced")),
+                              ("basis", ("auto", "exact", "proxy")),
+                              ("proxy_method", ("clustering", "clustering+quadric", "quadric"))):
             if getattr(self, name) not in allowed:
                 raise ParameterError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if not isinstance(self.basis_size, (int, np.integer)) or self.basis_size < 1:
+            raise ParameterError(f"basis_size must be an integer >= 1, got {self.basis_size!r}")
+        if not isinstance(self.proxy_vertices, (int, np.integer)) or self.proxy_vertices < 100:
+            raise ParameterError(f"proxy_vertices must be an integer >= 100, got {self.proxy_vertices!r}")
+        s = self.spectral_compression
+        if not (isinstance(s, (int, float, np.floating, np.integer)) and 0.0 <= s <= 1.0):
+            raise ParameterError(f"spectral_compression must be in [0, 1], got {s!r}")
+        if self.solver == "full" and s > 0:
+            raise ParameterError("spectral_compression needs solver='reduced' (the full solve "
+                                 "has no spectral basis)")
         if int(self.solid_resolution) < 8:
             raise ParameterError(f"solid_resolution must be >= 8, got {self.solid_resolution}")
         return self
@@ -350,48 +393,81 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float, *, detail_scale: 
     return out, {"applied": True, "base_scale": s, "detail_scale_factor": detail_factor}
 
 
-def high_relief(V, F, *, params: ReliefParams | None = None,
-                progress: Callable[[str], None] | None = None) -> ReliefResult:
-    """Turn a 3D scene into a high relief.
+# -- stages -----------------------------------------------------------------
+# high_relief runs these in order; ReliefSession (spectral_relief.reduced)
+# keeps the output of the costly ones and re-runs only the cheap ones.
 
-    Parameters
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Stages 1-3 and the parts: what depends only on the mesh and the view.
+
+    Attributes
     ----------
-    V : (n, 3) float array
-    F : (m, 3) int array
-        The scene, in any placement (see ``params.view``); repair it first
-        (:func:`spectral_relief.cleanup.repair`) when it has defects.
-    params : ReliefParams, optional
-        Defaults give a relief with 64 attenuation points and forced perspective.
-    progress : callable, optional
-        Called with the name of each stage as it starts.
-
-    Returns
-    -------
-    ReliefResult
-
-    Raises
-    ------
-    ParameterError
-        Bad parameters: k < 1 or more than the visible vertices, beta <= 0,
-        depth <= 0, the vanishing point at the viewpoint's depth, a viewpoint
-        inside or behind the scene, ...
-    MeshError
-        A mesh with nothing visible from the viewpoint.
-
-    Examples
-    --------
-    >>> import spectral_relief as sr                                # doctest: +SKIP
-    >>> res = high_relief(*sr.load("data/scene.ply"), params=ReliefParams(depth=0.5))
-    >>> res.metrics["output_depth_range"] <= 0.5
-    True
+    n, n_faces : int
+        Sizes of the input.
+    rotation : (3, 3) float array
+        Input to relief frame (before the plane shift).
+    viewpoint, vanishing : (3,) float arrays (vanishing None without perspective)
+        In the rotated frame, before the plane shift.
+    center : (3,) float array
+        Bounding-box centre of the referenced vertices, rotated.
+    diag : float
+        Bounding-box diagonal.
+    visible : (n,) bool array
+        Visibility of each input vertex.
+    sub : (s,) int array
+        Input vertices kept (those of parts with a visible vertex).
+    faces : (fs, 3) int array
+        Faces of the kept parts, indexing ``sub``.
+    deformed : (s, 3) float array
+        The kept vertices after the forced perspective (rotated frame).
+    rotated : (s, 3) float array
+        The kept vertices before the perspective (for the metrics).
+    vis, part : (s,) arrays
+        Visibility and part label of each kept vertex.
+    nparts, nparts_all, dropped_parts : int
+    keep_v : (n,) bool array
+    timings : dict
     """
-    p = (params or ReliefParams()).validate()
+
+    n: int
+    n_faces: int
+    rotation: np.ndarray
+    viewpoint: np.ndarray
+    vanishing: np.ndarray | None
+    center: np.ndarray
+    diag: float
+    visible: np.ndarray
+    sub: np.ndarray
+    faces: np.ndarray
+    deformed: np.ndarray
+    rotated: np.ndarray
+    vis: np.ndarray
+    part: np.ndarray
+    nparts: int
+    nparts_all: int
+    dropped_parts: int
+    keep_v: np.ndarray
+    timings: dict
+
+    @property
+    def nvis(self) -> int:
+        return int(self.visible.sum())
+
+
+def prepare_scene(V, F, p: ReliefParams, say=None) -> Scene:
+    """Stages 1-3: relief frame, forced perspective, visibility, parts.
+
+    Depends on ``view``, ``viewpoint``, ``perspective``, ``vanishing``,
+    ``perspective_strength`` and ``visibility_tol`` only.
+    """
     V, F = check_mesh_arrays(V, F)
     if F.shape[0] == 0:
         raise MeshError("the scene has no faces")
     n = V.shape[0]
     timings: dict[str, float] = {}
-    say = progress or (lambda stage: None)
+    say = say or (lambda stage: None)
     clock = time.perf_counter
 
     # 1. Relief frame: rotate so the viewer looks along -z.
@@ -441,8 +517,6 @@ def high_relief(V, F, *, params: ReliefParams | None = None,
     nvis = int(visible.sum())
     if nvis == 0:
         raise MeshError("no vertex is visible from the viewpoint; check the view direction")
-    if p.k > nvis:
-        raise ParameterError(f"k = {p.k} is more than the {nvis} visible vertices; lower k")
     timings["visibility"] = clock() - t0
 
     # Parts: edge-connected components of the faces (as MeshLab counts them);
@@ -460,35 +534,81 @@ def high_relief(V, F, *, params: ReliefParams | None = None,
     old2new = np.full(n, -1, np.int64)
     old2new[sub] = np.arange(sub.size)
     Fs = old2new[F[keep_f]]
-    Vs = Vp[sub]
-    vis_s = visible[sub]
     # A part label per vertex (a vertex shared by two parts takes one of them).
     face_part_s = np.unique(face_part[keep_f], return_inverse=True)[1].reshape(-1)
     nparts = int(face_part_s.max()) + 1
     comp_s = np.empty(sub.size, np.int64)
     comp_s[Fs.reshape(-1)] = np.repeat(face_part_s, 3)
+    return Scene(n=n, n_faces=int(F.shape[0]), rotation=R, viewpoint=u, vanishing=a,
+                 center=center, diag=diag, visible=visible, sub=sub, faces=Fs,
+                 deformed=Vp[sub], rotated=Vr[sub], vis=visible[sub], part=comp_s,
+                 nparts=nparts, nparts_all=int(nparts_all), dropped_parts=dropped_parts,
+                 keep_v=keep_v, timings=timings)
 
-    # The relief plane: behind the deepest visible point, moved by the offset.
-    zvis = Vs[vis_s, 2]
-    z_plane = float(zvis.min() + p.plane_offset * (zvis.max() - zvis.min()))
-    shift = np.array([center[0], center[1], z_plane])
-    Vs = Vs - shift
-    u_f = u - shift
-    Vin = Vr[sub] - shift  # the undeformed scene in the frame, for metrics
+
+def place_plane(scene: Scene, plane_offset: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The relief plane: behind the deepest visible point, moved by the offset.
+
+    Returns
+    -------
+    shift : (3,) float array
+        Subtracted from the rotated coordinates to put the plane at ``z = 0``.
+    Vs : (s, 3) float array
+        The deformed scene in the relief frame.
+    Vin : (s, 3) float array
+        The undeformed scene in the relief frame (for the metrics).
+    """
+    zvis = scene.deformed[scene.vis, 2]
+    z_plane = float(zvis.min() + plane_offset * (zvis.max() - zvis.min()))
+    shift = np.array([scene.center[0], scene.center[1], z_plane])
+    return shift, scene.deformed - shift, scene.rotated - shift
+
+
+@dataclass(frozen=True, eq=False)
+class Constraints:
+    """Stages 4-5 and the part rule of 7: constrained vertices and their targets.
+
+    Attributes
+    ----------
+    attenuation : Attenuation
+        Indices into the kept vertices.
+    vertices : (c,) int array
+        Attenuation points plus one vertex per part that had none.
+    depth : (c,) float array
+        Their target depths.
+    extra : (e,) int array
+        The per-part extra vertices.
+    """
+
+    attenuation: Attenuation
+    vertices: np.ndarray
+    depth: np.ndarray
+    extra: np.ndarray
+
+    def targets(self, Vs: np.ndarray) -> np.ndarray:
+        """(c, 3) target positions: x and y stay, depth migrated."""
+        return np.column_stack([Vs[self.vertices, 0], Vs[self.vertices, 1], self.depth])
+
+
+def attenuation_constraints(Vs: np.ndarray, scene: Scene, p: ReliefParams,
+                            labels: np.ndarray | None = None) -> tuple[Constraints, np.ndarray]:
+    """Stages 4-5: k-means clusters (unless ``labels`` is given), attenuation
+    points, migration, and a constraint for every part that got none.
+
+    Returns the constraints and the cluster labels (reusable for the same
+    ``k`` and ``seed``)."""
     zs = Vs[:, 2]
-
-    # 4-5. Attenuation points and migration.
-    t0 = clock()
-    say("attenuation")
-    labels = cluster_xy(Vs[:, :2], p.k, seed=p.seed)
+    vis_s, comp_s = scene.vis, scene.part
+    if labels is None:
+        labels = cluster_xy(Vs[:, :2], p.k, seed=p.seed)
     att = migrate(np.maximum(zs, 0.0), labels, vis_s, p.k, beta=p.beta)
     C = att.vertices
     C_depth = att.new_depth
     # 7. Every part gets at least one constraint: its visible vertex closest
     # to the plane, migrated with its cluster's factor.
-    has = np.zeros(nparts, bool)
+    has = np.zeros(scene.nparts, bool)
     has[comp_s[C]] = True
-    extra_v = []
+    extra_v = np.zeros(0, np.int64)
     if not has.all():
         vi = np.flatnonzero(vis_s & ~has[comp_s])
         o = np.lexsort((vi, zs[vi], comp_s[vi]))
@@ -501,51 +621,91 @@ def high_relief(V, F, *, params: ReliefParams | None = None,
         extra_depth = (1.0 - cl_f[lab]) * beta_k[lab] * np.maximum(zs[extra_v], 0.0)
         C = np.concatenate([C, extra_v])
         C_depth = np.concatenate([C_depth, extra_depth])
-    targets = np.column_stack([Vs[C, 0], Vs[C, 1], C_depth])
-    timings["attenuation"] = clock() - t0
+    return Constraints(attenuation=att, vertices=C, depth=C_depth, extra=extra_v), labels
 
-    # 6. Reconstruction from differential coordinates.
-    t0 = clock()
-    say("reconstruction")
-    from .laplacian import cotangent_laplacian, uniform_laplacian
-    from .solve import ConstrainedSolver
 
-    L = (uniform_laplacian if p.laplacian == "uniform" else cotangent_laplacian)(Vs, Fs)
-    delta = L @ Vs
-    pseudo = None
-    offsets = None
-    if p.connect == "nearest" and nparts > 1:
-        pseudo = nearest_component_pairs(Vs, comp_s)
-        # Keep the parts' relative placement as the migration would scale it.
-        ratio = float(np.median(C_depth / np.maximum(zs[C], 1e-12 * diag)))
-        offsets = Vs[pseudo[:, 0]] - Vs[pseudo[:, 1]]
-        offsets[:, 2] *= min(max(ratio, 0.0), 1.0)
-    solver = ConstrainedSolver(L, C, mode=p.constraints, weight=p.weight, backend=p.backend,
-                               pseudo_edges=pseudo, pseudo_weight=p.pseudo_weight)
-    X = solver.solve(delta, targets, pseudo_offsets=offsets)
-    # A visible part that the solve left wholly behind the plane would vanish:
-    # anchor it by its visible vertex nearest the viewer at beta times its
-    # depth, and solve once more (only scenes that need it pay for this).
-    anchored = 0
-    part_front = np.full(nparts, -np.inf)
+def pseudo_edges(Vs: np.ndarray, scene: Scene, cons: Constraints, p: ReliefParams):
+    """Pseudo-edge pairs and the offsets to keep along them (None without ``connect``)."""
+    if p.connect != "nearest" or scene.nparts <= 1:
+        return None, None
+    pairs = nearest_component_pairs(Vs, scene.part)
+    # Keep the parts' relative placement as the migration would scale it.
+    zs = Vs[:, 2]
+    ratio = float(np.median(cons.depth / np.maximum(zs[cons.vertices], 1e-12 * scene.diag)))
+    offsets = Vs[pairs[:, 0]] - Vs[pairs[:, 1]]
+    offsets[:, 2] *= min(max(ratio, 0.0), 1.0)
+    return pairs, offsets
+
+
+def anchor_lost_parts(X: np.ndarray, Vs: np.ndarray, scene: Scene, cons: Constraints,
+                      labels: np.ndarray, p: ReliefParams) -> Constraints | None:
+    """A visible part that the solve left wholly behind the plane would vanish:
+    the constraints with it anchored by its visible vertex nearest the viewer
+    at beta times its depth, or None when no part is lost."""
+    comp_s, vis_s, C = scene.part, scene.vis, cons.vertices
+    zs = Vs[:, 2]
+    part_front = np.full(scene.nparts, -np.inf)
     np.maximum.at(part_front, comp_s, X[:, 2])
     lost = np.flatnonzero(part_front <= 0)
-    if lost.size:
-        vi = np.flatnonzero(vis_s & np.isin(comp_s, lost) & ~np.isin(np.arange(sub.size), C))
-        o = np.lexsort((vi, -zs[vi], comp_s[vi]))
-        cs = comp_s[vi][o]
-        anchors = vi[o][np.r_[True, cs[1:] != cs[:-1]]] if vi.size else vi
-        if anchors.size:
-            beta_k = np.broadcast_to(np.asarray(p.beta, float), (p.k,))
-            C = np.concatenate([C, anchors])
-            C_depth = np.concatenate([C_depth, beta_k[labels[anchors]] * np.maximum(zs[anchors], 0)])
-            targets = np.column_stack([Vs[C, 0], Vs[C, 1], C_depth])
-            solver = ConstrainedSolver(L, C, mode=p.constraints, weight=p.weight,
-                                       backend=p.backend, pseudo_edges=pseudo,
-                                       pseudo_weight=p.pseudo_weight)
-            X = solver.solve(delta, targets, pseudo_offsets=offsets)
-            anchored = int(anchors.size)
-    timings["reconstruction"] = clock() - t0
+    if not lost.size:
+        return None
+    vi = np.flatnonzero(vis_s & np.isin(comp_s, lost) & ~np.isin(np.arange(Vs.shape[0]), C))
+    o = np.lexsort((vi, -zs[vi], comp_s[vi]))
+    cs = comp_s[vi][o]
+    anchors = vi[o][np.r_[True, cs[1:] != cs[:-1]]] if vi.size else vi
+    if not anchors.size:
+        return None
+    beta_k = np.broadcast_to(np.asarray(p.beta, float), (p.k,))
+    return replace(cons, vertices=np.concatenate([C, anchors]),
+                   depth=np.concatenate([cons.depth, beta_k[labels[anchors]] * np.maximum(zs[anchors], 0)]))
+
+
+def relief_laplacian(Vs: np.ndarray, Fs: np.ndarray, kind: str) -> sp.csr_matrix:
+    """The operator of the differential coordinates (``ReliefParams.laplacian``)."""
+    from .laplacian import cotangent_laplacian, uniform_laplacian
+
+    return (uniform_laplacian if kind == "uniform" else cotangent_laplacian)(Vs, Fs)
+
+
+def _solve_full(L, delta, Vs, scene, cons, labels, p):
+    """Stage 6 with the full sparse system (:class:`ConstrainedSolver`)."""
+    from .solve import ConstrainedSolver
+
+    pseudo, offsets = pseudo_edges(Vs, scene, cons, p)
+
+    def run(c):
+        solver = ConstrainedSolver(L, c.vertices, mode=p.constraints, weight=p.weight,
+                                   backend=p.backend, pseudo_edges=pseudo,
+                                   pseudo_weight=p.pseudo_weight)
+        return solver, solver.solve(delta, c.targets(Vs), pseudo_offsets=offsets)
+
+    solver, X = run(cons)
+    anchored = 0
+    more = anchor_lost_parts(X, Vs, scene, cons, labels, p)
+    if more is not None:
+        anchored = int(more.vertices.size - cons.vertices.size)
+        cons = more
+        solver, X = run(cons)
+    info = {"backend": solver.backend, "pseudo_edges": 0 if pseudo is None else int(pseudo.shape[0]),
+            "parts_anchored": anchored}
+    return X, cons, info
+
+
+def finish_relief(X: np.ndarray, *, scene: Scene, p: ReliefParams, shift: np.ndarray,
+                  Vin: np.ndarray, L, delta: np.ndarray, cons: Constraints, solve_info: dict,
+                  timings: dict, compressor=None, cache: dict | None = None,
+                  say=None) -> ReliefResult:
+    """Stages 8-10 and the metrics: scale, depth budget, clip, solid.
+
+    ``compressor(X, Fs, depth)`` replaces :func:`compress_depth` for the depth
+    budget (the reduced solver compresses in its basis).  ``cache`` keeps
+    what depends on the geometry only (edges, input normals) across calls.
+    """
+    say = say or (lambda stage: None)
+    clock = time.perf_counter
+    cache = {} if cache is None else cache
+    Fs = scene.faces
+    n = scene.n
     recon_residual = _m.differential_residual(L, X, delta)
 
     # 10 (scale first, so the budget is in the output's units).
@@ -564,8 +724,11 @@ def high_relief(V, F, *, params: ReliefParams | None = None,
     comp_info = {"applied": False, "base_scale": 1.0, "detail_scale_factor": 1.0}
     Xc = X
     if p.depth is not None:
-        Xc, comp_info = compress_depth(X, Fs, p.depth / scale, detail_scale=p.detail_scale,
-                                       backend=p.backend)
+        if compressor is None:
+            Xc, comp_info = compress_depth(X, Fs, p.depth / scale, detail_scale=p.detail_scale,
+                                           backend=p.backend)
+        else:
+            Xc, comp_info = compressor(X, Fs, p.depth / scale)
     timings["depth_budget"] = clock() - t0
 
     # 8. Behind the plane: remove, cut at the plane.
@@ -595,45 +758,53 @@ def high_relief(V, F, *, params: ReliefParams | None = None,
     kept = clip.kept
     from .topology import unique_edges
 
-    E = unique_edges(Fs)
+    if "edges" not in cache:
+        cache["edges"] = unique_edges(Fs)
+        cache["normals_in"] = _m.vertex_normals(Vin, Fs)  # translation-invariant
+    E, N_in = cache["edges"], cache["normals_in"]
+    vis_s = scene.vis
+    nvis = scene.nvis
     z_in = Vin[:, 2]
     in_front = z_in >= 0
-    N_in = _m.vertex_normals(Vin, Fs)
     N_out = _m.vertex_normals(Xc, Fs)
     vis_kept = int(np.count_nonzero(vis_s & kept))
     in_range = _m.depth_range(np.maximum(z_in, 0.0), in_front)
     out_range = float(surface.vertices[:, 2].max() - surface.vertices[:, 2].min())
     vertex_map = np.full(n, -1, np.int64)
-    vertex_map[sub] = clip.vertex_map
+    vertex_map[scene.sub] = clip.vertex_map
+    a = scene.vanishing
     metrics = {
-        "vertices_in": n, "faces_in": int(F.shape[0]),
+        "vertices_in": n, "faces_in": scene.n_faces,
         "vertices_out": surface.n_vertices, "faces_out": surface.n_faces,
         "input_depth_range": in_range * scale,
         "output_depth_range": out_range,
         "depth_ratio": out_range / (in_range * scale) if in_range > 0 else float("nan"),
         "visible_vertices": nvis,
         "visible_kept": vis_kept,
-        "visible_clipped": nvis - vis_kept - int(np.count_nonzero(visible & ~keep_v)),
+        "visible_clipped": nvis - vis_kept - int(np.count_nonzero(scene.visible & ~scene.keep_v)),
         "visible_kept_fraction": vis_kept / nvis,
         "reconstruction_residual": recon_residual,
         "differential_residual": _m.differential_residual(L, Xc, delta, kept),
         "normal_deviation": _m.normal_deviation(N_in, N_out, kept & vis_s),
         "depth_order_preserved": _m.depth_order_preserved(E, z_in, Xc[:, 2], kept),
-        "attenuation_points": int(att.vertices.size),
-        "extra_part_constraints": int(len(extra_v)),
-        "parts": int(nparts_all),
-        "parts_anchored": anchored,
-        "parts_dropped_hidden": dropped_parts,
-        "pseudo_edges": 0 if pseudo is None else int(pseudo.shape[0]),
+        "attenuation_points": int(cons.attenuation.vertices.size),
+        "extra_part_constraints": int(cons.extra.size),
+        "parts": scene.nparts_all,
+        "parts_anchored": int(solve_info.get("parts_anchored", 0)),
+        "parts_dropped_hidden": scene.dropped_parts,
+        "pseudo_edges": int(solve_info.get("pseudo_edges", 0)),
         "cut_vertices": clip.cut_vertices,
         "depth_budget": p.depth,
         "depth_compression": comp_info,
         "scale": scale,
         "units": "mm" if p.width is not None else "model",
-        "backend": solver.backend,
+        "backend": solve_info.get("backend"),
+        "solver": p.solver,
         "vanishing_point_frame": None if a is None else (a - shift).tolist(),
-        "viewpoint_frame": u_f.tolist(),
+        "viewpoint_frame": (scene.viewpoint - shift).tolist(),
     }
+    if "reduced" in solve_info:
+        metrics["reduced"] = solve_info["reduced"]
     if solid is not None:
         metrics["solid_vertices"] = solid.n_vertices
         metrics["solid_faces"] = solid.n_faces
@@ -643,8 +814,78 @@ def high_relief(V, F, *, params: ReliefParams | None = None,
     metrics["peak_memory_mib"] = _m.PeakMemory.read()
 
     # Attenuation and constraints as indices into the input's vertices.
-    att_in = replace(att, vertices=sub[att.vertices])
+    sub = scene.sub
+    att_in = replace(cons.attenuation, vertices=sub[cons.attenuation.vertices])
     return ReliefResult(
-        surface=surface, solid=solid, rotation=R, translation=R.T @ shift, scale=scale,
-        visible=visible, attenuation=att_in, constrained=sub[C], vertex_map=vertex_map,
+        surface=surface, solid=solid, rotation=scene.rotation,
+        translation=scene.rotation.T @ shift, scale=scale, visible=scene.visible,
+        attenuation=att_in, constrained=sub[cons.vertices], vertex_map=vertex_map,
         metrics=metrics, params=p)
+
+
+def high_relief(V, F, *, params: ReliefParams | None = None,
+                progress: Callable[[str], None] | None = None) -> ReliefResult:
+    """Turn a 3D scene into a high relief.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+        The scene, in any placement (see ``params.view``); repair it first
+        (:func:`spectral_relief.cleanup.repair`) when it has defects.
+    params : ReliefParams, optional
+        Defaults give a relief with 64 attenuation points and forced perspective.
+        ``solver="reduced"`` solves stage 6 in a truncated spectral basis
+        (:mod:`spectral_relief.reduced`); for several solves on one mesh use
+        :class:`spectral_relief.reduced.ReliefSession`.
+    progress : callable, optional
+        Called with the name of each stage as it starts.
+
+    Returns
+    -------
+    ReliefResult
+
+    Raises
+    ------
+    ParameterError
+        Bad parameters: k < 1 or more than the visible vertices, beta <= 0,
+        depth <= 0, the vanishing point at the viewpoint's depth, a viewpoint
+        inside or behind the scene, ...
+    MeshError
+        A mesh with nothing visible from the viewpoint.
+
+    Examples
+    --------
+    >>> import spectral_relief as sr                                # doctest: +SKIP
+    >>> res = high_relief(*sr.load("data/scene.ply"), params=ReliefParams(depth=0.5))
+    >>> res.metrics["output_depth_range"] <= 0.5
+    True
+    """
+    p = (params or ReliefParams()).validate()
+    if p.solver == "reduced":
+        from .reduced import ReliefSession
+
+        return ReliefSession(V, F, params=p, progress=progress).solve()
+    say = progress or (lambda stage: None)
+    clock = time.perf_counter
+    scene = prepare_scene(V, F, p, say)
+    if p.k > scene.nvis:
+        raise ParameterError(f"k = {p.k} is more than the {scene.nvis} visible vertices; lower k")
+    timings = dict(scene.timings)
+    shift, Vs, Vin = place_plane(scene, p.plane_offset)
+
+    # 4-5. Attenuation points and migration.
+    t0 = clock()
+    say("attenuation")
+    cons, labels = attenuation_constraints(Vs, scene, p)
+    timings["attenuation"] = clock() - t0
+
+    # 6. Reconstruction from differential coordinates.
+    t0 = clock()
+    say("reconstruction")
+    L = relief_laplacian(Vs, scene.faces, p.laplacian)
+    delta = L @ Vs
+    X, cons, info = _solve_full(L, delta, Vs, scene, cons, labels, p)
+    timings["reconstruction"] = clock() - t0
+    return finish_relief(X, scene=scene, p=p, shift=shift, Vin=Vin, L=L, delta=delta, cons=cons,
+                         solve_info=info, timings=timings, say=say)
