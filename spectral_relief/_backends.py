@@ -212,7 +212,9 @@ def factorize(A, *, backend: str = "auto", threads: int | None = None) -> Factor
         raise DependencyError("backend 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5'; "
                               "on Debian it needs apt-get install libsuitesparse-dev)")
     A = sp.csc_matrix(A, dtype=np.float64)
-    A.sum_duplicates()
+    if not A.has_canonical_format:
+        A = A.copy()  # never change the caller's matrix
+        A.sum_duplicates()
     if A.shape[0] == 0:
         return Factor(backend, "empty", 0, lambda B: np.zeros_like(B), None)
     with _limits(threads):

@@ -218,8 +218,8 @@ def cotangent_laplacian(V, F) -> sp.csr_matrix:
     >>> V = np.array([[0., 0, 0], [1, 0, 0], [0, 1, 0]])
     >>> cotangent_laplacian(V, [[0, 1, 2]]).toarray().round(3)
     array([[ 1. , -0.5, -0.5],
-           [-0.5,  0.5, -0. ],
-           [-0.5, -0. ,  0.5]])
+           [-0.5,  0.5,  0. ],
+           [-0.5,  0. ,  0.5]])
     """
     V, F = _check(V, F)
     n = V.shape[0]

@@ -165,7 +165,11 @@ class ConstrainedSolver:
         if np.unique(C).size != C.size:
             raise ParameterError("ConstrainedSolver: constrained vertices repeat; give each once")
         c = C.size
-        w = np.broadcast_to(np.asarray(weight, dtype=np.float64), (c,)).copy() if c else np.zeros(0)
+        try:
+            w = np.broadcast_to(np.asarray(weight, dtype=np.float64), (c,)).copy()
+        except ValueError as exc:
+            raise ParameterError(f"ConstrainedSolver: weight must be a number or one per "
+                                 f"constrained vertex ({c}), got shape {np.shape(weight)}") from exc
         if mode == "soft" and (not np.all(np.isfinite(w)) or np.any(w <= 0)):
             raise ParameterError("ConstrainedSolver: soft weights must be positive and finite")
 
@@ -183,7 +187,11 @@ class ConstrainedSolver:
             _as_index_array(E.reshape(-1), n, "ConstrainedSolver: pseudo_edges")
             if np.any(E[:, 0] == E[:, 1]):
                 raise ParameterError("ConstrainedSolver: a pseudo-edge joins a vertex to itself")
-            om = np.broadcast_to(np.asarray(pseudo_weight, dtype=np.float64), (E.shape[0],)).copy()
+            try:
+                om = np.broadcast_to(np.asarray(pseudo_weight, dtype=np.float64), (E.shape[0],)).copy()
+            except ValueError as exc:
+                raise ParameterError("ConstrainedSolver: pseudo_weight must be a number or one per "
+                                     f"pseudo-edge ({E.shape[0]})") from exc
             if not np.all(np.isfinite(om)) or np.any(om <= 0):
                 raise ParameterError("ConstrainedSolver: pseudo_weight must be positive and finite")
             self._B, P = _pseudo_laplacian(n, E, om * om)
