@@ -90,10 +90,14 @@ def cluster_xy(xy, k: int, *, seed: int = 0, minibatch_above: int = 200_000) -> 
 
     with threadpool_limits(limits=1):  # k-means on 2 cores: threads only fight
         if n > minibatch_above:
+            # Fit on a seeded sample of the points, then label them all: the
+            # centres of 2D k-means settle long before every point is seen.
+            rng = np.random.default_rng(seed)
+            sample = xy[rng.choice(n, size=minibatch_above, replace=False)]
             km = MiniBatchKMeans(n_clusters=k, random_state=seed, n_init=3,
-                                 batch_size=max(4096, 20 * k))
-        else:
-            km = KMeans(n_clusters=k, random_state=seed, n_init=1)
+                                 batch_size=max(4096, 20 * k)).fit(sample)
+            return km.predict(xy).astype(np.int64)
+        km = KMeans(n_clusters=k, random_state=seed, n_init=1)
         return km.fit_predict(xy).astype(np.int64)
 
 

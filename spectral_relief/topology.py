@@ -48,7 +48,10 @@ def edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     he = np.sort(_half_edges(F), axis=1)
     if he.size == 0:
         return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
-    edges, counts = np.unique(he, axis=0, return_counts=True)
+    # One int64 key per edge: a 1D unique is several times faster than axis=0.
+    base = np.int64(he.max()) + 1
+    keys, counts = np.unique(he[:, 0] * base + he[:, 1], return_counts=True)
+    edges = np.stack([keys // base, keys % base], axis=1)
     return edges, counts.astype(np.int64)
 
 
@@ -81,10 +84,11 @@ def _shared_edge_face_pairs(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Pairs of faces that share an edge (consecutive faces around each edge)."""
     m = F.shape[0]
     he = np.sort(_half_edges(F), axis=1)
-    he_face = np.tile(np.arange(m), 3)
-    order = np.lexsort((he[:, 1], he[:, 0]))
-    he_s, hf_s = he[order], he_face[order]
-    k = np.flatnonzero(np.all(he_s[1:] == he_s[:-1], axis=1))
+    key = he[:, 0] * (np.int64(he.max()) + 1) + he[:, 1]
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    hf_s = np.tile(np.arange(m), 3)[order]
+    k = np.flatnonzero(ks[1:] == ks[:-1])
     return hf_s[k], hf_s[k + 1]
 
 
@@ -145,33 +149,26 @@ def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
     m = F.shape[0]
     if m == 0:
         return 0
-    # Corners: one (vertex, face) pair per face corner.
-    corner_v = F.reshape(-1)
-    corner_f = np.repeat(np.arange(m), 3)
-    # For each face edge (a, b) in face f, link corner (a, f) with the corner of
-    # the other face g that shares edge (a, b) at vertex a, and likewise at b.
-    he = np.sort(_half_edges(F), axis=1)
-    he_face = np.tile(np.arange(m), 3)
-    order = np.lexsort((he[:, 1], he[:, 0]))
-    he_s, hf_s = he[order], he_face[order]
-    same = np.all(he_s[1:] == he_s[:-1], axis=1)
-    # Consecutive equal edges: faces hf_s[k], hf_s[k+1] share edge he_s[k].
-    k = np.flatnonzero(same)
-    fa, fb = hf_s[k], hf_s[k + 1]
-    ea, eb = he_s[k, 0], he_s[k, 1]
-    # Corner ids: node id = 3*face + local corner index; find local index by lookup.
-    def corner_id(face, vert):
-        local = np.argmax(F[face] == vert[:, None], axis=1)
-        return 3 * face + local
-
-    rows = np.concatenate([corner_id(fa, ea), corner_id(fa, eb)])
-    cols = np.concatenate([corner_id(fb, ea), corner_id(fb, eb)])
+    # Nodes are face corners (3 f + j).  Half-edge j of face f runs from corner
+    # j to corner j + 1; two half-edges on the same undirected edge link the
+    # corners that hold the same vertex.
+    a = F.reshape(-1)                       # vertex at corner 3 f + j
+    b = F[:, [1, 2, 0]].reshape(-1)         # vertex at corner 3 f + j + 1
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    key = lo * (np.int64(n_vertices) + 1) + hi
+    order = np.argsort(key, kind="stable")
+    same = np.flatnonzero(key[order][1:] == key[order][:-1])
+    h1, h2 = order[same], order[same + 1]   # half-edge ids = corner ids of their start
+    nxt = lambda h: 3 * (h // 3) + (h % 3 + 1) % 3  # noqa: E731
+    aligned = a[h1] == a[h2]                # same direction: start matches start
+    rows = np.concatenate([h1, nxt(h1)])
+    cols = np.concatenate([np.where(aligned, h2, nxt(h2)), np.where(aligned, nxt(h2), h2)])
     G = sp.coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(3 * m, 3 * m))
-    _, fan = connected_components(G, directed=False)
-    # Number of distinct fans per vertex.
-    pairs = np.unique(np.stack([corner_v, fan], axis=1), axis=0)
-    fans_per_vertex = np.bincount(pairs[:, 0], minlength=n_vertices)
-    del corner_f
+    count, fan = connected_components(G, directed=False)
+    # Links only join corners of one vertex, so each fan belongs to one vertex.
+    fan_vertex = np.empty(count, np.int64)
+    fan_vertex[fan] = a
+    fans_per_vertex = np.bincount(fan_vertex, minlength=n_vertices)
     return int(np.count_nonzero(fans_per_vertex > 1))
 
 
