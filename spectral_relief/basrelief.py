@@ -582,13 +582,10 @@ def _poisson_solve(mask, b, *, method, tol, maxiter):
     cols = np.flatnonzero(mask.any(axis=0))
     r0, r1 = max(rows[0] - 1, 0), min(rows[-1] + 2, mask.shape[0])
     c0, c1 = max(cols[0] - 1, 0), min(cols[-1] + 2, mask.shape[1])
-    # Cropping must not turn a background-bounded component into a Neumann one:
-    # the degrees of border pixels must still count neighbours outside the crop.
+    # The crop is exact: a crop edge that is not an image edge is a row or
+    # column of background, so no mask pixel loses a neighbour to it.
     m = mask[r0:r1, c0:c1]
     A = poisson_matrix(m)
-    if (r0, c0, r1, c1) != (0, 0) + mask.shape:
-        A = A + sp.diags(_outside_degree(mask.shape, (r0, r1, c0, c1))[m])
-        A = A.tocsr()
     rhs = b[r0:r1, c0:c1][m]
     if method == "direct":
         x, name = _direct_solve(A, rhs), "direct"
@@ -606,22 +603,6 @@ def _poisson_solve(mask, b, *, method, tol, maxiter):
         raise SolverError(f"Poisson solve did not converge: relative residual {res:.2e} "
                           f"after {iters} iterations (tolerance {tol:.1e})", partial=out)
     return out, dict(solver=name, iterations=iters, residual=res, time_s=time.perf_counter() - t0)
-
-
-def _outside_degree(shape, box) -> np.ndarray:
-    """Per pixel of the crop, the number of its neighbours that lie outside the crop."""
-    H, W = shape
-    r0, r1, c0, c1 = box
-    d = np.zeros((r1 - r0, c1 - c0))
-    if r0 > 0:
-        d[0, :] += 1
-    if r1 < H:
-        d[-1, :] += 1
-    if c0 > 0:
-        d[:, 0] += 1
-    if c1 < W:
-        d[:, -1] += 1
-    return d
 
 
 def _rel_residual(A, x, b) -> float:

@@ -6,13 +6,18 @@ a full 2048 x 2048 image less one background pixel (4.2 M unknowns; the
 all-pixels image itself is solved by DCT).  Solvers: the package's
 multigrid-preconditioned CG (``poisson_solve``), CHOLMOD through
 ``spectral_relief.solve.factorize`` (factor + solve), and scipy's plain
-``spsolve`` (SuperLU, default COLAMD ordering) on the 1024 system only.
+``spsolve`` (SuperLU, default COLAMD ordering) on the bunny systems; at 2048
+it runs in a child process (about 3 minutes and 5.7 GiB here), skipped when
+``SPECTRAL_RELIEF_BENCH_SPSOLVE_MAX`` is set below 2048.
 """
 
 from __future__ import annotations
 
 import gc
+import json
 import os
+import resource
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -108,6 +113,23 @@ def _spsolve(mask, b):
     return h, wall, cpu, f"res {res:.1e}"
 
 
+def _spsolve_child(n: int) -> dict:
+    """Plain spsolve on the bunny system of size n in a fresh process (own peak memory)."""
+    out = subprocess.run([sys.executable, __file__, "--spsolve", str(n)], capture_output=True,
+                         text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _spsolve_main(n: int) -> None:
+    mask, b = _system(n)
+    ref = _mg(mask, b)[0]
+    h, wall, cpu, note = _spsolve(mask, b)
+    err = np.abs(h - ref).max() / np.abs(ref).max()
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    print(json.dumps(dict(unknowns=int(mask.sum()), wall=wall, cpu=cpu,
+                          note=f"{note}, vs ours {err:.1e}, peak RSS of its process {rss:.1f} GiB")))
+
+
 def run(scratch: Path, quick: bool) -> str:
     from spectral_relief.basrelief import poisson_solve
 
@@ -118,6 +140,7 @@ def run(scratch: Path, quick: bool) -> str:
     poisson_solve(wm, np.random.default_rng(0).standard_normal(wm.shape))
 
     rows = []
+    spsolve_max = int(os.environ.get("SPECTRAL_RELIEF_BENCH_SPSOLVE_MAX", 2048))
     load0 = os.getloadavg()[0]
     cases = []
     if BUNNY.is_file():
@@ -137,13 +160,21 @@ def run(scratch: Path, quick: bool) -> str:
         rows.append((name, unknowns, "CHOLMOD (solve.factorize)", wall, cpu,
                      f"{note}, vs ours {err:.1e}"))
         del h
-        if name.startswith("bunny") and (quick or "1024" in name):
+        if name.startswith("bunny") and "2048" not in name:
             h, wall, cpu, note = _spsolve(mask, b)
             err = np.abs(h - ref).max() / np.abs(ref).max()
             rows.append((name, unknowns, "scipy spsolve (plain)", wall, cpu,
                          f"{note}, vs ours {err:.1e}"))
             del h
+        del ref
         gc.collect()
+    if not quick and BUNNY.is_file() and spsolve_max >= 2048:
+        cases.clear()
+        del mask, b, full
+        gc.collect()
+        d = _spsolve_child(2048)
+        rows.append(("bunny mask 2048", d["unknowns"], "scipy spsolve (plain)", d["wall"],
+                     d["cpu"], d["note"]))
     load1 = os.getloadavg()[0]
 
     lines = [
@@ -158,8 +189,8 @@ def run(scratch: Path, quick: bool) -> str:
         "side = divergence of the compressed gradients of the bunny's depth map "
         "(alpha 4, silhouette 5); the full-image case has a random right-hand side. "
         "Times include building the hierarchy or the factorisation; relative residual "
-        "target 1e-10 for CG. Plain `spsolve` (SuperLU, COLAMD) only on the 1024 "
-        "system: at 2048 it is the same method on 4x the unknowns with super-linear fill.",
+        "target 1e-10 for CG. Plain `spsolve` (SuperLU, COLAMD) on the bunny systems; "
+        "at 2048 in a child process, so that its peak memory is its own.",
         "",
         "| system | unknowns | solver | wall s | CPU s | notes |",
         "|---|---:|---|---:|---:|---|",
@@ -170,4 +201,7 @@ def run(scratch: Path, quick: bool) -> str:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    print(run(Path("scratch"), "--quick" in sys.argv))
+    if "--spsolve" in sys.argv:
+        _spsolve_main(int(sys.argv[sys.argv.index("--spsolve") + 1]))
+    else:
+        print(run(Path("scratch"), "--quick" in sys.argv))
