@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.ndimage import binary_erosion, gaussian_filter
 
 from conftest import grid, icosphere, shared_mesh
@@ -72,6 +74,22 @@ def test_poisson_solve_matches_spsolve(method):
     assert np.all(h[~m] == 0)
     if method == "multigrid":
         assert info["iterations"] < 40
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(4, 40), st.integers(4, 40), st.floats(0.3, 0.95), st.integers(0, 2**31 - 1))
+def test_poisson_solve_random_masks(H, W, density, seed):
+    """Property: on any mask with background, multigrid-CG agrees with a direct solve."""
+    rng = np.random.default_rng(seed)
+    m = rng.random((H, W)) < density
+    if m.all() or not m.any():
+        m.flat[rng.integers(m.size)] = not m.all()
+    b = rng.standard_normal((H, W))
+    h, _ = poisson_solve(m, b, tol=1e-12)
+    if m.all():
+        return
+    ref = spla.spsolve(poisson_matrix(m).tocsc(), b[m])
+    assert np.abs(h[m] - ref).max() <= 1e-8 * max(np.abs(ref).max(), 1.0)
 
 
 def test_round_trip_masked_exact():
