@@ -11,8 +11,9 @@ the background held at 0 -> scaling to the requested relief height.
 The Poisson solve uses the package's own solver, a multigrid-preconditioned
 conjugate gradient (:func:`poisson_solve`): Galerkin coarse grids built from
 bilinear interpolation restricted to the mask, damped-Jacobi smoothing, a
-direct solve on the coarsest grid.  It needs no optional dependency and solves
-a 2048 x 2048 map in a few seconds (docs/benchmarks/basrelief.md).  When the
+direct solve on the coarsest grid.  It needs no optional dependency; on the
+2048 x 2048 bunny map (2.3 M unknowns) it took 4.2 s against 18 s for CHOLMOD
+and 178 s for plain ``spsolve`` (docs/benchmarks/basrelief.md).  When the
 mask covers the whole image (no background) the problem is the pure Neumann
 Poisson problem, solved exactly by a discrete cosine transform.
 """
