@@ -103,11 +103,16 @@ def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
               help="Orthographic camera (default).")
 @click.option("--fov", type=click.FloatRange(0, 170, min_open=True, max_open=True), default=None,
               help="Perspective camera seeing the scene's bounding sphere under DEG degrees.")
+@click.option("--margin", type=click.FloatRange(0, 0.25, max_open=True), default=0.02,
+              show_default=True, help="Empty border around the object, fraction of the long side.")
+@click.option("--solver", type=click.Choice(["auto", "multigrid", "direct"]), default="auto",
+              show_default=True, help="Poisson solver: multigrid-CG, or sparse Cholesky.")
 @click.option("--max-triangles", type=click.IntRange(min=4), default=None,
               help="Mesh output: decimate to at most N triangles (quadric edge collapse).")
 @json_option
 def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolution, alpha,
-            silhouette, detail, height, width, base, projection, fov, max_triangles, as_json):
+            silhouette, detail, height, width, base, projection, fov, margin, solver,
+            max_triangles, as_json):
     """Make a bas relief of MESH (or of a depth image) and write it to -o.
 
     The depth map seen from --view is turned into gradients; steps steeper
@@ -137,7 +142,8 @@ def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolut
         detail_strength=detail[0] if detail else 0.0,
         detail_radius=detail[1] if detail else 4.0,
         height=height, width=width, view=view, up=up, resolution=resolution,
-        projection=projection, fov=fov if fov is not None else 30.0)
+        projection=projection, fov=fov if fov is not None else 30.0, margin=margin,
+        solver=solver)
 
     t0 = time.perf_counter()
     if from_depth is not None:
