@@ -87,6 +87,14 @@ def _fmt(x: float | None) -> str:
     return f"{x:.3f}" if x < 10 else f"{x:.1f}"
 
 
+def _verdict(wall: float, cpu: float, limit: float) -> str:
+    if wall < limit:
+        return "met"
+    if cpu < limit:
+        return "met in CPU time, not in wall time (the machine was shared)"
+    return "NOT met"
+
+
 def run(scratch: Path, quick: bool) -> str:
     from spectral_relief.laplacian import (
         cotangent_laplacian,
@@ -126,8 +134,9 @@ def run(scratch: Path, quick: bool) -> str:
                         peer=True)
             build_rows.append((name, "igl cotmatrix + massmatrix (sum)", w1 + w2, None, "libigl"))
         if target >= 2_000_000:
-            checks.append(f"cotangent L + mass at {n:,} vertices: {wall_lm:.2f} s "
-                          f"(target < {TARGET_BUILD_2M} s: {'met' if wall_lm < TARGET_BUILD_2M else 'NOT met'})")
+            cpu_lm = [r[3] for r in build_rows if r[0] == name and r[1] == "cotangent L + Voronoi mass"][0]
+            checks.append(f"cotangent L + mass at {n:,} vertices: wall {wall_lm:.2f} s, CPU {cpu_lm:.2f} s "
+                          f"(target < {TARGET_BUILD_2M} s: {_verdict(wall_lm, cpu_lm, TARGET_BUILD_2M)})")
 
         rng = np.random.default_rng(0)
         C = rng.choice(n, 64, replace=False)
@@ -137,23 +146,24 @@ def run(scratch: Path, quick: bool) -> str:
             configs.insert(1, ("cholmod", 1))
         for backend, threads in configs:
             if backend == "superlu" and n > SUPERLU_MAX_VERTICES:
-                solve_rows.append((name, backend, "default", None, None, None, None,
+                solve_rows.append((name, backend, "default", None, None, None, None, None,
                                    f"skipped (n > {SUPERLU_MAX_VERTICES:,}; set "
                                    "SPECTRAL_RELIEF_BENCH_SUPERLU_MAX to run it)"))
                 continue
             gc.collect()
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             s = ConstrainedSolver(L, C, backend=backend, threads=threads)
             t1 = time.perf_counter()
             X = s.solve(delta, V[C])
-            t2 = time.perf_counter()
+            t2, c2 = time.perf_counter(), time.process_time()
             err = float(np.linalg.norm(X - V) / np.linalg.norm(V))
             solve_rows.append((name, backend, "1" if threads else "default", t1 - t0, t2 - t1, t2 - t0,
-                               err, s.factor.method))
-            if 400_000 < n < 1_000_000 and threads is None:
+                               c2 - c0, err, s.factor.method))
+            if 400_000 < n < 1_000_000:
                 lim = TARGET_FACTOR_05M[backend]
-                checks.append(f"factor + solve at {n:,} vertices, {backend}: {t2 - t0:.2f} s "
-                              f"(target < {lim:.0f} s: {'met' if t2 - t0 < lim else 'NOT met'})")
+                checks.append(f"factor + solve at {n:,} vertices, {backend} (BLAS threads "
+                              f"{threads or 'default'}): wall {t2 - t0:.2f} s, CPU {c2 - c0:.2f} s "
+                              f"(target < {lim:.0f} s: {_verdict(t2 - t0, c2 - c0, lim)})")
             del s, X
         del L, M, V, F, delta
         gc.collect()
@@ -163,7 +173,7 @@ def run(scratch: Path, quick: bool) -> str:
     out = ["## Operators and constrained solve", "",
            f"Machine: {_machine()}.",
            f"Load average (1 min) at start {load0[0]:.1f}, at end {load1[0]:.1f}: other sessions shared "
-           "the machine while this ran, so wall-clock times are upper bounds; CPU seconds are given too.",
+           "the machine while this ran, so wall-clock times are upper bounds; CPU seconds (this process, all its threads) are given too; with one BLAS thread they are close to what an unshared machine would take.",
            f"Peak memory of the run: {peak:.1f} GiB. Meshes: Loop subdivisions of the Stanford bunny "
            "(unreferenced vertices removed) made by `tools/benchmarks/_meshes.py`.", "",
            "### Building the operators", "",
@@ -175,11 +185,12 @@ def run(scratch: Path, quick: bool) -> str:
             "Cotangent L; `factor` is `ConstrainedSolver(...)` (component check, block split, "
             "factorisation), `solve` is one `solve(delta, targets)` for x, y, z; `error` is "
             "`|X - V| / |V|` with the constraints at their original positions. One run each.", "",
-            "| mesh | backend | BLAS threads | factor s | solve s | total s | error | method |",
-            "|---|---|---|---:|---:|---:|---:|---|"]
-    for name, backend, thr, tf, ts, tt, err, method in solve_rows:
+            "| mesh | backend | BLAS threads | factor s | solve s | total s | total CPU s | error | method |",
+            "|---|---|---|---:|---:|---:|---:|---:|---|"]
+    for name, backend, thr, tf, ts, tt, ct, err, method in solve_rows:
         e = "-" if err is None else f"{err:.1e}"
-        out.append(f"| {name} | {backend} | {thr} | {_fmt(tf)} | {_fmt(ts)} | {_fmt(tt)} | {e} | {method} |")
+        out.append(f"| {name} | {backend} | {thr} | {_fmt(tf)} | {_fmt(ts)} | {_fmt(tt)} | {_fmt(ct)} | {e} "
+                   f"| {method} |")
     if checks:
         out += ["", "### Targets (issue 3)", ""] + [f"- {c}" for c in checks]
     return "\n".join(out) + "\n"
