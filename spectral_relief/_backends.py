@@ -110,6 +110,36 @@ class Factor:
 
     __call__ = solve
 
+    def refactor(self, A) -> "Factor":
+        """Factor a new matrix with the same sparsity pattern, reusing what can be reused.
+
+        CHOLMOD reuses its symbolic analysis (ordering and supernodes), which
+        roughly halves the cost (DESIGN.md 11); SuperLU factors from scratch.
+        Useful for a new shift ``sigma`` or new soft weights.  Returns a new
+        :class:`Factor`; this one stays valid.
+
+        Parameters
+        ----------
+        A : (n, n) sparse matrix
+            Same shape and pattern as the matrix this factor was made from.
+        """
+        A = _as_csc(A)
+        if A.shape != self.shape:
+            raise ParameterError(f"Factor.refactor: A has shape {A.shape}, this factor is {self.shape}")
+        if self.backend == "cholmod" and self.method == "cholesky":
+            cholmod = _cholmod()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", cholmod.CholmodTypeConversionWarning)
+                try:
+                    f = self._native.cholesky(A)
+                except cholmod.CholmodNotPositiveDefiniteError:
+                    return _factor_cholmod(A)
+                except cholmod.CholmodError as exc:
+                    raise SolverError(f"CHOLMOD could not factor the {A.shape[0]} x {A.shape[0]} "
+                                      f"matrix: {exc}") from exc
+            return Factor("cholmod", "cholesky", A.shape[0], f.solve_A, f)
+        return factorize(A, backend=self.backend)
+
     @property
     def native(self):
         """The backend's own factor object (sksparse ``Factor`` or scipy ``SuperLU``)."""
@@ -117,6 +147,16 @@ class Factor:
 
     def __repr__(self) -> str:
         return f"<Factor {self.backend}/{self.method} {self.shape[0]}x{self.shape[1]}>"
+
+
+def _as_csc(A) -> sp.csc_matrix:
+    if not sp.issparse(A):
+        A = sp.csc_matrix(np.asarray(A, dtype=np.float64))
+    A = sp.csc_matrix(A, dtype=np.float64)
+    if not A.has_canonical_format:
+        A = A.copy()  # never change the caller's matrix
+        A.sum_duplicates()
+    return A
 
 
 def _limits(threads: int | None):
@@ -211,10 +251,7 @@ def factorize(A, *, backend: str = "auto", threads: int | None = None) -> Factor
     if backend == "cholmod" and _cholmod() is None:
         raise DependencyError("backend 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5'; "
                               "on Debian it needs apt-get install libsuitesparse-dev)")
-    A = sp.csc_matrix(A, dtype=np.float64)
-    if not A.has_canonical_format:
-        A = A.copy()  # never change the caller's matrix
-        A.sum_duplicates()
+    A = _as_csc(A)
     if A.shape[0] == 0:
         return Factor(backend, "empty", 0, lambda B: np.zeros_like(B), None)
     with _limits(threads):

@@ -90,6 +90,22 @@ def test_factorize_exactly_singular_raises(backend):
         factorize(A, backend=backend)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_refactor_new_shift_same_pattern(backend):
+    V, F = icosphere(3)
+    L, M = laplacian(V, F)
+    f = factorize(L + 0.1 * M, backend=backend)
+    b = np.random.default_rng(2).standard_normal(V.shape[0])
+    for shift in (0.5, -0.5):  # PD, then indefinite
+        A = (L + shift * M).tocsc()
+        g = f.refactor(A)
+        assert g.backend == backend
+        assert np.allclose(g.solve(b), np.linalg.solve(A.toarray(), b), rtol=1e-8, atol=1e-10)
+    assert np.allclose(f.solve(b), np.linalg.solve((L + 0.1 * M).toarray(), b), rtol=1e-8, atol=1e-10)
+    with pytest.raises(ParameterError):
+        f.refactor(sp.identity(4))
+
+
 def test_factorize_rejects_bad_arguments():
     with pytest.raises(ParameterError):
         factorize(sp.identity(3), backend="umfpack")
