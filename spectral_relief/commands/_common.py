@@ -10,7 +10,7 @@ from typing import Any
 import click
 import numpy as np
 
-__all__ = ["emit", "json_option", "to_jsonable", "progress_enabled"]
+__all__ = ["emit", "json_option", "to_jsonable", "progress_enabled", "parse_vector"]
 
 json_option = click.option("--json", "as_json", is_flag=True,
                            help="Print the result as JSON on stdout.")
@@ -71,3 +71,16 @@ def _print_tree(data: Any, indent: int) -> None:
 def progress_enabled() -> bool:
     """Progress bars go to stderr, and only when it is a terminal."""
     return sys.stderr.isatty()
+
+
+def parse_vector(ctx, param, value):
+    """click callback: ``"x,y,z"`` -> a tuple of three floats (None stays None)."""
+    if value is None:
+        return None
+    try:
+        v = tuple(float(x) for x in value.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 3:
+        raise click.BadParameter("give three numbers x,y,z")
+    return v

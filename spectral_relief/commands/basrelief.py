@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, json_option
+from ._common import emit, json_option, parse_vector
 
 _MESH_SUFFIXES = (".stl", ".ply", ".obj")
 
@@ -19,18 +19,6 @@ def _detail(ctx, param, value):
     except ValueError:
         raise click.BadParameter("give STRENGTH,RADIUS, e.g. 1.5,4") from None
     return s, r
-
-
-def _vector(ctx, param, value):
-    if value is None:
-        return None
-    try:
-        v = tuple(float(x) for x in value.split(","))
-    except ValueError:
-        v = ()
-    if len(v) != 3:
-        raise click.BadParameter("give three numbers x,y,z")
-    return v
 
 
 def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
@@ -84,7 +72,7 @@ def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
                    "1 for .npy, else 1 / long side).")
 @click.option("--view", default="front", show_default=True,
               help="View direction: front/back/left/right/top/bottom or x,y,z.")
-@click.option("--up", callback=_vector, default=None, help="Image up direction x,y,z.")
+@click.option("--up", callback=parse_vector, default=None, help="Image up direction x,y,z.")
 @click.option("--resolution", type=click.IntRange(8, 16384), default=512, show_default=True,
               help="Pixels on the long side of the depth map.")
 @click.option("--alpha", type=click.FloatRange(min=0), default=4.0, show_default=True,

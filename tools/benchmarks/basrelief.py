@@ -30,24 +30,7 @@ sys.path.insert(0, str(ROOT))
 BUNNY = ROOT.parent / "shared" / "meshes" / "stanford-bunny.obj"
 
 
-def _machine() -> str:
-    import datetime
-    import platform
-
-    import scipy
-
-    cpu = platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
-    return (f"{os.cpu_count()} cores ({cpu}), {mem:.0f} GiB, Python {platform.python_version()}, "
-            f"numpy {np.__version__}, scipy {scipy.__version__}, "
-            f"{datetime.date.today().isoformat()}")
+machine_line = None  # set by tools/bench: one description of the machine for every table
 
 
 def _system(res: int):
@@ -180,7 +163,7 @@ def run(scratch: Path, quick: bool) -> str:
     lines = [
         "## Bas relief: Poisson solve (issue 5)",
         "",
-        f"Machine: {_machine()}.",
+        f"Machine: {machine_line()}.",
         f"Measured while other sessions shared the machine (1-minute load average "
         f"{load0:.1f} at the start, {load1:.1f} at the end, on 2 cores), so wall times "
         "are inflated; CPU time is this process's own.",

@@ -38,33 +38,7 @@ TARGET_FACTOR_05M = {"cholmod": 4.0, "superlu": 30.0}
 SUPERLU_MAX_VERTICES = int(os.environ.get("SPECTRAL_RELIEF_BENCH_SUPERLU_MAX", 1_000_000))
 
 
-def _machine() -> str:
-    import scipy
-
-    cpu = platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
-    try:
-        import sksparse  # noqa: F401
-        from importlib.metadata import version
-
-        extra = f", scikit-sparse {version('scikit-sparse')}"
-    except Exception:  # noqa: BLE001
-        extra = ""
-    try:
-        from importlib.metadata import version
-
-        extra += f", libigl {version('libigl')}"
-    except Exception:  # noqa: BLE001
-        pass
-    return (f"{os.cpu_count()} cores ({cpu}), {mem:.0f} GiB, Python {platform.python_version()}, "
-            f"numpy {np.__version__}, scipy {scipy.__version__}{extra}, {_dt.date.today().isoformat()}")
+machine_line = None  # set by tools/bench: one description of the machine for every table
 
 
 def _best(fn, repeats: int):
@@ -171,7 +145,7 @@ def run(scratch: Path, quick: bool) -> str:
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
     out = ["## Operators and constrained solve", "",
-           f"Machine: {_machine()}.",
+           f"Machine: {machine_line()}.",
            f"Load average (1 min) at start {load0[0]:.1f}, at end {load1[0]:.1f}: other sessions shared "
            "the machine while this ran, so wall-clock times are upper bounds; CPU seconds (this process, all its threads) are given too; with one BLAS thread they are close to what an unshared machine would take.",
            f"Peak memory of the run: {peak:.1f} GiB. Meshes: Loop subdivisions of the Stanford bunny "
