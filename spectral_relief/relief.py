@@ -697,8 +697,9 @@ def finish_relief(X: np.ndarray, *, scene: Scene, p: ReliefParams, shift: np.nda
                   say=None) -> ReliefResult:
     """Stages 8-10 and the metrics: scale, depth budget, clip, solid.
 
-    ``compressor(X, Fs, depth)`` replaces :func:`compress_depth` for the depth
-    budget (the reduced solver compresses in its basis).  ``cache`` keeps
+    ``compressor(X, Fs, depth)`` (``depth`` None without a budget) replaces
+    :func:`compress_depth` (the reduced solver compresses in its basis, with
+    its spectral compression strength).  ``cache`` keeps
     what depends on the geometry only (edges, input normals) across calls.
     """
     say = say or (lambda stage: None)
@@ -723,12 +724,11 @@ def finish_relief(X: np.ndarray, *, scene: Scene, p: ReliefParams, shift: np.nda
     say("depth budget")
     comp_info = {"applied": False, "base_scale": 1.0, "detail_scale_factor": 1.0}
     Xc = X
-    if p.depth is not None:
-        if compressor is None:
-            Xc, comp_info = compress_depth(X, Fs, p.depth / scale, detail_scale=p.detail_scale,
-                                           backend=p.backend)
-        else:
-            Xc, comp_info = compressor(X, Fs, p.depth / scale)
+    if compressor is not None:
+        Xc, comp_info = compressor(X, Fs, None if p.depth is None else p.depth / scale)
+    elif p.depth is not None:
+        Xc, comp_info = compress_depth(X, Fs, p.depth / scale, detail_scale=p.detail_scale,
+                                       backend=p.backend)
     timings["depth_budget"] = clock() - t0
 
     # 8. Behind the plane: remove, cut at the plane.

@@ -78,14 +78,33 @@ def _beta(ctx, param, value):
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of k-means.")
 @click.option("--backend", type=click.Choice(["auto", "cholmod", "superlu"]), default="auto",
               show_default=True, help="Sparse direct solver.")
+@click.option("--solver", type=click.Choice(["full", "reduced"]), default="full",
+              show_default=True,
+              help="Solve on the full sparse system, or in a truncated spectral basis "
+                   "(soft constraints with --weight).")
+@click.option("--basis-size", type=int, default=300, show_default=True,
+              help="Reduced solver: basis vectors m.")
+@click.option("--spectral-compression", type=float, default=0.0, show_default=True,
+              help="Reduced solver: flatten the low frequencies of the depth by up to this "
+                   "share, in [0, 1]; detail keeps its depth.")
+@click.option("--basis", "basis_kind", type=click.Choice(["auto", "exact", "proxy"]),
+              default="auto", show_default=True,
+              help="Reduced solver: the mesh's own eigenbasis, or one lifted from a decimated "
+                   "proxy (auto: exact up to 60,000 vertices).")
+@click.option("--proxy-vertices", type=int, default=20000, show_default=True,
+              help="Reduced solver: vertices of the proxy.")
+@click.option("--proxy-method", type=click.Choice(["clustering", "clustering+quadric", "quadric"]),
+              default="clustering", show_default=True,
+              help="Reduced solver: decimation of the proxy.")
 @click.option("--no-repair", is_flag=True, help="Use the mesh as loaded (default: repair first).")
 @click.option("--render", "render_png", type=click.Path(dir_okay=False, path_type=str),
               default=None, help="Also write a before/after render (PNG).")
 @json_option
 def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
             perspective_strength, plane_offset, depth, width, base, solid_resolution,
-            surface_out, laplacian, constraints, weight, connect, seed, backend, no_repair,
-            render_png, as_json):
+            surface_out, laplacian, constraints, weight, connect, seed, backend, solver,
+            basis_size, spectral_compression, basis_kind, proxy_vertices, proxy_method,
+            no_repair, render_png, as_json):
     """Turn the 3D scene MESH into a high relief and write it to OUTPUT."""
     from ..cleanup import repair
     from ..io import _format_of, load, save
@@ -97,7 +116,9 @@ def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
         vanishing=vanishing, perspective_strength=perspective_strength,
         plane_offset=plane_offset, depth=depth, width=width, base=base, laplacian=laplacian,
         constraints=constraints, weight=weight, connect=connect, seed=seed,
-        solid_resolution=solid_resolution, backend=backend).validate()
+        solid_resolution=solid_resolution, backend=backend, solver=solver,
+        basis_size=basis_size, spectral_compression=spectral_compression, basis=basis_kind,
+        proxy_vertices=proxy_vertices, proxy_method=proxy_method).validate()
     # Check the outputs' formats before any work, so nothing is written on bad input.
     _format_of(Path(output))
     if surface_out:
