@@ -180,8 +180,8 @@ def patch_bases(n: int, F, *, patch_size: int = 1000, max_coefficients: int | No
             _, U = la.eigh(Lp, driver="evd")
             if max_coefficients is not None:
                 U = U[:, :max_coefficients]
-            # Canonical signs: first nonzero... largest |entry| positive,
-            # first occurrence (ties are resolved identically in the decoder).
+            # Canonical signs: largest |entry| positive (first occurrence; the
+            # decoder runs the same code on the same numbers, so ties resolve alike).
             j = np.argmax(np.abs(U), axis=0)
             U = U * np.where(U[j, np.arange(U.shape[1])] < 0, -1.0, 1.0)
             vectors.append(np.ascontiguousarray(U))

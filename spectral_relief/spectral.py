@@ -13,6 +13,9 @@ Conventions
   that its M-inner product with a fixed pseudo-random probe vector (seeded,
   independent of the solver) is positive.  The largest-magnitude entry would
   be ambiguous on symmetric meshes (a sphere has +- pairs of equal magnitude).
+  With the seeded start vectors, a second run gives the same basis to
+  round-off (not always bit for bit: OpenBLAS kernels round differently with
+  the alignment of their work arrays).
 - **Null space**: a mesh with ``c`` connected components has ``c`` zero
   eigenvalues.  Their eigenvectors are replaced by the normalised component
   indicators ``1_c / sqrt(area_c)``, so they are deterministic and exact.
@@ -231,9 +234,16 @@ class SpectralBasis:
 
 
 def _jsonable(obj):
-    from .commands._common import to_jsonable
-
-    return to_jsonable(obj)
+    """``info`` as JSON types (numpy scalars become Python numbers)."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
 
 
 # ---------------------------------------------------------------------------
@@ -480,8 +490,12 @@ def _block(L, M, k, sigma, fac, tol, seed, labels, info, maxiter, start):
     mdiag = M.diagonal()
     if start is None:
         max_dim = None if maxiter is None else 8 * maxiter
+        locked = None
+        if labels is not None:
+            # the null space is known exactly: one indicator per component
+            locked = _indicators(labels, mdiag, k)
         lam, phi, binfo = krylov_eigsh(L, mdiag, k, sigma=sigma, solve=fac.solve, tol=rtol, seed=seed,
-                                       max_dim=max_dim)
+                                       max_dim=max_dim, locked=locked)
         info.update(binfo)
         if binfo["converged"]:
             return lam, phi
@@ -521,6 +535,21 @@ def _arpack(L, M, k, sigma, fac, tol, seed, labels, info, maxiter):
     return lam[order], phi[:, order]
 
 
+def _indicators(labels: np.ndarray, mdiag: np.ndarray, count: int) -> np.ndarray:
+    """M-normalised indicators of the ``count`` largest components, (n, count)."""
+    n = labels.size
+    ncomp = int(labels.max()) + 1
+    count = min(count, ncomp)
+    area = np.bincount(labels, weights=mdiag, minlength=ncomp)
+    rank = np.empty(ncomp, dtype=np.int64)
+    rank[np.argsort(-area, kind="stable")] = np.arange(ncomp)  # largest component first
+    r = rank[labels]
+    sel = np.flatnonzero(r < count)
+    out = np.zeros((n, count))
+    out[sel, r[sel]] = 1.0 / np.sqrt(area[labels[sel]])
+    return out
+
+
 def _finish(L, M, lam, phi, labels, seed):
     """Null space by component indicators, M-normalisation, canonical signs."""
     lam = np.asarray(lam, dtype=np.float64).copy()
@@ -532,13 +561,7 @@ def _finish(L, M, lam, phi, labels, seed):
         nz = min(ncomp, lam.size)
         # The first `ncomp` eigenvalues are 0 (one per component); any
         # orthonormal basis of that space is valid, the indicators are exact.
-        ind = np.zeros((n, nz))
-        area = np.bincount(labels, weights=mdiag, minlength=ncomp)
-        order = np.argsort(-area, kind="stable")[:nz]  # largest component first
-        for j, c in enumerate(order):
-            sel = labels == c
-            ind[sel, j] = 1.0 / np.sqrt(area[c])
-        phi[:, :nz] = ind
+        phi[:, :nz] = _indicators(labels, mdiag, nz)
         lam[:nz] = 0.0
     # Normalise in the M-norm (solvers return M-orthonormal vectors; this
     # removes the last round-off and makes cached and fresh bases agree).

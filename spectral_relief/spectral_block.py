@@ -202,7 +202,7 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
 
 def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float = 1e-8,
                  seed: int = 0, block: int = 8, max_dim: int | None = None,
-                 ) -> tuple[np.ndarray, np.ndarray, dict]:
+                 locked: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
     """Lowest ``k`` eigenpairs by block shift-invert Lanczos with full re-orthogonalisation.
 
     The Krylov space of ``T = M^(1/2) (L - sigma M)^-1 M^(1/2)`` grows by
@@ -224,6 +224,12 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         Right-hand sides per solve.
     max_dim : int, optional
         Largest basis, default ``max(4 k, k + 200)`` (memory: ``8 n max_dim`` bytes).
+    locked : (n, c) float array, optional
+        Known exact eigenvectors (M-orthonormal), e.g. the component
+        indicators of the null space.  They start the basis, so every Krylov
+        block is kept orthogonal to them.  A block Krylov space finds at most
+        ``block`` copies of an exactly repeated eigenvalue, so a null space
+        of more than ``block`` components must be given here.
 
     Returns
     -------
@@ -243,11 +249,21 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     t_solve = t_spmm = t_check = 0.0
     t_all = time.perf_counter()
     # Fortran order: columns not reached yet are never touched (no memory).
-    Q = np.empty((n, max_dim + b), order="F")
-    A = np.zeros((max_dim + b, max_dim + b))
+    extra = 0 if locked is None else int(np.asarray(locked).shape[1])
+    Q = np.empty((n, max_dim + extra + b), order="F")
+    A = np.zeros((max_dim + extra + b, max_dim + extra + b))
     rng = np.random.default_rng(seed)
-    Q[:, :b] = la.qr(rng.standard_normal((n, b)), mode="economic")[0]
-    m = b
+    c0 = 0
+    if locked is not None and locked.shape[1]:
+        c0 = int(locked.shape[1])
+        Q[:, :c0] = la.qr(np.asarray(locked) * sq[:, None], mode="economic")[0]
+    W = rng.standard_normal((n, b))
+    if c0:
+        for _ in range(2):
+            W -= Q[:, :c0] @ (Q[:, :c0].T @ W)
+    Q[:, c0:c0 + b] = la.qr(W, mode="economic")[0]
+    m = c0 + b
+    max_dim = min(max_dim + c0, n - b)  # the basis can never exceed n columns
     a_done = 0  # columns of A = Q^T L' Q filled so far
     next_check = k + max(2 * b, k // 2)
     checks = 0

@@ -86,8 +86,10 @@ def test_methods_agree_and_signs_are_canonical():
     for B in Bs[1:]:
         np.testing.assert_allclose(B.eigenvalues, Bs[0].eigenvalues, rtol=1e-9, atol=1e-10)
         np.testing.assert_allclose(B.eigenvectors, Bs[0].eigenvectors, atol=1e-6)
+    # Repeatable to round-off (not bit for bit: OpenBLAS kernels round
+    # differently with the alignment of their work arrays).
     again = compute_basis(V, F, 12, method="arpack")
-    assert np.array_equal(again.eigenvectors, Bs[1].eigenvectors)  # bit for bit
+    np.testing.assert_allclose(again.eigenvectors, Bs[1].eigenvectors, atol=1e-12)
 
 
 def test_uniform_laplacian_has_identity_mass():
@@ -261,3 +263,29 @@ def test_heat_shrinks_less_than_uniform_laplacian_smoothing():
     shrink_heat = 1 - volume(H) / volume(V)
     shrink_uniform = 1 - volume(U) / volume(V)
     assert 0 < shrink_heat < 0.5 * shrink_uniform
+
+
+def test_block_method_from_a_start_basis():
+    V, F = icosphere(3)
+    V = V * np.array([1.0, 0.8, 1.2])
+    ref = compute_basis(V, F, 12, method="arpack")
+    noisy = SpectralBasis(ref.eigenvalues, ref.eigenvectors + 1e-3 * np.random.default_rng(0).standard_normal(
+        ref.eigenvectors.shape), ref.mass, "cotan", ref.mesh_hash)
+    B = compute_basis(V, F, 12, method="block", start=noisy)
+    assert B.info["polish_iterations"] < 20
+    np.testing.assert_allclose(B.eigenvalues, ref.eigenvalues, rtol=1e-9, atol=1e-10)
+
+
+def test_many_components_block_method():
+    # 12 separate spheres: a 12-dimensional null space, more than the block
+    # solver's 8 vectors per block (it is seeded with the indicators)
+    Vs, Fs = [], []
+    for i in range(12):
+        V, F = icosphere(2, radius=1.0 + 0.1 * i)
+        Fs.append(F + 162 * i)
+        Vs.append(V + [3.0 * i, 0, 0])
+    V, F = np.vstack(Vs), np.vstack(Fs)
+    ref = compute_basis(V, F, 30, method="dense")
+    B = compute_basis(V, F, 30, method="block")
+    assert np.count_nonzero(B.eigenvalues == 0) == 12
+    np.testing.assert_allclose(B.eigenvalues, ref.eigenvalues, rtol=1e-8, atol=1e-10)
