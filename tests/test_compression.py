@@ -139,3 +139,22 @@ def test_horse_four_bits_per_vertex(tmp_path):
     assert rep["rms_error"] < 0.01
     V2, F2 = C.decompress(tmp_path / "h.srz")
     assert np.array_equal(V2, rep["reconstruction"]) and np.array_equal(F2, m.faces)
+
+
+def test_cli_compress_decompress(tmp_path, capsys):
+    import json
+
+    import spectral_relief as sr
+    from spectral_relief.cli import main
+
+    V, F = _bumpy(3)
+    sr.save(sr.Mesh(V, F), tmp_path / "m.ply")
+    assert main(["compress", str(tmp_path / "m.ply"), "-o", str(tmp_path / "m.srz"), "-k", "100",
+                 "--bits", "8", "--patch-size", "200", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["n_patches"] == 3 and rep["bits_per_vertex"] < 3 * 100 * 8 / V.shape[0] + 1
+    assert main(["decompress", str(tmp_path / "m.srz"), "-o", str(tmp_path / "d.ply")]) == 0
+    d = sr.load(tmp_path / "d.ply")
+    assert d.n_vertices == V.shape[0] and np.array_equal(d.faces, F)
+    assert C.rms_error(V, d.vertices) == pytest.approx(rep["rms_error"], rel=1e-5)  # float32 in PLY
+    assert main(["decompress", str(tmp_path / "nope.srz"), "-o", str(tmp_path / "e.ply")]) == 1

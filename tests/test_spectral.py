@@ -289,3 +289,21 @@ def test_many_components_block_method():
     B = compute_basis(V, F, 30, method="block")
     assert np.count_nonzero(B.eigenvalues == 0) == 12
     np.testing.assert_allclose(B.eigenvalues, ref.eigenvalues, rtol=1e-8, atol=1e-10)
+
+
+def test_cli_eigen_and_smooth(tmp_path, capsys):
+    import json
+
+    import spectral_relief as sr
+    from spectral_relief.cli import main
+
+    V, F = icosphere(3)
+    sr.save(sr.Mesh(V * [1.0, 0.7, 1.2], F), tmp_path / "e.ply")
+    assert main(["eigen", str(tmp_path / "e.ply"), "-k", "10", "-o", str(tmp_path / "b.npz"), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["k"] == 10 and rep["max_residual"] < 1e-6 and len(rep["eigenvalues"]) == 10
+    assert main(["smooth", str(tmp_path / "e.ply"), "-o", str(tmp_path / "s.ply"), "--lowpass", "4",
+                 "--basis", str(tmp_path / "b.npz")]) == 0
+    s = sr.load(tmp_path / "s.ply")
+    assert s.n_vertices == V.shape[0]
+    assert main(["smooth", str(tmp_path / "e.ply"), "-o", str(tmp_path / "t.ply")]) == 1  # no filter

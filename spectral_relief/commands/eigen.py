@@ -24,7 +24,7 @@ from ._common import emit, json_option
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="Write the basis to this .npz file.")
 @click.option("--render", type=click.Path(dir_okay=False, path_type=str), default=None,
-              help="Render the mesh coloured by eigenvectors to this PNG (needs the render module).")
+              help="Render a sheet of the first eigenvectors (colour on the mesh) to this PNG.")
 @json_option
 def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output, render, as_json):
     """Compute the K lowest eigenpairs of the Laplacian of MESH.
@@ -62,11 +62,14 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
         report["output"] = str(B.save(output))
     if render:
         try:
-            from ..render import render_eigenvectors  # provided by the render work
+            from ..render import eigenvector_sheet, save_png
         except ImportError as exc:
             from ..errors import DependencyError
 
-            raise DependencyError("--render needs spectral_relief.render.render_eigenvectors, "
-                                  "which is not available") from exc
-        report["render"] = str(render_eigenvectors(m, B, render))
+            raise DependencyError(f"--render needs spectral_relief.render ({exc})") from exc
+        # the first non-constant eigenvectors, up to 8 panels
+        idx = list(range(1 if B.k > 1 else 0, min(B.k, 9)))
+        img = eigenvector_sheet(m.vertices, m.faces, B.eigenvectors, idx, eigenvalues=B.eigenvalues,
+                                title=f"{mesh}: {laplacian} eigenvectors")
+        report["render"] = str(save_png(img, render))
     emit(report, as_json=as_json, title=None)
