@@ -342,10 +342,14 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float, *, detail_scale: 
     The depth ``z`` (clamped at 0) splits into a smooth base ``b`` (implicit
     heat smoothing, ``(M + t L) b = M z`` with the cotangent Laplacian and
     ``t = (detail_scale * diagonal)^2``) and the detail ``z - b``.  Only the
-    base is scaled, by the largest ``s`` in [0, 1] for which
-    ``max(s b + detail) <= depth``; the detail keeps its depth.  When even
-    ``s = 0`` leaves the detail deeper than the budget, the detail is scaled
-    too.  Vertices behind the plane are left as they are (they are clipped).
+    base is scaled: ``z' = max(s b + detail, s z)``, with the largest ``s`` in
+    [0, 1] for which ``max(z') <= depth``; the detail keeps its depth.  The
+    second term is the plain linear scaling: it takes over in hollows near
+    the plane, where subtracting the full detail from a flattened base would
+    push the surface behind the plane and cut holes into it; so every vertex
+    in front of the plane stays in front.  When even ``s = 0`` leaves the
+    detail deeper than the budget, the detail is scaled too.  Vertices behind
+    the plane are left as they are (they are clipped).
 
     Returns
     -------
@@ -371,8 +375,11 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float, *, detail_scale: 
     d = zp - b
     fm = front
 
+    def mapped(s, detail=1.0):
+        return np.maximum(s * b[fm] + detail * d[fm], s * zp[fm])
+
     def top(s):
-        return float((s * b[fm] + d[fm]).max())
+        return float(mapped(s).max())
 
     detail_factor = 1.0
     if top(0.0) > depth:
@@ -388,8 +395,7 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float, *, detail_scale: 
                 hi = mid
         s = lo
     out = V.copy()
-    znew = np.minimum(s * b + detail_factor * d, depth)
-    out[fm, 2] = znew[fm]
+    out[fm, 2] = np.minimum(mapped(s, detail_factor), depth)
     return out, {"applied": True, "base_scale": s, "detail_scale_factor": detail_factor}
 
 
