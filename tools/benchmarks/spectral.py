@@ -27,10 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _meshes  # noqa: E402
 
 
-def _machine() -> str:
-    bench = sys.modules.get("__main__")
-    line = getattr(bench, "machine_line", None)
-    return line() if line else ""
+machine_line = None  # set by tools/bench: one description of the machine for every table
 
 
 def _used(V, F):
@@ -244,7 +241,7 @@ def run(scratch: Path, quick: bool) -> str:
     """Markdown section of the spectral benchmark (see the module docstring)."""
     t0 = time.perf_counter()
     parts = ["## Spectral basis, smoothing, compression\n",
-             f"Machine: {_machine()}. Written by `tools/bench spectral` "
+             f"Machine: {machine_line()}. Written by `tools/bench spectral` "
              "(tools/benchmarks/spectral.py).\n"]
     parts.append(_eigen_section(scratch, quick))
     parts.append(_smoothing_section(quick))
