@@ -133,5 +133,11 @@ def colorbar_panel(height: int, *, vmin: float, vmax: float, cmap: str = "viridi
         y0 = top + int(round(n * vmax / (vmax - vmin)))
         draw.text((tx, y0 - fsize // 2), "0", fill=(30, 30, 30), font=font)
     if label:
-        draw.text((x0, height - fsize - 6), label, fill=(30, 30, 30), font=font)
+        # Shrink the label's font until it fits the panel's width.
+        ls = fsize
+        lfont = font
+        while ls > 8 and draw.textlength(label, font=lfont) > width - 4:
+            ls -= 1
+            lfont = _font(ls)
+        draw.text((2, height - fsize - 6), label, fill=(30, 30, 30), font=lfont)
     return np.asarray(img, dtype=np.uint8).copy()

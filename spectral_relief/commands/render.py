@@ -1,0 +1,138 @@
+"""``spectral-relief render``: a mesh rendered offscreen to a PNG (or a sheet of views)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ._common import emit, json_option
+
+
+def _size(ctx, param, value):
+    try:
+        w, h = (int(x) for x in value.lower().split("x"))
+    except ValueError:
+        raise click.BadParameter("give WIDTHxHEIGHT, e.g. 800x600") from None
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise click.BadParameter("each side must be between 16 and 8192 px")
+    return w, h
+
+
+def _view(text: str):
+    """A named view, or x,y,z."""
+    if "," in text:
+        try:
+            vec = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise click.BadParameter(f"view {text!r}: give a name or x,y,z") from None
+        if len(vec) != 3:
+            raise click.BadParameter(f"view {text!r}: a vector needs 3 components")
+        return vec
+    return text
+
+
+def _split_views(text: str) -> list[str]:
+    # Views are separated by ';' or ',' — but x,y,z vectors contain commas, so
+    # with ',' only names are allowed; vectors in a sheet use ';'.
+    parts = text.split(";") if ";" in text else text.split(",")
+    return [p.strip() for p in parts if p.strip()]
+
+
+def _scalars(mesh, spec: str, view):
+    """Per-vertex scalars, colour map, symmetric range and label for --color."""
+    import numpy as np
+
+    from ..errors import ParameterError
+    from ..render import _parse_view
+
+    kind, _, arg = spec.partition(":")
+    kind = kind.strip().lower()
+    if kind == "none":
+        return None
+    if kind == "depth":
+        d, _ = _parse_view(view if not isinstance(view, list) else view[0])
+        return mesh.V @ d, "viridis", False, "depth"
+    if kind == "eigen":
+        try:
+            k = int(arg)
+        except ValueError:
+            raise ParameterError(f"--color eigen:K needs an integer K, got {spec!r}") from None
+        if not 0 <= k < mesh.n_vertices:
+            raise ParameterError(f"--color eigen:{k}: K must be in 0..{mesh.n_vertices - 1}")
+        from ..spectral import compute_basis
+
+        basis = compute_basis(mesh.V, mesh.F, k + 1)
+        return np.asarray(basis.eigenvectors)[:, k], "coolwarm", True, f"eigenvector {k}"
+    if kind == "error":
+        if not arg:
+            raise ParameterError("--color error:REF needs a reference mesh file")
+        from ..io import load
+        from ..render import distance_to_mesh
+
+        ref = load(arg)
+        return distance_to_mesh(mesh.V, ref.V, ref.F), "viridis", False, "distance"
+    raise ParameterError(f"unknown --color {spec!r}; use none, depth, eigen:K or error:REF")
+
+
+@click.command("render")
+@click.argument("mesh", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="Output PNG.")
+@click.option("--view", default="z", show_default=True,
+              help="z, -z, x, -x, y, -y, iso, or a vector x,y,z from the object toward the eye.")
+@click.option("--size", default="800x600", show_default=True, callback=_size,
+              help="Image size WIDTHxHEIGHT (per view with --sheet).")
+@click.option("--light", default="raking:25", show_default=True,
+              help="raking:ELEVATION[:AZIMUTH] (grazing light, cast shadows), studio, headlight, flat.")
+@click.option("--color", "color", default="none", show_default=True,
+              help="none, depth, eigen:K (K-th Laplacian eigenvector) or error:REF "
+                   "(distance to a reference mesh).")
+@click.option("--colorbar/--no-colorbar", default=True, show_default=True,
+              help="Draw a colour bar when --color is not none.")
+@click.option("--sheet", default=None,
+              help="Several views side by side, e.g. z,x,iso (use ';' between x,y,z vectors).")
+@click.option("--projection", type=click.Choice(["orthographic", "perspective"]),
+              default="orthographic", show_default=True)
+@json_option
+def command(mesh: Path, output: Path, view: str, size, light: str, color: str, colorbar: bool,
+            sheet: str | None, projection: str, as_json: bool) -> None:
+    """Render MESH offscreen (no display needed) to the PNG file OUTPUT."""
+    import time
+
+    from ..io import load
+    from ..render import parse_light, render_mesh, render_sheet, save_png
+
+    t0 = time.perf_counter()
+    parse_light(light)  # bad options fail before the mesh is loaded
+    m = load(mesh)
+    views = [_view(v) for v in _split_views(sheet)] if sheet else [_view(view)]
+    sc = _scalars(m, color, views[0])
+    kwargs = dict(projection=projection, size=size, light=light)
+    if sc is not None:
+        from ..colormap import scalar_range
+
+        s, cmap, symmetric, label = sc
+        lo, hi = scalar_range(s, symmetric=symmetric)
+        kwargs.update(scalars=s, cmap=cmap, vmin=lo, vmax=hi, colorbar=colorbar,
+                      colorbar_label=label)
+        if symmetric and light.startswith("raking"):
+            pass  # the user asked for it; shadows darken the colours
+    images = []
+    for v in views:
+        if sc is not None and color.startswith("depth") and len(views) > 1:
+            from ..render import _parse_view
+
+            d, _ = _parse_view(v)
+            kwargs["scalars"] = m.V @ d
+        images.append(render_mesh(m.V, m.F, view=v, **kwargs))
+    if len(images) == 1:
+        image = images[0]
+    else:
+        image = render_sheet(images, [str(v) if isinstance(v, str) else ",".join(f"{x:g}" for x in v)
+                                      for v in views])
+    save_png(image, output)
+    emit({"output": str(output), "mesh": str(mesh), "vertices": m.n_vertices,
+          "faces": m.n_faces, "views": [str(v) for v in views], "image_size": list(image.shape[1::-1]),
+          "light": light, "color": color, "seconds": round(time.perf_counter() - t0, 3)},
+         as_json=as_json, title=None)
