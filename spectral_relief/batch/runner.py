@@ -1,0 +1,338 @@
+"""Running a job on Dask: cluster, submission, results, resume, interrupts."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from .inputs import Input, discover, output_names
+from .job import Job
+from .manifest import (MANIFEST_NAME, ManifestWriter, read_manifest, record_is_complete,
+                       write_manifest)
+from .worker import is_partial
+
+__all__ = ["run_batch", "local_cluster", "remove_partials", "BatchSummary", "REPORT_NAME", "THUMBS_DIR"]
+
+REPORT_NAME = "report.html"
+THUMBS_DIR = "thumbs"
+#: Environment of local worker processes: one native thread each (DESIGN.md 8).
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
+
+
+@dataclass
+class BatchSummary:
+    """What a batch run did.
+
+    ``total`` inputs in the job; ``skipped`` were complete from an earlier run
+    (resume); ``ran`` were processed now; ``ok``/``failed`` count the records of
+    all inputs after this run; ``pending`` have no record (interrupted run).
+    """
+
+    total: int
+    skipped: int
+    ran: int
+    ok: int
+    failed: int
+    pending: int
+    interrupted: bool
+    seconds: float
+    workers: int
+    manifest: str
+    report: str | None
+    failures: list[dict] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        from dataclasses import asdict
+
+        return asdict(self)
+
+
+def _task(job: Job, inp: Input, names: list[str | None]) -> dict:
+    """The plain-data description of one input's work, sent to a worker."""
+    steps = [{"run": s.run, "args": list(s.args), "label": s.label, "output": n,
+              "mesh_output": s.output_is_mesh} for s, n in zip(job.steps, names)]
+    thumb = None
+    if job.thumbnails:
+        base = f"{inp.reldir}/{inp.path.name}" if inp.reldir else inp.path.name
+        thumb = {"path": f"{THUMBS_DIR}/{base}.png", "size": list(job.thumbnail_size)}
+    recycle = job.recycle_memory
+    if recycle is None and job.memory:
+        recycle = int(0.6 * job.memory)  # well before the nanny's kill at 95 %
+    return {"input": str(inp.path), "key": inp.key, "out": str(job.output_folder),
+            "steps": steps, "job": job.signature(), "input_stat": inp.stat(),
+            "thumbnail": thumb, "tasks_per_worker": job.tasks_per_worker,
+            "recycle_memory": recycle}
+
+
+def _expected(job: Job, inp: Input) -> list[str]:
+    return [n for n in output_names(job, inp) if n is not None]
+
+
+def remove_partials(folder: Path) -> list[Path]:
+    """Delete temporary files a killed run left in the output folder."""
+    removed = []
+    if folder.is_dir():
+        for p in folder.rglob(".*"):
+            if p.is_file() and is_partial(p):
+                p.unlink(missing_ok=True)
+                removed.append(p)
+    return removed
+
+
+def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2):
+    """A ``distributed.LocalCluster`` set up for batch work (what :func:`run_batch`
+    starts when no scheduler is given): ``n_workers`` processes with one thread
+    each, native thread pools limited to one thread, ``memory`` bytes per worker
+    (the nanny restarts a worker above 95 % of it; default: the machine's memory
+    shared out), a lost worker retried ``retries`` times per input.  The caller
+    closes it.
+    """
+    import dask
+    from distributed import LocalCluster
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    env.update(WORKER_ENV)
+    with dask.config.set({
+        "distributed.nanny.pre-spawn-environ": env,
+        # worker loss: try the input again this many times, then KilledWorker
+        "distributed.scheduler.allowed-failures": retries,
+        # one input at a time per single-threaded worker
+        "distributed.scheduler.worker-saturation": 1.0,
+        # records are tiny: no spilling; pausing could stall the batch, so only
+        # the kill at 95 % of the limit (then a retry elsewhere) remains
+        "distributed.worker.memory.target": False,
+        "distributed.worker.memory.spill": False,
+        "distributed.worker.memory.pause": False,
+        "distributed.worker.memory.terminate": 0.95,
+    }):
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               memory_limit=memory if memory else "auto",
+                               dashboard_address=None, silence_logs=logging.ERROR,
+                               env=dict(WORKER_ENV))
+    return cluster
+
+
+def _default_workers(job: Job, n_inputs: int) -> int:
+    n = os.cpu_count() or 1
+    if job.memory:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        n = min(n, max(1, int(total * 0.8 // job.memory)))
+    return max(1, min(n, n_inputs))
+
+
+def _lost_record(task: dict, exc: BaseException, retries: int) -> dict:
+    from distributed import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        etype = "WorkerLost"
+        msg = (f"the worker process died {retries + 1} times while running this input "
+               "(a crash in native code or the worker memory limit)")
+    else:
+        etype = type(exc).__name__
+        msg = f"task error: {type(exc).__name__}: {' '.join(str(exc).split())}"
+    return {"input": task["key"], "status": "failed", "job": task["job"],
+            "input_stat": task["input_stat"], "steps": [], "outputs": [], "thumbnail": None,
+            "error": msg, "error_type": etype, "failed_step": None,
+            "timings": {"steps": [], "total": None}, "worker": None}
+
+
+def run_batch(job: Job, *, scheduler: str | None = None, workers: int | None = None,
+              resume: bool = True, retry_failed: bool = False, progress: bool | None = None,
+              report: bool = True,
+              on_record: Callable[[dict], None] | None = None) -> BatchSummary:
+    """Run ``job`` on a Dask cluster and write the manifest and the report.
+
+    Parameters
+    ----------
+    job : Job
+        From :func:`spectral_relief.batch.load_job`.
+    scheduler : str, optional
+        Address of a running Dask scheduler (overrides the job's
+        ``[cluster] scheduler``); without one, a local cluster of worker
+        processes (one thread each) is started and closed.
+    workers : int, optional
+        Local cluster size (overrides ``[cluster] workers``; default: the
+        cores, fewer when ``memory`` per worker would not fit).
+    resume : bool, default True
+        Skip inputs whose manifest record is complete (same job, same input
+        file, outputs present with recorded size and hash; or a failure on the
+        same input).  False starts a new manifest.
+    retry_failed : bool, default False
+        Run inputs that failed before again (with ``resume``).
+    progress : bool, optional
+        Progress bar on stderr (default: when stderr is a terminal).
+    report : bool, default True
+        Write ``report.html`` in the output folder.
+    on_record : callable, optional
+        Called with each new record as it arrives (in the calling thread).
+
+    Returns
+    -------
+    BatchSummary
+        Interrupted runs (Ctrl-C) return with ``interrupted=True`` after
+        cancelling the work, closing the cluster and removing partial files.
+
+    Raises
+    ------
+    ParameterError
+        When the inputs cannot be found or outputs would collide.
+    """
+    from ..commands._common import progress_enabled
+
+    t0 = time.perf_counter()
+    inputs = discover(job)
+    out_root = job.output_folder
+    out_root.mkdir(parents=True, exist_ok=True)
+    remove_partials(out_root)
+    mpath = out_root / MANIFEST_NAME
+    if not resume and mpath.exists():
+        mpath.unlink()
+    old = read_manifest(mpath) if resume else {}
+    signature = job.signature()
+
+    todo: list[tuple[Input, dict]] = []
+    skipped = 0
+    for inp in inputs:
+        rec = old.get(inp.key)
+        if rec is not None and not (retry_failed and rec.get("status") == "failed") and \
+                record_is_complete(rec, signature=signature, input_stat=inp.stat(),
+                                   out_root=out_root, expected_outputs=_expected(job, inp)):
+            skipped += 1
+            continue
+        todo.append((inp, _task(job, inp, output_names(job, inp))))
+
+    records = dict(old)
+    interrupted = False
+    n_workers = ran = 0
+    if todo:
+        interrupted, n_workers, ran = _run(job, todo, records, mpath, scheduler=scheduler,
+                                      workers=workers, progress=progress_enabled()
+                                      if progress is None else progress, on_record=on_record)
+    # one record per input, in input order (stale keys of other inputs are kept at the end)
+    keys = [i.key for i in inputs]
+    final = [records[k] for k in keys if k in records]
+    final += [r for k, r in records.items() if k not in set(keys)]
+    if todo or not mpath.exists() or len(final) != _line_count(mpath):
+        write_manifest(mpath, final)
+    rpath = None
+    if report:
+        from .report import write_report
+
+        rpath = str(write_report(out_root / REPORT_NAME, job, inputs, records))
+    current = [records[k] for k in keys if k in records]
+    failed = [r for r in current if r.get("status") == "failed"]
+    ok = sum(r.get("status") == "ok" for r in current)
+    return BatchSummary(total=len(inputs), skipped=skipped, ran=ran, ok=ok, failed=len(failed),
+                        pending=len(inputs) - len(current), interrupted=interrupted,
+                        seconds=round(time.perf_counter() - t0, 3), workers=n_workers,
+                        manifest=str(mpath), report=rpath,
+                        failures=[{"input": r["input"], "error": r.get("error")} for r in failed])
+
+
+def _line_count(path: Path) -> int:
+    with open(path, "rb") as f:
+        return sum(1 for line in f if line.strip())
+
+
+def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, progress,
+         on_record) -> tuple[bool, int, int]:
+    """Submit ``todo``, record results as they arrive.
+
+    Returns (interrupted, number of workers, number of records written).
+    """
+    from distributed import Client, as_completed
+    from tqdm import tqdm
+
+    address = scheduler or job.scheduler
+    cluster = None
+    client = None
+    futures: dict = {}
+    interrupted = False
+    n_workers = 0
+    bar = None
+    n_ok = n_failed = 0
+    writer = ManifestWriter(mpath)
+    try:
+        if address:
+            client = Client(address, timeout="30s")
+        else:
+            n_workers = workers or job.workers or _default_workers(job, len(todo))
+            cluster = local_cluster(n_workers, memory=job.memory, retries=job.retries)
+            client = Client(cluster)
+        n_workers = n_workers or len(client.scheduler_info().get("workers", {}))
+        from .worker import process_input
+
+        for i, (inp, task) in enumerate(todo):
+            fut = client.submit(process_input, task, key=f"spectral-relief-batch-{i}-{task['job']}-"
+                                f"{abs(hash(inp.key)) % 10**8}", pure=False, retries=job.retries)
+            futures[fut] = task
+        bar = tqdm(total=len(todo), file=sys.stderr, unit="mesh", disable=not progress,
+                   desc="batch", dynamic_ncols=True)
+        for fut in as_completed(list(futures)):
+            task = futures.pop(fut)
+            try:
+                rec = fut.result()
+            except Exception as exc:  # noqa: BLE001 - KilledWorker and friends: this input failed
+                rec = _lost_record(task, exc, job.retries)
+            fut.release()
+            writer.append(rec)
+            records[rec["input"]] = rec
+            if rec.get("status") == "ok":
+                n_ok += 1
+            else:
+                n_failed += 1
+            bar.set_postfix_str(f"ok {n_ok}, failed {n_failed}, left {len(futures)}", refresh=False)
+            bar.update(1)
+            if on_record is not None:
+                on_record(rec)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        # a second Ctrl-C must not cut the clean-up short
+        old_handler = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
+        try:
+            if bar is not None:
+                bar.close()
+            writer.close()
+            if futures and client is not None:
+                try:
+                    client.cancel(list(futures), force=True)
+                except Exception:  # noqa: BLE001 - the cluster may be gone already
+                    pass
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+            if futures:
+                _clean_unrecorded(job, list(futures.values()))
+            remove_partials(job.output_folder)
+        finally:
+            if old_handler is not None:
+                signal.signal(signal.SIGINT, old_handler)
+    return interrupted, n_workers, n_ok + n_failed
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _clean_unrecorded(job: Job, tasks: list[dict]) -> None:
+    """Remove outputs of inputs whose work was cut off: a task may have renamed
+    its files just before the cluster stopped, without a record to vouch for
+    them.  (These inputs were submitted because no valid record existed.)"""
+    root = job.output_folder
+    for task in tasks:
+        for s in task["steps"]:
+            if s["output"]:
+                (root / s["output"]).unlink(missing_ok=True)
+        if task.get("thumbnail"):
+            (root / task["thumbnail"]["path"]).unlink(missing_ok=True)

@@ -1,0 +1,264 @@
+"""What runs on a Dask worker: the job's steps on one input file.
+
+Each step is a sub-command of the CLI run in-process
+(``spectral_relief.cli.cli.main(args=[NAME, INPUT, "-o", OUT, ...opts, "--json"])``)
+with stdout captured: its JSON report becomes the step's metrics.  The
+package's errors (and any other exception) mean "failed on this input": the
+task returns a failed record instead of raising, so Dask does not retry it.
+Only the loss of the worker process (crash, memory limit) makes Dask retry.
+
+Outputs of all steps are written under temporary names (``.NAME.part.EXT``,
+hidden, in the output's folder) and renamed to their final names only when
+every step succeeded, so an interrupted or failed input leaves no file that
+looks like a result.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import os
+import time
+from pathlib import Path
+
+__all__ = ["process_input", "part_name", "is_partial", "sha256_of"]
+
+#: Inputs this worker process has run (for recycling after ``tasks_per_worker``).
+_TASKS_DONE = 0
+
+
+def part_name(final: Path) -> Path:
+    """The temporary name an output is written under before its rename."""
+    return final.with_name(f".{final.name}.part{final.suffix}")
+
+
+def is_partial(path: Path) -> bool:
+    """True for temporary files of the batch (``.X.part.EXT``) and of io.save
+    (``.X.NNN.tmp.EXT``): never results, always safe to remove."""
+    n = path.name
+    return n.startswith(".") and (".part" in n or ".tmp" in n)
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _invoke(args: list[str]) -> tuple[dict | None, str | None, str | None, str]:
+    """Run one CLI sub-command in this process.
+
+    Returns ``(report, error_type, error, stderr)``; ``report`` is the parsed
+    JSON the command printed (None on failure).
+    """
+    import click
+
+    from ..cli import cli
+    from ..errors import SpectralReliefError
+
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            rv = cli.main(args=args, prog_name="spectral-relief", standalone_mode=False)
+    except SpectralReliefError as exc:
+        return None, type(exc).__name__, _one_line(str(exc)) or type(exc).__name__, err.getvalue()
+    except click.ClickException as exc:
+        return None, type(exc).__name__, _one_line(exc.format_message()), err.getvalue()
+    except MemoryError:
+        return None, "MemoryError", "out of memory", err.getvalue()
+    except Exception as exc:  # noqa: BLE001 - a bug or an unwrapped native error: this input failed
+        return (None, type(exc).__name__, f"internal error: {type(exc).__name__}: "
+                f"{_one_line(str(exc))}", err.getvalue())
+    if isinstance(rv, int) and rv != 0:
+        return None, "ExitCode", f"the command exited with code {rv}", err.getvalue()
+    text = out.getvalue()
+    try:
+        report = json.loads(text) if text.strip() else {}
+    except json.JSONDecodeError:
+        report = {"stdout": text[-2000:]}
+    if not isinstance(report, dict):
+        report = {"value": report}
+    return report, None, None, err.getvalue()
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _rename_paths(report: dict, names: dict[str, str]) -> dict:
+    """Write final (recorded) names where a report mentions temporary or absolute paths."""
+    text = json.dumps(report)
+    # longest first, so a path is not replaced inside a longer one
+    for src in sorted(names, key=len, reverse=True):
+        text = text.replace(json.dumps(src)[1:-1], json.dumps(names[src])[1:-1])
+    return json.loads(text)
+
+
+def process_input(task: dict) -> dict:
+    """Run the steps of ``task`` on its input; return the manifest record.
+
+    ``task`` holds plain data (paths as strings): ``input`` (absolute path),
+    ``key``, ``out`` (output folder), ``steps`` (list of dicts with ``run``,
+    ``args``, ``label``, ``output`` (relative name or None) and
+    ``mesh_output``), ``job`` (the job signature), ``input_stat``,
+    ``thumbnail`` (None or ``{"path", "size"}``) and the recycling settings
+    ``tasks_per_worker`` and ``recycle_memory``.
+    """
+    global _TASKS_DONE
+    _recycle_if_used_up(task)
+    t_start = time.perf_counter()
+    from threadpoolctl import threadpool_limits
+
+    src = Path(task["input"])
+    out_root = Path(task["out"])
+    record: dict = {
+        "input": task["key"], "status": "ok", "job": task["job"],
+        "input_stat": task["input_stat"], "steps": [], "outputs": [],
+        "thumbnail": None, "error": None, "error_type": None, "failed_step": None,
+    }
+    timings: dict = {"steps": []}
+    current = last_mesh = src
+    names = {str(src): task["key"]}          # paths as they should read in reports
+    parts: list[tuple[Path, Path]] = []       # (temporary, final)
+    try:
+        # one thread per worker process: native pools would oversubscribe the cores
+        with threadpool_limits(1):
+            for i, step in enumerate(task["steps"]):
+                args = [step["run"], str(current)]
+                final = tmp = None
+                if step["output"] is not None:
+                    final = out_root / step["output"]
+                    tmp = part_name(final)
+                    final.parent.mkdir(parents=True, exist_ok=True)
+                    tmp.unlink(missing_ok=True)
+                    args += ["-o", str(tmp)]
+                    names[str(tmp)] = step["output"]
+                args += list(step["args"]) + ["--json"]
+                t0 = time.perf_counter()
+                report, etype, error, stderr = _invoke(args)
+                timings["steps"].append(round(time.perf_counter() - t0, 4))
+                if report is None:
+                    for path_text in sorted(names, key=len, reverse=True):
+                        error = error.replace(path_text, names[path_text])
+                    record.update(status="failed", error=f"{step['label']}: {error}",
+                                  error_type=etype, failed_step=i + 1)
+                    break
+                if tmp is not None and not tmp.is_file():
+                    record.update(status="failed", error_type="MissingOutput", failed_step=i + 1,
+                                  error=f"{step['label']}: the command reported success but wrote "
+                                        "no output file")
+                    break
+                record["steps"].append({"run": step["run"], "label": step["label"],
+                                        "output": step["output"],
+                                        "metrics": _rename_paths(report, names)})
+                if tmp is not None:
+                    parts.append((tmp, final))
+                    if step["mesh_output"]:
+                        current = tmp  # a chain: this output is the next step's input
+                        last_mesh = final
+        if record["status"] == "ok":
+            for tmp, final in parts:
+                os.replace(tmp, final)
+            for _, final in parts:
+                record["outputs"].append({"path": final.relative_to(out_root).as_posix(),
+                                          "size": final.stat().st_size, "sha256": sha256_of(final)})
+            if task.get("thumbnail"):
+                _thumbnail(record, last_mesh, out_root, task["thumbnail"])
+    finally:
+        for tmp, _ in parts:
+            tmp.unlink(missing_ok=True)
+    timings["total"] = round(time.perf_counter() - t_start, 4)
+    record["timings"] = timings
+    record["worker"] = {"pid": os.getpid()}
+    _TASKS_DONE += 1
+    return record
+
+
+def _thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict) -> None:
+    """Render a small image of ``mesh_path`` for the report; failures only note it."""
+    try:
+        from .. import render
+        from ..io import load
+    except ImportError as exc:
+        record["thumbnail_error"] = f"no renderer: {exc}"
+        return
+    target = out_root / spec["path"]
+    tmp = part_name(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        m = load(mesh_path)
+        img = render.render_mesh(m.V, m.F, size=tuple(spec["size"]))
+        render.save_png(img, tmp)
+        os.replace(tmp, target)
+        record["thumbnail"] = spec["path"]
+    except Exception as exc:  # noqa: BLE001 - a missing thumbnail must not fail the input
+        record["thumbnail_error"] = f"{type(exc).__name__}: {_one_line(str(exc))}"
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _used_up(task: dict) -> str | None:
+    """Why this worker process should be replaced before running another input
+    (None: it may go on).  pymeshlab leaks over long loops (DESIGN.md section 8)."""
+    n, mem = task.get("tasks_per_worker"), task.get("recycle_memory")
+    if n and _TASKS_DONE >= n:
+        return f"recycling after {_TASKS_DONE} inputs"
+    if mem:
+        import psutil
+
+        rss = psutil.Process().memory_info().rss
+        if rss > mem:
+            return f"recycling at {rss / 2**20:.0f} MiB resident"
+    return None
+
+
+def _recycle_if_used_up(task: dict) -> None:
+    """Hand the task back and replace this worker process when it is used up.
+
+    Checked when a task *starts*, so the process holds no running work: the
+    task goes back to the scheduler (``Reschedule``, not a failure, no retry
+    used), the worker closes without its nanny, and the nanny starts a fresh
+    process (the mechanism of Dask's own ``lifetime`` restarts).
+    """
+    reason = _used_up(task)
+    if reason is None:
+        return
+    try:
+        from distributed import Reschedule, get_worker
+
+        w = get_worker()
+    except (ImportError, ValueError):
+        return  # not on a Dask worker (a direct call): nothing to recycle
+    if not getattr(w, "_spectral_relief_recycling", False):
+        w._spectral_relief_recycling = True
+        w.loop.add_callback(_retire_and_exit, w, reason)
+    raise Reschedule()
+
+
+async def _retire_and_exit(w, reason: str) -> None:
+    """Stop getting tasks, move finished results away, then end the process.
+
+    ``os._exit`` skips interpreter finalisation on purpose: pymeshlab's static
+    destructors can abort at exit (``malloc_consolidate(): unaligned fastbin
+    chunk``, seen here), which Dask would count against the next task.
+    """
+    import asyncio
+    import logging
+
+    logging.getLogger("distributed.worker").info("spectral-relief: %s (%s)", reason, w.address)
+    try:
+        await w.scheduler.retire_workers(workers=[w.address], close_workers=False, remove=False,
+                                         stimulus_id=f"spectral-relief-recycle-{time.time()}")
+    except Exception:  # noqa: BLE001 - exit anyway; the nanny starts a new process
+        pass
+    # results of earlier inputs that are still here (not yet fetched by the
+    # client, which releases each one once recorded) would be lost and run again
+    deadline = time.monotonic() + 30.0
+    while len(w.data) and time.monotonic() < deadline:
+        await asyncio.sleep(0.05)
+    await asyncio.sleep(0.1)
+    os._exit(0)
