@@ -113,7 +113,8 @@ class Camera:
                 "window": [left * scale, right * scale, bottom * scale, top * scale]}
 
 
-def _parse_view(view) -> tuple[np.ndarray, np.ndarray]:
+def _parse_view(view, up=None) -> tuple[np.ndarray, np.ndarray]:
+    user_up = up
     if isinstance(view, str):
         key = view.strip().lower()
         if key.startswith("+"):
@@ -132,6 +133,15 @@ def _parse_view(view) -> tuple[np.ndarray, np.ndarray]:
     if not np.isfinite(n) or n == 0:
         raise ParameterError(f"view vector must be finite and non-zero, got {view!r}")
     d = d / n
+    if user_up is not None:
+        try:
+            up = np.asarray(user_up, dtype=np.float64).reshape(3)
+        except (TypeError, ValueError):
+            raise ParameterError(f"up must be a vector (x, y, z), got {user_up!r}") from None
+        un = np.linalg.norm(up)
+        if not np.isfinite(un) or un == 0 or abs(np.dot(d, up / un)) > 0.999:
+            raise ParameterError(f"up {user_up!r} must be non-zero and not along the view direction")
+        return d, up / un
     up = np.asarray(up, dtype=np.float64)
     if abs(np.dot(d, up)) > 0.99:  # looking along the up axis: take another one
         up = np.array([0.0, 0.0, -1.0]) if d[1] > 0 else np.array([0.0, 0.0, 1.0])
@@ -139,7 +149,8 @@ def _parse_view(view) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fit_camera(V, *, view="z", projection: str = "orthographic", size=(800, 600),
-               margin: float = 0.05, fov: float = 30.0, reserve_right: int = 0) -> Camera:
+               margin: float = 0.05, fov: float = 30.0, reserve_right: int = 0,
+               up=None) -> Camera:
     """The camera that looks at ``V`` from ``view`` and frames it in the image.
 
     Parameters
@@ -158,6 +169,9 @@ def fit_camera(V, *, view="z", projection: str = "orthographic", size=(800, 600)
         Vertical field of view of the perspective camera, degrees.
     reserve_right : int
         Pixels kept free on the right (for a colour bar).
+    up : (3,) float, optional
+        The direction that points up in the image (default: +y, or -z/+z when
+        looking along y).
     """
     V = np.asarray(V, dtype=np.float64)
     w, h = _size(size)
@@ -165,7 +179,7 @@ def fit_camera(V, *, view="z", projection: str = "orthographic", size=(800, 600)
         raise ParameterError(f"projection must be 'orthographic' or 'perspective', got {projection!r}")
     if not 0 <= reserve_right < w - 8:
         raise ParameterError(f"reserve_right={reserve_right} leaves no room in a {w} px wide image")
-    d, up = _parse_view(view)
+    d, up = _parse_view(view, up)
     lo, hi = V.min(axis=0), V.max(axis=0)
     c = 0.5 * (lo + hi)
     R = float(np.max(np.linalg.norm(V - c, axis=1)))
@@ -544,7 +558,8 @@ class Renderer:
                     light="raking:25", color=None, vertex_colors=None, scalars=None,
                     cmap: str = "viridis", colorbar: bool = False, background=(1.0, 1.0, 1.0),
                     vmin: float | None = None, vmax: float | None = None,
-                    colorbar_label: str | None = None, camera: Camera | None = None) -> np.ndarray:
+                    colorbar_label: str | None = None, camera: Camera | None = None,
+                    up=None) -> np.ndarray:
         """Render a mesh to an ``(h, w, 3)`` uint8 image; see :func:`render_mesh`."""
         from .colormap import apply_cmap, colorbar_panel, scalar_range
 
@@ -582,7 +597,8 @@ class Renderer:
         if colorbar and scalars is not None:
             bar_w = max(60, min(120, w // 7))
         if camera is None:
-            camera = fit_camera(V, view=view, projection=projection, size=(w, h), reserve_right=bar_w)
+            camera = fit_camera(V, view=view, projection=projection, size=(w, h), reserve_right=bar_w,
+                                up=up)
         shade = vertex_shading(V, F, camera, light)
         colors = np.clip(base * shade[:, None], 0.0, 1.0)
         img = self.render_colors(V, F, colors, camera, background=background)
@@ -640,6 +656,9 @@ def render_mesh(V, F, *, view="z", projection: str = "orthographic", size=(800, 
     background : (3,) float
     renderer : Renderer, optional
         Default: the process-wide shared one.
+    **kwargs
+        ``up`` (image up vector), ``vmin``/``vmax`` (scalar range),
+        ``colorbar_label``, ``camera`` (a :class:`Camera` to use as is).
 
     Returns
     -------
@@ -758,7 +777,7 @@ def render_sheet(images, labels=None, *, columns: int | None = None, pad: int = 
 def eigenvector_sheet(V, F, eigenvectors, indices, *, eigenvalues=None, view="z",
                       projection: str = "orthographic", size=(320, 320), cmap: str = "coolwarm",
                       light="headlight", columns: int | None = None, title: str | None = None,
-                      renderer: Renderer | None = None) -> np.ndarray:
+                      up=None, renderer: Renderer | None = None) -> np.ndarray:
     """Several eigenvectors side by side, each labelled with its index (seed Figure 6).
 
     Each panel colours the mesh by one eigenvector with a range symmetric
@@ -794,7 +813,7 @@ def eigenvector_sheet(V, F, eigenvectors, indices, *, eigenvalues=None, view="z"
     if bad:
         raise ParameterError(f"eigenvector indices {bad} out of range 0..{Phi.shape[1] - 1}")
     r = renderer if renderer is not None else shared_renderer()
-    camera = fit_camera(V, view=view, projection=projection, size=size)
+    camera = fit_camera(V, view=view, projection=projection, size=size, up=up)
     panels, labels = [], []
     for i in idx:
         lo, hi = scalar_range(Phi[:, i], symmetric=True)
@@ -802,7 +821,8 @@ def eigenvector_sheet(V, F, eigenvectors, indices, *, eigenvalues=None, view="z"
                                     light=light, camera=camera, size=size))
         lab = f"k = {i}"
         if eigenvalues is not None:
-            lab += f"   \u03bb = {float(np.asarray(eigenvalues)[i]):.4g}"
+            # spelt out: Pillow's default font has no Greek glyphs
+            lab += f"   lambda = {float(np.asarray(eigenvalues)[i]):.4g}"
         labels.append(lab)
     return render_sheet(panels, labels, columns=columns, title=title)
 

@@ -276,6 +276,17 @@ def test_fit_camera_frames_the_object():
         assert abs((cols.min() + cols.max()) / 2 - 99.5) <= 1.5
 
 
+def test_up_vector_rotates_the_image():
+    V, F = grid(10, 3, size=1.0)  # long in x, short in y
+    V[:, 1] *= 0.2
+    tall = R.silhouette_mask(V, F, R.fit_camera(V, size=(100, 100), up=(1, 0, 0)))
+    wide = R.silhouette_mask(V, F, R.fit_camera(V, size=(100, 100)))
+    assert tall.any(axis=1).sum() > 3 * tall.any(axis=0).sum()
+    assert wide.any(axis=0).sum() > 3 * wide.any(axis=1).sum()
+    with pytest.raises(ParameterError, match="up"):
+        R.fit_camera(V, view="z", up=(0, 0, 1))
+
+
 def test_colormap():
     c = apply_cmap(np.array([0.0, 0.5, 1.0, np.nan]), cmap="viridis")
     assert np.allclose(c[0], [0.267, 0.005, 0.329]) and np.allclose(c[2], [0.993, 0.906, 0.144])

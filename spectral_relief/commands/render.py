@@ -94,9 +94,10 @@ def _scalars(mesh, spec: str, view):
               help="Several views side by side, e.g. z,x,iso (use ';' between x,y,z vectors).")
 @click.option("--projection", type=click.Choice(["orthographic", "perspective"]),
               default="orthographic", show_default=True)
+@click.option("--up", default=None, help="Image up direction x,y,z (default +y).")
 @json_option
 def command(mesh: Path, output: Path, view: str, size, light: str, color: str, colorbar: bool,
-            sheet: str | None, projection: str, as_json: bool) -> None:
+            sheet: str | None, projection: str, up: str | None, as_json: bool) -> None:
     """Render MESH offscreen (no display needed) to the PNG file OUTPUT."""
     import time
 
@@ -108,7 +109,15 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
     m = load(mesh)
     views = [_view(v) for v in _split_views(sheet)] if sheet else [_view(view)]
     sc = _scalars(m, color, views[0])
-    kwargs = dict(projection=projection, size=size, light=light)
+    up_vec = None
+    if up is not None:
+        try:
+            up_vec = tuple(float(x) for x in up.split(","))
+        except ValueError:
+            raise click.BadParameter(f"--up {up!r}: give x,y,z") from None
+        if len(up_vec) != 3:
+            raise click.BadParameter(f"--up {up!r}: give x,y,z")
+    kwargs = dict(projection=projection, size=size, light=light, up=up_vec)
     if sc is not None:
         from ..colormap import scalar_range
 
@@ -116,8 +125,6 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
         lo, hi = scalar_range(s, symmetric=symmetric)
         kwargs.update(scalars=s, cmap=cmap, vmin=lo, vmax=hi, colorbar=colorbar,
                       colorbar_label=label)
-        if symmetric and light.startswith("raking"):
-            pass  # the user asked for it; shadows darken the colours
     images = []
     for v in views:
         if sc is not None and color.startswith("depth") and len(views) > 1:
