@@ -468,3 +468,26 @@ def test_sigint_then_resume_matches_uninterrupted(batch_dir, cluster):
     assert summary.ran == N_INPUTS - len(recs) and summary.skipped == len(recs)
     assert _records_without_timings(manifest) == \
         _records_without_timings(ref_job.output_folder / "manifest.jsonl")
+
+
+def test_thumbnails_or_a_recorded_reason(tmp_path):
+    """[report] thumbnails = true: a PNG of the thumbnail size from render.py, or,
+    where rendering is unavailable, no image and the reason in the record."""
+    from PIL import Image
+
+    from spectral_relief.batch.runner import _task
+
+    _tree(tmp_path)
+    p = _write_job(tmp_path, output_opts="")
+    p.write_text(p.read_text() + "\n[report]\nthumbnails = true\nthumbnail_size = [96, 64]\n")
+    job = load_job(p)
+    inp = discover(job)[0]
+    rec = process_input(_task(job, inp, output_names(job, inp)))
+    assert rec["status"] == "ok"
+    if rec["thumbnail"] is None:
+        assert rec["thumbnail_error"]
+        pytest.skip(f"no renderer here: {rec['thumbnail_error']}")
+    assert rec["thumbnail"] == "thumbs/a.obj.png"
+    with Image.open(job.output_folder / rec["thumbnail"]) as im:
+        assert im.size == (96, 64)
+        assert len(np.unique(np.asarray(im.convert("L")))) > 4  # shaded, not a blank image

@@ -24,9 +24,18 @@ folder and naming pattern, and the cluster to run on::
     memory = "4GiB"                     # per worker; a worker above it is restarted
     retries = 2                         # worker losses tolerated per input
     tasks_per_worker = 50               # recycle a worker after this many inputs
+    recycle_memory = "3GiB"             # ... or above this resident size (default 60 % of memory)
 
     [report]                            # optional
-    thumbnails = true                   # render a thumbnail per mesh (needs render.py)
+    thumbnails = true                   # render a thumbnail per mesh (spectral_relief.render)
+    thumbnail_size = [160, 120]
+
+Booleans become flags (``ascii = true`` -> ``--ascii``; ``--x/--no-x`` options
+take either name), lists become repeated options for ``multiple`` options,
+consecutive values for ``nargs`` > 1 and one comma-joined word otherwise.
+A step's ``suffix = "png"`` sets the extension of its output file.  Every key
+is checked against the command's declared click parameters and types before
+anything runs.
 
 Every error names the job file and the line of the offending key, like a
 compiler: ``job.toml:7: [[step]] 1 (clean): unknown option 'decimat' ...``.

@@ -1,4 +1,19 @@
-"""Running a job on Dask: cluster, submission, results, resume, interrupts."""
+"""Running a job on Dask: cluster, submission, results, resume, interrupts.
+
+- Local cluster (default): worker processes with one thread each and native
+  thread pools at one thread (``OMP_NUM_THREADS=1`` ...), a memory limit per
+  worker (the nanny restarts a worker above 95 % of it), ``retries`` lost
+  workers tolerated per input, then the input is recorded as failed
+  (``WorkerLost``).  Workers are replaced after ``tasks_per_worker`` inputs or
+  above ``recycle_memory`` (see :mod:`.worker`).
+- Existing scheduler (``--scheduler`` / ``[cluster] scheduler``): the workers
+  must see the same file system paths and have spectral_relief installed; their
+  thread and memory settings are the cluster's own.
+- Each input is one task; only file paths travel, never arrays.  A failure on
+  an input is a record, not an exception, so the batch goes on.
+- Ctrl-C: the futures are cancelled, the cluster closed, temporary files and
+  outputs without a record removed; the manifest holds every finished input.
+"""
 
 from __future__ import annotations
 

@@ -191,7 +191,8 @@ def _thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict) -> Non
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         m = load(mesh_path)
-        img = render.render_mesh(m.V, m.F, size=tuple(spec["size"]))
+        # an oblique view reads for any mesh, flat ones included
+        img = render.render_mesh(m.V, m.F, view="iso", size=tuple(spec["size"]))
         render.save_png(img, tmp)
         os.replace(tmp, target)
         record["thumbnail"] = spec["path"]
