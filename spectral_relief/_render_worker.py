@@ -13,11 +13,14 @@ Why a separate process: open3d's Filament renderer on Mesa's software Vulkan
 the whole process on some misuse (Filament panics call ``std::terminate``).
 The parent puts a timeout on every answer and restarts the worker.
 
-Why unlit: on this stack the lit Filament shaders stall and hang after a few
-geometry changes (measured: 4-28 s per frame, then no answer), while the
-unlit shader renders in well under a second and never hung.  Shading (the
-lights, the raking light's cast shadows) is therefore computed per vertex by
-the parent and baked into the vertex colours; Filament rasterises.
+Geometry is sent as an ``open3d.t.geometry.TriangleMesh`` (tensor mesh):
+with the legacy ``open3d.geometry.TriangleMesh``, frames after a geometry
+change were measured to stall for 1-28 s (lit or unlit shader) and then to
+hang for good after a few changes; with the tensor mesh, frames take tens of
+milliseconds.  The worker draws unlit: shading (the lights, the raking
+light's cast shadows) is computed by the parent per vertex, by ray casting,
+and baked into the vertex colours, so colours and shadows are exact and the
+same on every machine.
 """
 
 from __future__ import annotations

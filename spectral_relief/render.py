@@ -8,9 +8,11 @@ renderer costs a restart, never the caller; every answer has a timeout.
 Lighting is computed here, per vertex, and baked into the vertex colours that
 the worker draws unlit: a raking light with cast shadows (ray-cast through
 :class:`spectral_relief.raycast.RayCaster`), a studio set-up, a headlight, or
-none.  Reasons (measured on this stack): Filament's lit shaders stall for
-4-28 s per frame and then hang after a few geometry changes, while the unlit
-shader draws an 800 x 600 frame in well under a second and is deterministic.
+none.  Why baked rather than Filament's lights: the raking light's cast
+shadows are exact (a ray per vertex toward the light), colours come out as
+given (an unlit colour 0.5 is pixel 128), and the result does not depend on
+Filament's shadow-map settings.  See the worker's docstring for what was
+measured about Filament on Mesa's lavapipe.
 
 The camera model is shared with :func:`silhouette_mask`, which ray-casts the
 same pixels, so tests can check that the object is where the camera puts it.
@@ -42,7 +44,7 @@ from .errors import ParameterError, RenderError
 
 __all__ = ["Camera", "Renderer", "render_mesh", "save_png", "render_sheet", "eigenvector_sheet",
            "fit_camera", "silhouette_mask", "vertex_normals", "vertex_shading", "parse_light",
-           "distance_to_mesh", "shared_renderer", "DEFAULT_COLOR"]
+           "distance_to_mesh", "mean_curvature", "shared_renderer", "DEFAULT_COLOR"]
 
 #: The plain material colour: a light clay, so that shading reads.
 DEFAULT_COLOR = (0.86, 0.84, 0.80)
@@ -825,6 +827,23 @@ def eigenvector_sheet(V, F, eigenvectors, indices, *, eigenvalues=None, view="z"
             lab += f"   lambda = {float(np.asarray(eigenvalues)[i]):.4g}"
         labels.append(lab)
     return render_sheet(panels, labels, columns=columns, title=title)
+
+
+def mean_curvature(V, F) -> np.ndarray:
+    """Signed mean curvature per vertex, ``(n,)``, from the cotangent Laplacian.
+
+    ``H = (M^-1 L V) . n / 2`` (L positive semi-definite, n the outward vertex
+    normal), so a sphere of radius r has ``H = 1/r``; used to colour a mesh by
+    curvature.  Boundary vertices carry the boundary's geodesic curvature term
+    and read high.
+    """
+    from .laplacian import cotangent_laplacian, mass_matrix
+
+    V, F = check_mesh_arrays(V, F)
+    L = cotangent_laplacian(V, F)
+    m = np.asarray(mass_matrix(V, F).diagonal()).reshape(-1)
+    Hn = (L @ V) / np.maximum(m, 1e-300)[:, None]
+    return 0.5 * np.einsum("ij,ij->i", Hn, vertex_normals(V, F))
 
 
 def distance_to_mesh(V, V_ref, F_ref) -> np.ndarray:

@@ -321,6 +321,12 @@ def test_save_png_roundtrip(tmp_path):
         R.save_png(img.astype(float), tmp_path / "y.png")
 
 
+def test_mean_curvature_of_a_sphere_is_one_over_radius():
+    V, F = icosphere(4, radius=2.0)
+    H = R.mean_curvature(V, F)
+    assert np.allclose(H, 0.5, rtol=0.02)
+
+
 def test_distance_to_mesh():
     V, F = icosphere(3)
     d = R.distance_to_mesh(V * 1.1, V, F)
@@ -358,6 +364,8 @@ def test_cli_render_and_sheet(tmp_path):
         assert main(["render", str(mesh), "-o", str(out2), "--size", "80x60",
                      "--sheet", "z,x,iso", "--color", "eigen:2", "--light", "headlight"]) == 0
         assert load_png(out2).shape[1] >= 3 * 80
+        assert main(["render", str(mesh), "-o", str(out), "--size", "80x60",
+                     "--color", "curvature", "--up", "1,0,0"]) == 0
         assert main(["render", str(mesh), "-o", str(out), "--light", "disco"]) == 1
         assert main(["render", str(mesh), "-o", str(out), "--color", "eigen:x"]) == 1
     finally:

@@ -64,6 +64,13 @@ def _scalars(mesh, spec: str, view):
 
         basis = compute_basis(mesh.V, mesh.F, k + 1)
         return np.asarray(basis.eigenvectors)[:, k], "coolwarm", True, f"eigenvector {k}"
+    if kind == "curvature":
+        from ..render import mean_curvature
+
+        H = mean_curvature(mesh.V, mesh.F)
+        # robust range: a few boundary or spike vertices must not wash out the map
+        lim = float(np.percentile(np.abs(H), 98)) or 1.0
+        return np.clip(H, -lim, lim), "coolwarm", True, "mean curvature"
     if kind == "error":
         if not arg:
             raise ParameterError("--color error:REF needs a reference mesh file")
@@ -72,7 +79,7 @@ def _scalars(mesh, spec: str, view):
 
         ref = load(arg)
         return distance_to_mesh(mesh.V, ref.V, ref.F), "viridis", False, "distance"
-    raise ParameterError(f"unknown --color {spec!r}; use none, depth, eigen:K or error:REF")
+    raise ParameterError(f"unknown --color {spec!r}; use none, depth, curvature, eigen:K or error:REF")
 
 
 @click.command("render")
@@ -86,8 +93,8 @@ def _scalars(mesh, spec: str, view):
 @click.option("--light", default="raking:25", show_default=True,
               help="raking:ELEVATION[:AZIMUTH] (grazing light, cast shadows), studio, headlight, flat.")
 @click.option("--color", "color", default="none", show_default=True,
-              help="none, depth, eigen:K (K-th Laplacian eigenvector) or error:REF "
-                   "(distance to a reference mesh).")
+              help="none, depth, curvature (mean), eigen:K (K-th Laplacian eigenvector) or "
+                   "error:REF (distance to a reference mesh).")
 @click.option("--colorbar/--no-colorbar", default=True, show_default=True,
               help="Draw a colour bar when --color is not none.")
 @click.option("--sheet", default=None,
