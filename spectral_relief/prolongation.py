@@ -30,7 +30,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._validate import check_mesh_arrays
-from .errors import MeshError, ParameterError, RenderError
+from .errors import MeshError, ParameterError, RenderError, SolverError
 
 __all__ = ["closest_barycentric", "prolongation_matrix", "smooth_prolongation", "build_proxy",
            "lifted_subspace"]
@@ -168,7 +168,7 @@ def build_proxy(V, F, *, target_vertices: int = 20000, method: str = "clustering
 
 def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices: int = 20000,
                     method: str = "clustering", smoothing: int = 4, L=None, proxy=None,
-                    threads: int | None = 1):
+                    tol: float = 1e-4, threads: int | None = 1):
     """A basis of ``m`` smooth functions on ``(V, F)`` built through a proxy.
 
     1. The proxy: a decimated copy with about ``proxy_vertices`` vertices
@@ -200,6 +200,8 @@ def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices:
         The full mesh's operator.
     proxy : Mesh, optional
         A proxy to use instead of building one.
+    tol : float
+        Relative residual of the coarse eigenpairs (only their span matters).
     threads : int or None
         BLAS threads during the eigensolve.
 
@@ -246,9 +248,25 @@ def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices:
     Dm = sp.diags(d / d.mean())
     info["galerkin_seconds"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    lam1 = (4.0 * np.pi / P.shape[1]) ** 2
-    lam, W, einfo = eigenpairs(A, Dm, m, sigma=-0.1 * lam1, threads=threads)
+    # Shift: a tenth of the Rayleigh quotient of the proxy's x, y, z (linear
+    # functions sit near the bottom of the spectrum, above the constants).
+    Xc = proxy.vertices[used] - proxy.vertices[used].mean(0)
+    num = np.einsum("ij,ij->j", Xc, A @ Xc)
+    den = np.einsum("ij,ij->j", Xc, Dm @ Xc)
+    rq = float(np.min(num / np.maximum(den, 1e-300)))
+    if not np.isfinite(rq) or rq <= 0:
+        rq = (4.0 * np.pi / P.shape[1]) ** 2
+    # A loose tolerance: only the span matters here (the session rotates the
+    # basis by Rayleigh-Ritz with the full operator), and the biharmonic-like
+    # spectrum is too wide for the block solver's default 1e-8.
+    try:
+        lam, W, einfo = eigenpairs(A, Dm, m, sigma=-0.1 * rq, tol=tol, threads=threads)
+    except (SolverError, np.linalg.LinAlgError) as exc:
+        raise SolverError(f"the proxy's coarse eigenproblem did not converge ({exc}); "
+                          "try another basis_size or proxy_vertices") from exc
     info["eigen_seconds"] = time.perf_counter() - t0
     info["eigen_method"] = einfo.get("method")
-    return Subspace(W, lam * scale, prolongation=P, info=info)
+    space = Subspace(W, lam * scale, prolongation=P, info=info)
+    space._coarse[("normal", id(L))] = sp.csr_matrix(A * scale)  # reused by the session
+    return space
 

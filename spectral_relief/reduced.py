@@ -97,6 +97,9 @@ class Subspace:
         if self.P is not None and self.P.shape[1] != W.shape[0]:
             raise ParameterError(f"prolongation has {self.P.shape[1]} columns, W {W.shape[0]} rows")
         self.info = dict(info or {})
+        # Sparse coarse matrices P^T K P already formed, by (kind, id(K)):
+        # shared by rotations of the same basis (same P).
+        self._coarse: dict = {}
 
     @classmethod
     def from_basis(cls, basis, m: int | None = None) -> "Subspace":
@@ -156,13 +159,18 @@ class Subspace:
             LW = L @ self.W
             G = LW.T @ LW
         else:
-            LP = sp.csr_matrix(L @ self.P)
-            G = self.W.T @ (sp.csr_matrix(LP.T @ LP) @ self.W)
+            key = ("normal", id(L))
+            if key not in self._coarse:
+                LP = sp.csr_matrix(L @ self.P)
+                self._coarse[key] = sp.csr_matrix(LP.T @ LP)
+            G = self.W.T @ (self._coarse[key] @ self.W)
         return 0.5 * (G + G.T)
 
     def rotated(self, Y: np.ndarray, eigenvalues: np.ndarray, **info) -> "Subspace":
         """The basis ``Phi @ Y`` with new frequencies."""
-        return Subspace(self.W @ Y, eigenvalues, prolongation=self.P, info={**self.info, **info})
+        out = Subspace(self.W @ Y, eigenvalues, prolongation=self.P, info={**self.info, **info})
+        out._coarse = self._coarse
+        return out
 
     def __repr__(self) -> str:
         kind = "exact" if self.P is None else f"lifted from {self.P.shape[1]} vertices"
