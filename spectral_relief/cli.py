@@ -65,7 +65,13 @@ def cli(ctx: click.Context, debug: bool) -> None:
 
 
 def _debug_requested(argv: list[str]) -> bool:
-    return "--debug" in argv
+    """``--debug`` among the group's options, i.e. before the sub-command."""
+    for arg in argv:
+        if arg == "--debug":
+            return True
+        if not arg.startswith("-"):
+            return False
+    return False
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -19,6 +19,7 @@ folder, then renamed over the target.
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
 import struct
@@ -249,23 +250,23 @@ def _precheck_off(path: Path) -> None:
             nv, nf = int(first[0]), int(first[1])
         except (IndexError, ValueError):
             return  # malformed header: pymeshlab reports it
-        for _ in range(nv):
-            if next(lines, None) is None:
-                return
-        for _ in range(nf):
-            row = next(lines, None)
-            if row is None:
-                return
-            try:
-                k = int(row[0])
-                idx = [int(t) for t in row[1:1 + k]]
-            except ValueError:
-                raise MeshFileError(f"{path}: a face line holds non-integer indices") from None
-            bad = [i for i in idx if i < 0 or i >= nv]
-            if bad:
-                raise MeshFileError(
-                    f"{path}: a face references vertex {bad[0]} but the file has {nv} vertices "
-                    f"(valid indices are 0..{nv - 1})")
+        if nv < 0 or nf < 0:
+            return
+        # Skip the vertex lines, then check all face indices at once.
+        if sum(1 for _ in itertools.islice(lines, nv)) < nv:
+            return
+        rows = list(itertools.islice(lines, nf))
+    try:
+        counts = np.fromiter((int(r[0]) for r in rows), dtype=np.int64, count=len(rows))
+        flat = np.fromiter((int(t) for r, k in zip(rows, counts) for t in r[1:1 + k]),
+                           dtype=np.int64)
+    except ValueError:
+        raise MeshFileError(f"{path}: a face line holds non-integer indices") from None
+    bad = (flat < 0) | (flat >= nv)
+    if bad.any():
+        raise MeshFileError(
+            f"{path}: a face references vertex {int(flat[bad][0])} but the file has {nv} "
+            f"vertices (valid indices are 0..{nv - 1})")
 
 
 def _first_bad_vertex_line(path: Path) -> int | None:
@@ -362,9 +363,24 @@ class _AtomicPath:
 
 
 def _umask() -> int:
-    mask = os.umask(0)
+    """The process umask, read without changing it (os.umask would set it,
+    process-wide, for a moment that other threads could write files in)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return _UMASK_AT_IMPORT
+
+
+def _read_umask_once() -> int:
+    mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+_UMASK_AT_IMPORT = _read_umask_once()
 
 
 def save(mesh: Mesh, path, *, binary: bool = True) -> Path:

@@ -84,6 +84,14 @@ def clip_at_plane(V, F) -> ClipResult:
     P[:, 2] = 0.0
     edge_vertex = np.full(E.shape[0], -1, dtype=np.int64)
     edge_vertex[np.flatnonzero(crossing)] = n + inv.reshape(-1)
+    # An edge whose front end lies exactly on the plane is cut at that very
+    # vertex: reuse it rather than make a duplicate (and zero-area faces).
+    on_plane_end = np.where(za == 0.0, uniq[:, 0], np.where(zb == 0.0, uniq[:, 1], -1))
+    reuse = on_plane_end >= 0
+    if reuse.any():
+        per_edge = on_plane_end[inv.reshape(-1)]
+        hit = np.flatnonzero(crossing)[per_edge >= 0]
+        edge_vertex[hit] = per_edge[per_edge >= 0]
     m = F.shape[0]
     # ev[f, j]: new vertex on edge j of face f (edge j runs from corner j to j+1).
     ev = edge_vertex.reshape(3, m).T
@@ -108,6 +116,8 @@ def clip_at_plane(V, F) -> ClipResult:
         else:           # only c0 in front: triangle (c0, e0, e2)
             new_faces.append(np.stack([c[:, 0], e[:, 0], e[:, 2]], 1))
     Fn = np.concatenate(new_faces) if new_faces else np.zeros((0, 3), np.int64)
+    # Faces that collapsed onto a reused on-plane vertex have no area.
+    Fn = Fn[(Fn[:, 0] != Fn[:, 1]) & (Fn[:, 1] != Fn[:, 2]) & (Fn[:, 2] != Fn[:, 0])]
     Vall = np.vstack([V, P])
     used = np.zeros(Vall.shape[0], bool)
     used[Fn.reshape(-1)] = True

@@ -41,6 +41,12 @@ def test_relief_within_budget_and_in_front(scene):
     assert 0 < m["depth_order_preserved"] <= 1
     assert set(m["timings"]) >= {"visibility", "attenuation", "reconstruction", "clip", "solid"}
     assert is_watertight(*res.solid)
+    # The clip leaves no slivers or doubled vertices where the relief touches the plane.
+    from spectral_relief.cleanup import face_areas
+
+    S = res.surface.vertices
+    assert face_areas(S, res.surface.faces).min() > 0
+    assert np.unique(S, axis=0).shape[0] == S.shape[0]
     # Every part has a constraint; constraints are visible input vertices.
     assert res.visible[res.constrained].all()
 

@@ -49,3 +49,14 @@ def test_solid_is_watertight_and_on_the_plate():
     assert vol > 0
     with pytest.raises(ParameterError):
         relief_solid(r.vertices, r.faces, base=0.0)
+
+
+def test_clip_with_vertices_on_the_plane_makes_no_duplicates_or_slivers():
+    from spectral_relief.cleanup import face_areas
+
+    V = np.array([[0, 0, 0], [1, 0, 1], [0, 1, -1], [1, 1, 1.0]])
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    r = clip_at_plane(V, F)
+    assert np.unique(r.vertices, axis=0).shape[0] == r.vertices.shape[0]
+    assert face_areas(r.vertices, r.faces).min() > 0
+    assert r.vertices[:, 2].min() == 0.0
