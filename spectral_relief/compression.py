@@ -91,7 +91,9 @@ def partition(n: int, F: np.ndarray, *, patch_size: int = 1000) -> np.ndarray:
         if dist[s] == 0:
             break
         seeds.append(s)
-        dist = np.minimum(dist, dijkstra(A, indices=s, unweighted=True))
+        # s is the farthest vertex, so no distance above dist[s] can shrink:
+        # the search stops there (exact, and O(patch) instead of O(n) per seed).
+        dist = np.minimum(dist, dijkstra(A, indices=s, unweighted=True, limit=dist[s]))
     _, _, sources = dijkstra(A, indices=seeds, unweighted=True, min_only=True,
                              return_predecessors=True)
     lookup = np.full(n, -1, dtype=np.int64)
@@ -382,6 +384,9 @@ def read_srz(path) -> tuple[Encoded, np.ndarray | None]:
     version, bits, flags, n, m, psize, P, k, fh = _HEAD.unpack_from(data, 4)
     if version != _VERSION:
         raise MeshFileError(f"{path}: .srz version {version} is not supported (expected {_VERSION})")
+    if not (2 <= bits <= 24 and 1 <= P <= max(n, 1) and 0 <= k <= n and n >= 1):
+        raise MeshFileError(f"{path}: corrupt .srz header (bits={bits}, vertices={n}, "
+                            f"patches={P}, coefficients={k})")
     pos = 4 + _HEAD.size
     (glen,) = struct.unpack_from("<I", data, pos)
     pos += 4

@@ -15,7 +15,6 @@ pixel_size``, so the image's up is +y and its heights are +z.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -119,13 +118,6 @@ def heightfield_mesh(height, *, pixel_size: float = 1.0, base: float | None = No
 # 16-bit PNG
 # ---------------------------------------------------------------------------
 
-def _atomic_target(path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    return Path(tmp)
-
-
 def write_png16(path, height, *, pixel_size: float, units: str = "mm",
                 z_range: tuple[float, float] | None = None) -> dict:
     """Write a heightfield as a 16-bit grayscale PNG, atomically.
@@ -176,17 +168,16 @@ def write_png16(path, height, *, pixel_size: float, units: str = "mm",
     if per_inch is not None:
         dpi = per_inch / float(pixel_size)
         kwargs["dpi"] = (dpi, dpi)
+    from .io import atomic_path
+
     path = Path(path)
-    tmp = _atomic_target(path)
     try:
-        Image.fromarray(gray).save(tmp, format="PNG", **kwargs)
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise MeshFileError(f"{path}: could not write the PNG ({exc})") from exc
-    except BaseException:
-        tmp.unlink(missing_ok=True)
+        with atomic_path(path) as tmp:
+            Image.fromarray(gray).save(tmp, format="PNG", **kwargs)
+    except MeshFileError:
         raise
+    except OSError as exc:
+        raise MeshFileError(f"{path}: could not write the PNG ({exc})") from exc
     return dict(path=str(path), pixel_size=float(pixel_size), z_scale=float(z_scale),
                 z_offset=lo, units=units)
 
@@ -225,8 +216,8 @@ def read_png16(path) -> tuple[np.ndarray, dict]:
                 gray = np.asarray(im).astype(np.float64)
                 full = 65535.0
             else:
-                if mode not in ("L", "1"):
-                    im = im.convert("L")
+                if mode != "L":
+                    im = im.convert("L")  # 1-bit images become 0 / 255 too
                 gray = np.asarray(im).astype(np.float64)
                 full = 255.0
     except FileNotFoundError as exc:

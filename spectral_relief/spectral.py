@@ -46,6 +46,7 @@ import hashlib
 import json
 import os
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -225,12 +226,14 @@ class SpectralBasis:
                 phi = z["eigenvectors"]
                 n = phi.shape[0]
                 mass = sp.csr_matrix((z["mass_data"], z["mass_indices"], z["mass_indptr"]), shape=(n, n))
-        except (OSError, KeyError, ValueError) as exc:
+            if meta.get("format") != _FORMAT_VERSION:
+                raise ParameterError(f"{path}: basis format {meta.get('format')} is not supported "
+                                     f"(expected {_FORMAT_VERSION}); recompute it")
+            return cls(lam, phi, mass, meta["laplacian_kind"], meta["mesh_hash"], meta.get("info", {}))
+        except ParameterError:
+            raise
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise ParameterError(f"{path}: not a readable spectral basis file ({exc})") from exc
-        if meta.get("format") != _FORMAT_VERSION:
-            raise ParameterError(f"{path}: basis format {meta.get('format')} is not supported "
-                                 f"(expected {_FORMAT_VERSION}); recompute it")
-        return cls(lam, phi, mass, meta["laplacian_kind"], meta["mesh_hash"], meta.get("info", {}))
 
 
 def _jsonable(obj):

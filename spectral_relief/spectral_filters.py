@@ -176,7 +176,8 @@ def smooth(V, F, *, basis=None, k: int | None = None, lowpass: int | None = None
     V = np.asarray(V, dtype=np.float64)
     n = V.shape[0]
     if basis is None:
-        kk = k if k is not None else (min(int(lowpass), n) if lowpass is not None else min(n, 200))
+        used = int(np.unique(np.asarray(F)).size)  # the eigenproblem leaves out unused vertices
+        kk = k if k is not None else (min(int(lowpass), used) if lowpass is not None else min(used, 200))
         basis = compute_basis(V, F, kk, laplacian=laplacian, **basis_options)
     elif basis.n != n:
         raise ParameterError(f"basis has {basis.n} vertices but the mesh has {n}")

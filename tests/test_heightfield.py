@@ -86,7 +86,7 @@ def _png_ihdr(path):
 def test_png16_round_trip_with_scale(tmp_path):
     yy, xx = np.mgrid[:50, :70]
     h = 3.0 + 2.0 * np.sin(xx / 9.0) * np.cos(yy / 7.0)
-    out = tmp_path / "sub" / "relief.png"
+    out = tmp_path / "relief.png"
     info = write_png16(out, h, pixel_size=0.2, units="mm")
     assert _png_ihdr(out) == (70, 50, 16, 0)  # 16-bit grayscale
     back, meta = read_png16(out)
@@ -119,3 +119,10 @@ def test_png_without_metadata_and_errors(tmp_path):
         read_png16(bad)
     with pytest.raises(ParameterError):
         write_png16(tmp_path / "x.png", np.zeros((3, 3)), pixel_size=0)
+
+
+def test_png16_into_a_missing_folder_is_a_clear_error(tmp_path):
+    from spectral_relief import MeshFileError
+
+    with pytest.raises(MeshFileError, match="does not exist"):
+        write_png16(tmp_path / "nope" / "r.png", np.zeros((4, 4)), pixel_size=1.0)
