@@ -100,6 +100,13 @@ class ReliefParams:
         bounding-box diagonal count as detail and keep their depth.
     solid_resolution : int, default 512
         Grid points on the long side of the solid's relief surface.
+    reseat : bool, default True
+        With ``plane_offset`` 0 (the plane behind the deepest visible point),
+        translate the reconstructed relief along z so that its deepest
+        visible vertex lies on the plane again: between the attenuation
+        points the reconstruction can sink parts of the visible surface
+        behind the plane (hollows in a ground, say), which the clip would cut
+        out as holes.  False: clip as reconstructed (the seed's reading).
     backend : {"auto", "cholmod", "superlu"}, default "auto"
         Sparse direct solver.
     solver : {"full", "reduced"}, default "full"
@@ -147,6 +154,7 @@ class ReliefParams:
     seed: int = 0
     visibility_tol: float = 1e-4
     detail_scale: float = 0.02
+    reseat: bool = True
     solid_resolution: int = 512
     backend: str = "auto"
     solver: str = "full"
@@ -715,6 +723,15 @@ def finish_relief(X: np.ndarray, *, scene: Scene, p: ReliefParams, shift: np.nda
     n = scene.n
     recon_residual = _m.differential_residual(L, X, delta)
 
+    # Re-seat the result on the plane (see ReliefParams.reseat).
+    lift = 0.0
+    if p.reseat and p.plane_offset == 0.0 and scene.vis.any():
+        zmin_vis = float(X[scene.vis, 2].min())
+        if zmin_vis < 0:
+            lift = -zmin_vis
+            X = X.copy()
+            X[:, 2] += lift
+
     # 10 (scale first, so the budget is in the output's units).
     front = X[:, 2] >= 0
     scale = 1.0
@@ -800,6 +817,7 @@ def finish_relief(X: np.ndarray, *, scene: Scene, p: ReliefParams, shift: np.nda
         "parts_dropped_hidden": scene.dropped_parts,
         "pseudo_edges": int(solve_info.get("pseudo_edges", 0)),
         "cut_vertices": clip.cut_vertices,
+        "reseat_lift": lift * scale,
         "depth_budget": p.depth,
         "depth_compression": comp_info,
         "scale": scale,

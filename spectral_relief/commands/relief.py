@@ -97,6 +97,9 @@ def _beta(ctx, param, value):
               default="clustering", show_default=True,
               help="Reduced solver: decimation of the proxy.")
 @click.option("--no-repair", is_flag=True, help="Use the mesh as loaded (default: repair first).")
+@click.option("--no-reseat", is_flag=True,
+              help="Clip the reconstruction as it is, even where it sinks visible parts behind "
+                   "the plane (default: move it forward so no visible vertex is lost).")
 @click.option("--render", "render_png", type=click.Path(dir_okay=False, path_type=str),
               default=None, help="Also write a before/after render (PNG).")
 @json_option
@@ -104,7 +107,7 @@ def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
             perspective_strength, plane_offset, depth, width, base, solid_resolution,
             surface_out, laplacian, constraints, weight, connect, seed, backend, solver,
             basis_size, spectral_compression, basis_kind, proxy_vertices, proxy_method,
-            no_repair, render_png, as_json):
+            no_repair, no_reseat, render_png, as_json):
     """Turn the 3D scene MESH into a high relief and write it to OUTPUT."""
     from ..cleanup import repair
     from ..io import _format_of, load, save
@@ -118,7 +121,7 @@ def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
         constraints=constraints, weight=weight, connect=connect, seed=seed,
         solid_resolution=solid_resolution, backend=backend, solver=solver,
         basis_size=basis_size, spectral_compression=spectral_compression, basis=basis_kind,
-        proxy_vertices=proxy_vertices, proxy_method=proxy_method).validate()
+        proxy_vertices=proxy_vertices, proxy_method=proxy_method, reseat=not no_reseat).validate()
     # Check the outputs' formats before any work, so nothing is written on bad input.
     _format_of(Path(output))
     if surface_out:
