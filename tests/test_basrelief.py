@@ -282,3 +282,18 @@ def test_cli_mesh_to_solid_and_depth_to_png(tmp_path):
     from spectral_relief.cli import main
 
     assert main(["basrelief", "-o", str(tmp_path / "x.png")]) == 1
+
+
+def test_cli_render_writes_a_raking_light_view(tmp_path):
+    from PIL import Image
+
+    from spectral_relief.cli import main
+    from spectral_relief.io import save
+
+    V, F = icosphere(3)
+    save((V * [1.0, 0.7, 0.5], F), tmp_path / "blob.ply")
+    png = tmp_path / "view.png"
+    assert main(["basrelief", str(tmp_path / "blob.ply"), "-o", str(tmp_path / "r.png"),
+                 "--resolution", "64", "--render", str(png)]) == 0
+    img = np.asarray(Image.open(png).convert("L"), dtype=float)
+    assert img.std() > 5  # shading, not a blank image

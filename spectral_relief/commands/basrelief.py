@@ -97,10 +97,12 @@ def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
               show_default=True, help="Poisson solver: multigrid-CG, or sparse Cholesky.")
 @click.option("--max-triangles", type=click.IntRange(min=4), default=None,
               help="Mesh output: decimate to at most N triangles (quadric edge collapse).")
+@click.option("--render", "render_png", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Also write a raking-light render of the relief (PNG).")
 @json_option
 def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolution, alpha,
             silhouette, detail, height, width, base, projection, fov, margin, solver,
-            max_triangles, as_json):
+            max_triangles, render_png, as_json):
     """Make a bas relief of MESH (or of a depth image) and write it to -o.
 
     The depth map seen from --view is turned into gradients; steps steeper
@@ -176,5 +178,14 @@ def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolut
                           "watertight": bool(d.is_closed and d.is_two_manifold),
                           "boundary_edges": d.boundary_edges, "genus": d.genus,
                           "base_mm": base}
+    if render_png is not None:
+        from ..heightfield import heightfield_mesh
+        from ..render import render_mesh, save_png
+
+        # At most ~512 samples on the long side: the render's own resolution.
+        step = max(1, int(np.ceil(max(res.height.shape) / 512)))
+        Vr, Fr = heightfield_mesh(res.height[::step, ::step], pixel_size=res.pixel_size * step)
+        save_png(render_mesh(Vr, Fr, view="z", light="raking:25", size=(800, 600)), render_png)
+        report["render"] = str(render_png)
     report["time_s"] = time.perf_counter() - t0
     emit(report, as_json=as_json, title=f"basrelief: {source} -> {output}")
