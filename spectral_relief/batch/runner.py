@@ -230,6 +230,9 @@ def run_batch(job: Job, *, scheduler: str | None = None, workers: int | None = N
         interrupted, n_workers, ran = _run(job, todo, records, mpath, scheduler=scheduler,
                                       workers=workers, progress=progress_enabled()
                                       if progress is None else progress, on_record=on_record)
+        # the file is the truth: an interrupt can land between a record's write
+        # and its entry in memory
+        records = read_manifest(mpath)
     # one record per input, in input order (stale keys of other inputs are kept at the end)
     keys = [i.key for i in inputs]
     final = [records[k] for k in keys if k in records]
@@ -267,18 +270,21 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
 
     address = scheduler or job.scheduler
     cluster = None
+    before: set[int] = set()
     client = None
     futures: dict = {}
     interrupted = False
     n_workers = 0
     bar = None
     n_ok = n_failed = 0
+    written: set[str] = set()
     writer = ManifestWriter(mpath)
     try:
         if address:
             client = Client(address, timeout="30s")
         else:
             n_workers = workers or job.workers or _default_workers(job, len(todo))
+            before = _child_pids()
             cluster = local_cluster(n_workers, memory=job.memory, retries=job.retries)
             client = Client(cluster)
         n_workers = n_workers or len(client.scheduler_info().get("workers", {}))
@@ -291,14 +297,17 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
         bar = tqdm(total=len(todo), file=sys.stderr, unit="mesh", disable=not progress,
                    desc="batch", dynamic_ncols=True)
         for fut in as_completed(list(futures)):
-            task = futures.pop(fut)
+            task = futures[fut]
             try:
                 rec = fut.result()
             except Exception as exc:  # noqa: BLE001 - KilledWorker and friends: this input failed
                 rec = _lost_record(task, exc, job.retries)
-            fut.release()
             writer.append(rec)
+            written.add(task["key"])
             records[rec["input"]] = rec
+            # only now is the input off the list whose outputs an interrupt removes
+            del futures[fut]
+            fut.release()
             if rec.get("status") == "ok":
                 n_ok += 1
             else:
@@ -325,13 +334,53 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
                 client.close()
             if cluster is not None:
                 cluster.close()
+                # a worker hit by the same Ctrl-C may still be finishing its task
+                # (renaming outputs); it must be gone before the clean-up below
+                _reap_children(before)
             if futures:
-                _clean_unrecorded(job, list(futures.values()))
+                on_disk = read_manifest(mpath)
+
+                def vouched(t: dict) -> bool:
+                    r = on_disk.get(t["key"])
+                    return t["key"] in written or (r is not None and r.get("job") == t["job"]
+                                                   and r.get("input_stat") == t["input_stat"])
+
+                _clean_unrecorded(job, [t for t in futures.values() if not vouched(t)])
             remove_partials(job.output_folder)
         finally:
             if old_handler is not None:
                 signal.signal(signal.SIGINT, old_handler)
     return interrupted, n_workers, n_ok + n_failed
+
+
+def _child_pids() -> set[int]:
+    import psutil
+
+    return {c.pid for c in psutil.Process().children(recursive=True)}
+
+
+def _reap_children(before: set[int], timeout: float = 10.0) -> None:
+    """Wait for the worker processes started since ``before`` to end (kill them
+    after ``timeout``); multiprocessing's resource tracker is left alone."""
+    import psutil
+
+    procs = []
+    for c in psutil.Process().children(recursive=True):
+        if c.pid in before:
+            continue
+        try:
+            if any("resource_tracker" in part for part in c.cmdline()):
+                continue
+        except psutil.Error:
+            continue
+        procs.append(c)
+    _, alive = psutil.wait_procs(procs, timeout=timeout)
+    for c in alive:
+        try:
+            c.kill()
+        except psutil.Error:
+            pass
+    psutil.wait_procs(alive, timeout=5)
 
 
 def _main_thread() -> bool:
