@@ -491,3 +491,30 @@ def test_thumbnails_or_a_recorded_reason(tmp_path):
     with Image.open(job.output_folder / rec["thumbnail"]) as im:
         assert im.size == (96, 64)
         assert len(np.unique(np.asarray(im.convert("L")))) > 4  # shaded, not a blank image
+
+
+def test_lost_worker_becomes_a_failed_record(tmp_path):
+    """After the retries, Dask's KilledWorker is this input's failure, with a message."""
+    from distributed import KilledWorker
+
+    from spectral_relief.batch.runner import _lost_record, _task
+
+    _tree(tmp_path)
+    job = load_job(_write_job(tmp_path))
+    inp = discover(job)[0]
+    task = _task(job, inp, output_names(job, inp))
+    rec = _lost_record(task, KilledWorker("k", "tcp://w", 3), retries=2)
+    assert rec["status"] == "failed" and rec["error_type"] == "WorkerLost"
+    assert "died 3 times" in rec["error"] and rec["input"] == "in/a.obj"
+    assert rec["job"] == job.signature() and rec["outputs"] == []
+
+
+def test_check_lists_inputs_without_running(tmp_path, capsys):
+    from spectral_relief.cli import main
+
+    _tree(tmp_path)
+    assert main(["batch", str(_write_job(tmp_path)), "--check", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["inputs"] == 2
+    assert out["outputs"] == {"in/a.obj": ["a.clean.ply"], "in/sub/b.ply": ["sub/b.clean.ply"]}
+    assert not (tmp_path / "out").exists()
