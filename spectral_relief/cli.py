@@ -81,7 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     if not debug:
         warnings.showwarning = _show_warning
     try:
-        cli.main(args=args, prog_name="spectral-relief", standalone_mode=False)
+        rv = cli.main(args=args, prog_name="spectral-relief", standalone_mode=False)
+        if isinstance(rv, int) and not isinstance(rv, bool):
+            return rv  # a command's ctx.exit(code) comes back as its return value
     except click.exceptions.Abort:
         click.echo("spectral-relief: interrupted", err=True)
         return 130

@@ -335,6 +335,10 @@ def atomic_path(path) -> "_AtomicPath":
 
 
 class _AtomicPath:
+    # The temporary file lives in a fresh hidden folder beside the target and
+    # has the target's own name: writers that record the file name inside the
+    # file (MeshLab's OBJ header does) then write the same bytes as a direct
+    # write would.
     def __init__(self, target: Path):
         self.target = target
 
@@ -342,23 +346,22 @@ class _AtomicPath:
         folder = self.target.parent if str(self.target.parent) else Path(".")
         if not folder.is_dir():
             raise MeshFileError(f"{self.target}: the folder {folder} does not exist")
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.target.stem}.", suffix=f".tmp{self.target.suffix}",
-                                   dir=folder)
-        os.close(fd)
-        self.tmp = Path(tmp)
+        self.tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.target.name}.", suffix=".tmp",
+                                            dir=folder))
+        self.tmp = self.tmpdir / self.target.name
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb) -> bool:
-        if exc_type is None:
-            try:
-                mode = 0o666 & ~_umask()
-                os.chmod(self.tmp, mode)
+        try:
+            if exc_type is None:
+                os.chmod(self.tmp, 0o666 & ~_umask())
                 os.replace(self.tmp, self.target)
-            except BaseException:
-                self.tmp.unlink(missing_ok=True)
-                raise
-        else:
+        finally:
             self.tmp.unlink(missing_ok=True)
+            try:
+                self.tmpdir.rmdir()
+            except OSError:
+                pass
         return False
 
 
