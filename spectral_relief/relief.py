@@ -16,6 +16,12 @@
 9. the depth budget met by a detail-keeping range compression,
 10. physical size and an optional printable solid with a backing plate;
     metrics of section 9 with every result.
+
+The stages are public functions (:func:`prepare_scene`, :func:`place_plane`,
+:func:`attenuation_constraints`, :func:`finish_relief`, ...) so that
+:class:`spectral_relief.reduced.ReliefSession` can keep the costly ones and
+re-run the cheap ones; ``ReliefParams(solver="reduced")`` solves stage 6 in a
+truncated spectral basis (DESIGN.md section 5) through such a session.
 """
 
 from __future__ import annotations
@@ -35,7 +41,9 @@ from .mesh import Mesh
 from .perspective import forced_perspective, vanishing_point_for_strength
 
 __all__ = ["ReliefParams", "ReliefResult", "high_relief", "relief_frame", "compress_depth",
-           "nearest_component_pairs"]
+           "nearest_component_pairs", "Scene", "Constraints", "prepare_scene", "place_plane",
+           "attenuation_constraints", "pseudo_edges", "anchor_lost_parts", "relief_laplacian",
+           "finish_relief"]
 
 
 @dataclass(frozen=True)
@@ -708,20 +716,22 @@ def _solve_full(L, delta, Vs, scene, cons, labels, p):
 def finish_relief(X: np.ndarray, *, scene: Scene, p: ReliefParams, shift: np.ndarray,
                   Vin: np.ndarray, L, delta: np.ndarray, cons: Constraints, solve_info: dict,
                   timings: dict, compressor=None, cache: dict | None = None,
-                  say=None) -> ReliefResult:
+                  say=None, light: bool = False) -> ReliefResult:
     """Stages 8-10 and the metrics: scale, depth budget, clip, solid.
 
     ``compressor(X, Fs, depth)`` (``depth`` None without a budget) replaces
     :func:`compress_depth` (the reduced solver compresses in its basis, with
     its spectral compression strength).  ``cache`` keeps
     what depends on the geometry only (edges, input normals) across calls.
+    ``light`` skips the costly metrics (residuals, normal deviation, depth
+    order: reported as None), for interactive re-solves.
     """
     say = say or (lambda stage: None)
     clock = time.perf_counter
     cache = {} if cache is None else cache
     Fs = scene.faces
     n = scene.n
-    recon_residual = _m.differential_residual(L, X, delta)
+    recon_residual = None if light else _m.differential_residual(L, X, delta)
 
     # Re-seat the result on the plane (see ReliefParams.reseat).
     lift = 0.0
@@ -781,15 +791,21 @@ def finish_relief(X: np.ndarray, *, scene: Scene, p: ReliefParams, shift: np.nda
     kept = clip.kept
     from .topology import unique_edges
 
-    if "edges" not in cache:
+    if "edges" not in cache and not light:
         cache["edges"] = unique_edges(Fs)
         cache["normals_in"] = _m.vertex_normals(Vin, Fs)  # translation-invariant
-    E, N_in = cache["edges"], cache["normals_in"]
     vis_s = scene.vis
     nvis = scene.nvis
     z_in = Vin[:, 2]
     in_front = z_in >= 0
-    N_out = _m.vertex_normals(Xc, Fs)
+    if light:
+        diff_res = normal_dev = order = None
+    else:
+        E, N_in = cache["edges"], cache["normals_in"]
+        N_out = _m.vertex_normals(Xc, Fs)
+        diff_res = _m.differential_residual(L, Xc, delta, kept)
+        normal_dev = _m.normal_deviation(N_in, N_out, kept & vis_s)
+        order = _m.depth_order_preserved(E, z_in, Xc[:, 2], kept)
     vis_kept = int(np.count_nonzero(vis_s & kept))
     in_range = _m.depth_range(np.maximum(z_in, 0.0), in_front)
     out_range = float(surface.vertices[:, 2].max() - surface.vertices[:, 2].min())
@@ -807,9 +823,9 @@ def finish_relief(X: np.ndarray, *, scene: Scene, p: ReliefParams, shift: np.nda
         "visible_clipped": nvis - vis_kept - int(np.count_nonzero(scene.visible & ~scene.keep_v)),
         "visible_kept_fraction": vis_kept / nvis,
         "reconstruction_residual": recon_residual,
-        "differential_residual": _m.differential_residual(L, Xc, delta, kept),
-        "normal_deviation": _m.normal_deviation(N_in, N_out, kept & vis_s),
-        "depth_order_preserved": _m.depth_order_preserved(E, z_in, Xc[:, 2], kept),
+        "differential_residual": diff_res,
+        "normal_deviation": normal_dev,
+        "depth_order_preserved": order,
         "attenuation_points": int(cons.attenuation.vertices.size),
         "extra_part_constraints": int(cons.extra.size),
         "parts": scene.nparts_all,

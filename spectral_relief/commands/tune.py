@@ -99,8 +99,10 @@ def parse_line(line: str) -> dict:
 @click.option("--cache", "cache_dir", type=click.Path(file_okay=False, path_type=str), default=None,
               help="Folder caching the exact basis between runs.")
 @click.option("--no-repair", is_flag=True, help="Use the mesh as loaded (default: repair first).")
+@click.option("--light", is_flag=True,
+              help="Skip the costly metrics (residuals, normals, depth order) for faster re-solves.")
 def command(mesh, output, k, view, no_perspective, perspective_strength, laplacian, weight,
-            basis_size, basis_kind, proxy_vertices, proxy_method, cache_dir, no_repair):
+            basis_size, basis_kind, proxy_vertices, proxy_method, cache_dir, no_repair, light):
     """Prepare MESH once, then solve a reduced relief for every parameter line on stdin."""
     from pathlib import Path
 
@@ -142,7 +144,7 @@ def command(mesh, output, k, view, no_perspective, perspective_strength, laplaci
 
             trial = replace(current, **changes)
             t1 = time.perf_counter()
-            res = session.solve(trial)
+            res = session.solve(trial, metrics=not light)
             t_solve = time.perf_counter() - t1
             current = trial
             _format_of(Path(out))

@@ -164,10 +164,10 @@ def _proxy_section(scratch: Path, quick: bool) -> str:
 
 
 def _sweep_settings():
-    ks = (32, 64, 128)
+    ks = (64, 32)
     out = []
     for i in range(20):
-        out.append(dict(k=ks[i % 3], beta=(0.05, 0.1, 0.2, 0.3)[i % 4],
+        out.append(dict(k=ks[(i // 5) % 2], beta=(0.05, 0.1, 0.2, 0.3)[i % 4],
                         depth=(None, 0.05, 0.08, 0.12, 0.2)[i % 5],
                         spectral_compression=(0.0, 0.3, 0.6)[i % 3 - 1 if i % 7 else 0],
                         plane_offset=(0.0, 0.1, 0.2, 0.0)[(i // 3) % 4]))
@@ -190,30 +190,35 @@ def _sweep_section(scratch: Path, quick: bool) -> str:
         session = ReliefSession(V, F, params=ReliefParams(solver="reduced", basis_size=300, **base))
         t_setup = time.perf_counter() - t0
         settings = _sweep_settings()[: 5 if quick else 20]
-        times = []
-        t0 = time.perf_counter()
-        for s in settings:
-            t1 = time.perf_counter()
-            session.solve(**s)
-            times.append(time.perf_counter() - t1)
-        t_sweep = time.perf_counter() - t0
-        solve_ms = [1000 * session.solve(**settings[1]).metrics["reduced"]["solve_seconds"]]
-        rows.append(f"| {lap} | {t_full:.1f} | {t_setup:.1f} | {len(settings)} | {t_sweep:.2f} | "
-                    f"{1000 * np.median(times):.0f} | {1000 * max(times):.0f} | {solve_ms[0]:.1f} | "
-                    f"{'yes' if t_sweep < t_full else 'no'} |")
+        solve_ms = 1000 * session.solve(**settings[1]).metrics["reduced"]["solve_seconds"]
+        for light in (True, False):
+            session._labels = {key: v for key, v in session._labels.items() if key[0] == 64}
+            times = []
+            t0 = time.perf_counter()
+            for s in settings:
+                t1 = time.perf_counter()
+                session.solve(metrics=not light, **s)
+                times.append(time.perf_counter() - t1)
+            t_sweep = time.perf_counter() - t0
+            rows.append(f"| {lap} | {'no' if light else 'yes'} | {t_full:.1f} | {t_setup:.1f} | "
+                        f"{len(settings)} | {t_sweep:.2f} | {1000 * np.median(times):.0f} | "
+                        f"{1000 * max(times):.0f} | {solve_ms:.1f} | "
+                        f"{'yes' if t_sweep < t_full else 'no'} |")
     return "\n".join([
         f"### 3. Parameter sweep through a ReliefSession, {len(V):,} vertices",
         "",
-        "Settings vary k (32, 64, 128: each new k runs k-means once, later ones reuse it), beta, "
-        "depth budget, spectral compression and plane offset. `full solve` is one `high_relief` "
+        "Settings vary k (64, the session's own, whose k-means ran at set-up, and 32, whose "
+        "k-means runs once inside the sweep), beta, depth budget, spectral compression and plane "
+        "offset. `metrics = no` is `solve(metrics=False)` (no residuals, normal deviation or depth "
+        "order: the interactive mode of `tune --light`). `full solve` is one `high_relief` "
         "with the full solver (default hard constraints) from the same mesh arrays, end to end. "
         "`set-up` is the session's one-off cost (scene, proxy basis, Galerkin); `m x m solve` is the "
         "reduced solve itself inside one re-solve (the rest is k-means for a new k, the n x m "
         "products, depth budget, clip and metrics).",
         "",
-        "| operator | full solve (s) | session set-up (s) | settings | sweep total (s) "
-        "| per setting, median (ms) | max (ms) | m x m solve (ms) | sweep < one full solve |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| operator | metrics | full solve (s) | session set-up (s) | settings | sweep total (s) "
+        "| per setting, median (ms) | max (ms) | reduced solve (ms) | sweep < one full solve |",
+        "|---|---|---|---|---|---|---|---|---|---|",
         *rows, ""])
 
 
