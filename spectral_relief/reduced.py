@@ -333,7 +333,8 @@ class ReducedSystem:
 # Fields a session can change without starting over.
 _SESSION_FIELDS = frozenset({"k", "beta", "depth", "spectral_compression", "plane_offset", "weight",
                              "seed", "width", "base", "solid_resolution", "detail_scale",
-                             "connect", "pseudo_weight", "basis_size", "constraints", "backend"})
+                             "connect", "pseudo_weight", "basis_size", "constraints", "backend",
+                             "reseat"})
 _EXACT_MAX_N = 60_000
 
 
