@@ -185,3 +185,15 @@ def test_scans_reduced_close_to_full_soft_and_improving(name):
     # on the clipped surfaces; the 2% holds for the horse only.
     assert errs[-1] < (0.02 if name == "horse.ply" else 0.035), errs
     assert errs[0] > errs[1] > errs[2], errs
+
+
+def test_session_with_a_proxy_basis(scene):
+    # The lifted basis path end to end on a small mesh (a 300-vertex proxy).
+    V, F = scene
+    s = ReliefSession(V, F, params=ReliefParams(k=12, solver="reduced", basis="proxy",
+                                                proxy_vertices=300, basis_size=40, depth=0.4))
+    assert s.space.info["kind"] == "lifted" and s.space.P.shape[0] == len(V)
+    res = s.solve()
+    z = res.surface.vertices[:, 2]
+    assert np.isfinite(z).all() and z.min() >= 0 and z.max() <= 0.4 + 1e-12
+    assert res.metrics["reduced"]["basis"] == "lifted"
