@@ -1,25 +1,34 @@
 """A spectral basis computed on a decimated proxy and lifted to the full mesh.
 
 Computing 200+ exact eigenpairs of a mesh with millions of vertices costs
-minutes (DESIGN.md 11).  Here the basis is computed on a proxy of ~20k
-vertices and lifted with a prolongation operator ``P`` (n x q): each full
+minutes (DESIGN.md 11).  Here a proxy of ~20k vertices (pymeshlab vertex
+clustering, O(n)) defines a prolongation operator ``P`` (n x q): each full
 vertex takes the barycentric interpolation of the proxy's values at its
-closest point on the proxy surface (open3d's closest-point query).  Optional
-Jacobi smoothing with the full mesh's own operator, ``P <- (I - omega D^-1 L)^s P``
-(smoothed prolongation, as in smoothed-aggregation multigrid), removes the
-kinks that piecewise-linear interpolation leaves at proxy edges, which the
-full operator would otherwise see as high-frequency energy.
+closest point on the proxy surface (open3d's closest-point query), smoothed by
+a few Jacobi steps of the full mesh's own operator,
+``P <- (I - omega D^-1 L)^s P`` (smoothed prolongation, as in
+smoothed-aggregation multigrid), which softens the kinks piecewise-linear
+interpolation leaves at proxy edges.  The basis is the lowest eigenvectors of
+the coarse Galerkin problem ``(L P)^T (L P) w = mu diag(P^T 1) w`` lifted by
+``P`` (:func:`lifted_subspace`).
 
 The reduced relief is then solved in the lifted subspace with the full mesh's
 operator (Galerkin projection, :class:`spectral_relief.reduced.Subspace`):
 ``Phi^T K Phi = W^T (P^T K P) W`` uses the sparse coarse matrix ``P^T K P``, so
 ``Phi`` (n x m) is never formed.
 
-Accuracy trade-off: the lifted span is only as rich as the proxy: detail
-finer than the proxy's edges stays in the fixed residual, and the subspace
-misses whatever the proxy's decimation distorted (thin parts merged by vertex
-clustering, closest points on the wrong sheet where two sheets come closer
-than the proxy's edge length).  Measured in docs/benchmarks/reduced.md.
+Accuracy trade-off: the lifted span is only as rich as the proxy, and its
+functions are smooth in the proxy's *geometry*, while the seed's uniform
+Laplacian measures smoothness on the full mesh's *graph*: on irregular or
+subdivided scans the two differ, and the full operator sees the lifted
+functions' kinks as high-frequency energy.  Measured on a 0.56M-vertex
+subdivided bunny (docs/benchmarks/reduced.md): the reduced relief's depth
+differs from the full soft solve by 22-24% RMS with the uniform operator and
+10-27% with the cotangent one (the exact eigenbasis on the bunny and horse:
+1-3%); at 2.2M vertices the depth range and ratio agree within 1%, while the
+differential residual is 3.4x the full solve's.  Also missed: whatever the
+decimation distorted (thin parts merged by vertex clustering, closest points
+on the wrong sheet where two sheets come closer than the proxy's edges).
 """
 
 from __future__ import annotations
