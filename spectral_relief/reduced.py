@@ -237,31 +237,13 @@ def _compress(z: np.ndarray, base: np.ndarray, detail: np.ndarray, strength: flo
             "spectral_compression": float(strength)}
     if not front.any():
         return z.copy(), info
-    bf, df = base[front], detail[front]
-    s = 1.0 - float(strength)
-    dfac = 1.0
+    from .relief import fit_base_to_budget
 
-    def top(x):
-        return float((x * bf + df).max())
-
-    if depth is not None and top(s) > depth:
-        if top(0.0) > depth:
-            s, dfac = 0.0, depth / top(0.0)
-        else:
-            lo, hi = 0.0, s
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                if top(mid) <= depth:
-                    lo = mid
-                else:
-                    hi = mid
-            s = lo
+    znew, s, dfac = fit_base_to_budget(z[front], base[front], detail[front], depth,
+                                       s_max=1.0 - float(strength))
     if s == 1.0 and dfac == 1.0:
         return z.copy(), info
     out = z.copy()
-    znew = s * bf + dfac * df
-    if depth is not None:
-        znew = np.minimum(znew, depth)
     out[front] = znew
     info.update(applied=True, base_scale=s, detail_scale_factor=dfac)
     return out, info

@@ -38,7 +38,7 @@ from ._validate import check_mesh_arrays
 from .attenuation import Attenuation, cluster_xy, migrate, visible_vertices
 from .errors import MeshError, ParameterError
 from .mesh import Mesh
-from .perspective import forced_perspective, vanishing_point_for_strength
+from .perspective import _point, forced_perspective, vanishing_point_for_strength
 
 __all__ = ["ReliefParams", "ReliefResult", "high_relief", "relief_frame", "compress_depth",
            "nearest_component_pairs", "Scene", "Constraints", "prepare_scene", "place_plane",
@@ -274,13 +274,6 @@ def relief_frame(view) -> np.ndarray:
     return np.stack([right, up, -forward])
 
 
-def _point(p, name):
-    arr = np.asarray(p, dtype=np.float64).reshape(-1)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name} must be three finite numbers, got {p!r}")
-    return arr
-
-
 def nearest_component_pairs(V: np.ndarray, labels: np.ndarray, *, samples: int = 256,
                             neighbours: int = 8) -> np.ndarray:
     """Vertex pairs joining each connected part to its nearest other parts.
@@ -351,6 +344,47 @@ def nearest_component_pairs(V: np.ndarray, labels: np.ndarray, *, samples: int =
     return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
 
 
+def fit_base_to_budget(z, base, detail, depth: float | None, *, s_max: float = 1.0
+                       ) -> tuple[np.ndarray, float, float]:
+    """Scale the smooth base of depths ``z = base + detail`` (all >= 0) to a budget.
+
+    The new depth is ``max(s base + f detail, s z)``: the detail keeps its
+    depth (``f = 1``) while the base is scaled by ``s``; the linear term
+    ``s z`` takes over in hollows, where subtracting the full detail from a
+    flattened base would push the surface behind the plane.  ``s`` is
+    ``s_max`` when that meets ``depth`` (or there is no budget), else the
+    largest ``s`` in [0, ``s_max``] that does (bisection: the map grows with
+    ``s``).  When even ``s = 0`` leaves the detail deeper than the budget, the
+    detail is scaled too (``f < 1``).
+
+    Returns
+    -------
+    z_new : array, the shape of ``z``
+    s, f : float
+    """
+    def mapped(s, f=1.0):
+        return np.maximum(s * base + f * detail, s * z)
+
+    s, f = float(s_max), 1.0
+    if depth is not None and z.size and float(mapped(s).max()) > depth:
+        top0 = float(mapped(0.0).max())
+        if top0 > depth:
+            s, f = 0.0, depth / top0
+        else:
+            lo, hi = 0.0, s
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if float(mapped(mid).max()) <= depth:
+                    lo = mid
+                else:
+                    hi = mid
+            s = lo
+    out = mapped(s, f)
+    if depth is not None:
+        out = np.minimum(out, depth)
+    return out, s, f
+
+
 def compress_depth(V: np.ndarray, F: np.ndarray, depth: float, *, detail_scale: float = 0.02,
                    backend: str = "auto") -> tuple[np.ndarray, dict]:
     """Bring the part in front of the plane within ``depth``, keeping its detail.
@@ -391,27 +425,9 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float, *, detail_scale: 
     d = zp - b
     fm = front
 
-    def mapped(s, detail=1.0):
-        return np.maximum(s * b[fm] + detail * d[fm], s * zp[fm])
-
-    def top(s):
-        return float(mapped(s).max())
-
-    detail_factor = 1.0
-    if top(0.0) > depth:
-        s = 0.0
-        detail_factor = depth / top(0.0)
-    else:
-        lo, hi = 0.0, 1.0
-        for _ in range(60):
-            mid = 0.5 * (lo + hi)
-            if top(mid) <= depth:
-                lo = mid
-            else:
-                hi = mid
-        s = lo
+    znew, s, detail_factor = fit_base_to_budget(zp[fm], b[fm], d[fm], depth)
     out = V.copy()
-    out[fm, 2] = np.minimum(mapped(s, detail_factor), depth)
+    out[fm, 2] = znew
     return out, {"applied": True, "base_scale": s, "detail_scale_factor": detail_factor}
 
 

@@ -91,11 +91,17 @@ def test_compress_keeps_detail_and_meets_budget():
     base = np.linspace(0, 2, 200)
     detail = 0.05 * rng.standard_normal(200)
     z = base + detail
+    # Bumps keep their depth over the scaled base; hollows fall back to the
+    # linear map (the same rule as relief.compress_depth), so nothing in front
+    # of the plane goes behind it.
     out, info = _compress(z, base, detail, 0.5, None)
-    np.testing.assert_allclose(out - 0.5 * base, detail)
+    np.testing.assert_allclose(out, np.maximum(0.5 * base + detail, 0.5 * z))
+    bumps = detail > 0
+    np.testing.assert_allclose((out - 0.5 * base)[bumps], detail[bumps])
     out, info = _compress(z, base, detail, 0.5, 0.6)
-    assert out.max() <= 0.6 + 1e-12 and info["base_scale"] <= 0.5
-    np.testing.assert_allclose(out - info["base_scale"] * base, np.minimum(detail + info["base_scale"] * base, 0.6) - info["base_scale"] * base)
+    s = info["base_scale"]
+    assert out.max() <= 0.6 + 1e-12 and s <= 0.5
+    np.testing.assert_allclose(out, np.minimum(np.maximum(s * base + detail, s * z), 0.6))
 
 
 def test_ritz_gives_m_orthonormal_basis_with_sphere_spectrum():

@@ -6,25 +6,13 @@ import sys
 
 import click
 
-from ._common import emit, json_option
-
-
-def _vector(ctx, param, value):
-    if value is None:
-        return None
-    try:
-        v = tuple(float(x) for x in value.split(","))
-    except ValueError:
-        v = ()
-    if len(v) != 3:
-        raise click.BadParameter("give three numbers x,y,z")
-    return v
+from ._common import emit, json_option, parse_vector
 
 
 def _view(ctx, param, value):
     if value is None or "," not in value:
         return value
-    return _vector(ctx, param, value)
+    return parse_vector(ctx, param, value)
 
 
 def _beta(ctx, param, value):
@@ -47,10 +35,10 @@ def _beta(ctx, param, value):
 @click.option("--view", default="front", show_default=True, callback=_view,
               help="View direction: front|back|left|right|top|bottom or X,Y,Z "
                    "(front looks along -z).")
-@click.option("--viewpoint", default=None, callback=_vector, metavar="X,Y,Z",
+@click.option("--viewpoint", default=None, callback=parse_vector, metavar="X,Y,Z",
               help="Viewer position in the input's coordinates (default: on the view axis, "
                    "2.5 diagonals away).")
-@click.option("--vanishing", default=None, callback=_vector, metavar="X,Y,Z",
+@click.option("--vanishing", default=None, callback=parse_vector, metavar="X,Y,Z",
               help="Vanishing point of the forced perspective, in the input's coordinates.")
 @click.option("--no-perspective", is_flag=True, help="No forced perspective.")
 @click.option("--perspective-strength", type=float, default=0.2, show_default=True,
