@@ -329,18 +329,17 @@ def nearest_component_pairs(V: np.ndarray, labels: np.ndarray, *, samples: int =
     pa, pb, pd = ca[first], cb[first], d[first]
     G = sp.coo_matrix((pd + 1e-12, (np.minimum(pa, pb), np.maximum(pa, pb))), shape=(ncomp, ncomp))
     mst = minimum_spanning_tree(G.tocsr()).tocoo()
-    chosen = set(zip(mst.row.tolist(), mst.col.tolist()))
-    # Each part's nearest neighbour as well.
-    for c in range(ncomp):
-        sel = np.flatnonzero((pa == c) | (pb == c))
-        if sel.size:
-            best = sel[np.argmin(pd[sel])]
-            chosen.add((int(min(pa[best], pb[best])), int(max(pa[best], pb[best]))))
-    pairs = []
+    # The pairs keyed by part pair (sorted by key: ``first`` follows key_s).
     pk = np.minimum(pa, pb) * ncomp + np.maximum(pa, pb)
-    for a, b in sorted(chosen):
-        j = first[np.flatnonzero(pk == a * ncomp + b)[0]]
-        pairs.append((S[src[j]], S[dst[j]]))
+    chosen = np.searchsorted(pk, mst.row.astype(np.int64) * ncomp + mst.col)
+    # Each part's nearest neighbour as well: the closest pair that involves it.
+    part = np.concatenate([pa, pb])
+    dist2 = np.concatenate([pd, pd])
+    which = np.tile(np.arange(pa.size), 2)
+    o2 = np.lexsort((dist2, part))
+    nearest = which[o2][np.r_[True, part[o2][1:] != part[o2][:-1]]]
+    j = first[np.unique(np.concatenate([chosen, nearest]))]
+    pairs = np.stack([S[src[j]], S[dst[j]]], axis=1)
     return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
 
 
