@@ -76,6 +76,17 @@ def mesh_hash(V: np.ndarray, F: np.ndarray) -> str:
     return Mesh(V, F).content_hash()
 
 
+def _frozen(a) -> np.ndarray:
+    """A read-only float64 array: read-only input is kept as it is (views of a
+    basis share its memory), anything writable is copied first, so a basis
+    never aliases an array its caller can still change."""
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.flags.writeable:
+        arr = arr.copy()
+        arr.setflags(write=False)
+    return arr
+
+
 @dataclass(frozen=True, eq=False)
 class SpectralBasis:
     """The lowest ``k`` eigenpairs of ``L phi = lambda M phi`` on one mesh.
@@ -107,8 +118,8 @@ class SpectralBasis:
     info: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        lam = np.array(self.eigenvalues, dtype=np.float64).reshape(-1)
-        phi = np.array(self.eigenvectors, dtype=np.float64)
+        lam = _frozen(self.eigenvalues).reshape(-1)
+        phi = _frozen(self.eigenvectors)
         if phi.ndim != 2 or phi.shape[1] != lam.size:
             raise ParameterError(
                 f"eigenvectors must have shape (n, {lam.size}), got {phi.shape}")
@@ -394,6 +405,8 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
         idx = np.flatnonzero(used)
         M = M.tocoo()
         M = sp.csr_matrix((M.data, (idx[M.row], idx[M.col])), shape=(n, n))
+    phi = np.ascontiguousarray(phi)
+    phi.setflags(write=False)  # hand it over: SpectralBasis keeps read-only arrays uncopied
     basis = SpectralBasis(lam, phi, M, laplacian, h, info)
     if cache_file is not None:
         cache_file.parent.mkdir(parents=True, exist_ok=True)
