@@ -14,7 +14,6 @@ pixel_size``, so the image's up is +y and its heights are +z.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np

@@ -41,7 +41,7 @@ Spectral depth compression
 After the solve the depth ``z`` (clamped at the plane) is split, in the basis,
 into a smooth base ``b = Phi h(Lambda) Phi^T M z`` with the heat-like filter
 ``h(lambda) = 1 / (1 + t lambda)``, ``t = (detail_scale * diagonal)^2`` (the
-spectral form of :func:`relief.compress_depth`'s implicit smoothing,
+spectral form of :func:`depth_budget.compress_depth`'s implicit smoothing,
 truncated to m frequencies), and the detail ``z - b``.  The strength ``s``
 scales the base by ``1 - s`` (the curve ``g(lambda) = 1 - s h(lambda)`` on the
 coefficients); a depth budget then scales it further by bisection, and only
@@ -56,13 +56,14 @@ m x m solve, the products with ``Phi`` and the clip and metrics.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
 
 from .errors import ParameterError, SolverError
+from .parts import nearest_component_pairs
 
 __all__ = ["Subspace", "ReducedSystem", "ReliefSession", "spectral_depth_split",
            "heat_gains", "ritz"]
@@ -237,7 +238,7 @@ def _compress(z: np.ndarray, base: np.ndarray, detail: np.ndarray, strength: flo
             "spectral_compression": float(strength)}
     if not front.any():
         return z.copy(), info
-    from .relief import fit_base_to_budget
+    from .depth_budget import fit_base_to_budget
 
     znew, s, dfac = fit_base_to_budget(z[front], base[front], detail[front], depth,
                                        s_max=1.0 - float(strength))
@@ -548,7 +549,7 @@ class ReliefSession:
         pairs = offsets = None
         if p.connect == "nearest" and sc.nparts > 1:
             if self._pairs is None:
-                self._pairs = rl.nearest_component_pairs(Vs, sc.part)
+                self._pairs = nearest_component_pairs(Vs, sc.part)
             pairs = self._pairs
             zs = Vs[:, 2]
             ratio = float(np.median(cons.depth / np.maximum(zs[cons.vertices], 1e-12 * sc.diag)))

@@ -27,7 +27,7 @@ truncated spectral basis (DESIGN.md section 5) through such a session.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -38,12 +38,13 @@ from ._validate import check_mesh_arrays
 from .attenuation import Attenuation, cluster_xy, migrate, visible_vertices
 from .errors import MeshError, ParameterError
 from .mesh import Mesh
+from .depth_budget import compress_depth
+from .parts import nearest_component_pairs
 from .perspective import _point, forced_perspective, vanishing_point_for_strength
 
-__all__ = ["ReliefParams", "ReliefResult", "high_relief", "relief_frame", "compress_depth",
-           "nearest_component_pairs", "Scene", "Constraints", "prepare_scene", "place_plane",
-           "attenuation_constraints", "pseudo_edges", "anchor_lost_parts", "relief_laplacian",
-           "finish_relief"]
+__all__ = ["ReliefParams", "ReliefResult", "high_relief", "relief_frame", "Scene", "Constraints",
+           "prepare_scene", "place_plane", "attenuation_constraints", "pseudo_edges",
+           "anchor_lost_parts", "relief_laplacian", "finish_relief"]
 
 
 @dataclass(frozen=True)
@@ -272,162 +273,6 @@ def relief_frame(view) -> np.ndarray:
     forward = view_direction(view)
     right, up = _frame(forward, None)
     return np.stack([right, up, -forward])
-
-
-def nearest_component_pairs(V: np.ndarray, labels: np.ndarray, *, samples: int = 256,
-                            neighbours: int = 8) -> np.ndarray:
-    """Vertex pairs joining each connected part to its nearest other parts.
-
-    Each part is tied to its nearest neighbouring part, and the part graph is
-    made connected by a minimum spanning tree over the nearest pairs.  Parts
-    are represented by up to ``samples`` of their vertices (evenly by index),
-    so the cost is O(parts * samples * log), not O(n^2).
-
-    Returns
-    -------
-    (p, 2) int array
-        Vertex pairs ``(i, j)`` with ``labels[i] != labels[j]``.
-    """
-    from scipy.sparse.csgraph import minimum_spanning_tree
-    from scipy.spatial import cKDTree
-
-    ncomp = int(labels.max()) + 1 if labels.size else 0
-    if ncomp < 2:
-        return np.zeros((0, 2), np.int64)
-    order = np.argsort(labels, kind="stable")
-    starts = np.searchsorted(labels[order], np.arange(ncomp))
-    ends = np.r_[starts[1:], order.size]
-    picks = []
-    for c in range(ncomp):  # loop over parts, not vertices
-        members = order[starts[c]:ends[c]]
-        step = max(1, members.size // samples)
-        picks.append(members[::step])
-    S = np.concatenate(picks)
-    tree = cKDTree(V[S])
-    kq = min(neighbours * 4, S.size)
-    dist, nb = tree.query(V[S], k=kq)
-    src = np.repeat(np.arange(S.size), kq)
-    dst = nb.reshape(-1)
-    d = dist.reshape(-1)
-    other = labels[S[src]] != labels[S[dst]]
-    src, dst, d = src[other], dst[other], d[other]
-    if src.size == 0:
-        # Parts far apart relative to the sampling: fall back to part centroids.
-        cent = np.stack([V[order[starts[c]:ends[c]]].mean(0) for c in range(ncomp)])
-        D = np.linalg.norm(cent[:, None] - cent[None], axis=2)
-        np.fill_diagonal(D, np.inf)
-        mst = minimum_spanning_tree(sp.csr_matrix(D + 1e-12 * (D == 0)))
-        ii, jj = mst.nonzero()
-        reps = [order[starts[c]] for c in range(ncomp)]
-        return np.array([[reps[a], reps[b]] for a, b in zip(ii, jj)], np.int64)
-    ca, cb = labels[S[src]], labels[S[dst]]
-    # Best pair per (part a, part b).
-    key = np.minimum(ca, cb) * ncomp + np.maximum(ca, cb)
-    o = np.lexsort((d, key))
-    key_s = key[o]
-    first = o[np.r_[True, key_s[1:] != key_s[:-1]]]
-    pa, pb, pd = ca[first], cb[first], d[first]
-    G = sp.coo_matrix((pd + 1e-12, (np.minimum(pa, pb), np.maximum(pa, pb))), shape=(ncomp, ncomp))
-    mst = minimum_spanning_tree(G.tocsr()).tocoo()
-    # The pairs keyed by part pair (sorted by key: ``first`` follows key_s).
-    pk = np.minimum(pa, pb) * ncomp + np.maximum(pa, pb)
-    chosen = np.searchsorted(pk, mst.row.astype(np.int64) * ncomp + mst.col)
-    # Each part's nearest neighbour as well: the closest pair that involves it.
-    part = np.concatenate([pa, pb])
-    dist2 = np.concatenate([pd, pd])
-    which = np.tile(np.arange(pa.size), 2)
-    o2 = np.lexsort((dist2, part))
-    nearest = which[o2][np.r_[True, part[o2][1:] != part[o2][:-1]]]
-    j = first[np.unique(np.concatenate([chosen, nearest]))]
-    pairs = np.stack([S[src[j]], S[dst[j]]], axis=1)
-    return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-
-
-def fit_base_to_budget(z, base, detail, depth: float | None, *, s_max: float = 1.0
-                       ) -> tuple[np.ndarray, float, float]:
-    """Scale the smooth base of depths ``z = base + detail`` (all >= 0) to a budget.
-
-    The new depth is ``max(s base + f detail, s z)``: the detail keeps its
-    depth (``f = 1``) while the base is scaled by ``s``; the linear term
-    ``s z`` takes over in hollows, where subtracting the full detail from a
-    flattened base would push the surface behind the plane.  ``s`` is
-    ``s_max`` when that meets ``depth`` (or there is no budget), else the
-    largest ``s`` in [0, ``s_max``] that does (bisection: the map grows with
-    ``s``).  When even ``s = 0`` leaves the detail deeper than the budget, the
-    detail is scaled too (``f < 1``).
-
-    Returns
-    -------
-    z_new : array, the shape of ``z``
-    s, f : float
-    """
-    def mapped(s, f=1.0):
-        return np.maximum(s * base + f * detail, s * z)
-
-    s, f = float(s_max), 1.0
-    if depth is not None and z.size and float(mapped(s).max()) > depth:
-        top0 = float(mapped(0.0).max())
-        if top0 > depth:
-            s, f = 0.0, depth / top0
-        else:
-            lo, hi = 0.0, s
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                if float(mapped(mid).max()) <= depth:
-                    lo = mid
-                else:
-                    hi = mid
-            s = lo
-    out = mapped(s, f)
-    if depth is not None:
-        out = np.minimum(out, depth)
-    return out, s, f
-
-
-def compress_depth(V: np.ndarray, F: np.ndarray, depth: float, *, detail_scale: float = 0.02,
-                   backend: str = "auto") -> tuple[np.ndarray, dict]:
-    """Bring the part in front of the plane within ``depth``, keeping its detail.
-
-    The depth ``z`` (clamped at 0) splits into a smooth base ``b`` (implicit
-    heat smoothing, ``(M + t L) b = M z`` with the cotangent Laplacian and
-    ``t = (detail_scale * diagonal)^2``) and the detail ``z - b``.  Only the
-    base is scaled: ``z' = max(s b + detail, s z)``, with the largest ``s`` in
-    [0, 1] for which ``max(z') <= depth``; the detail keeps its depth.  The
-    second term is the plain linear scaling: it takes over in hollows near
-    the plane, where subtracting the full detail from a flattened base would
-    push the surface behind the plane and cut holes into it; so every vertex
-    in front of the plane stays in front.  When even ``s = 0`` leaves the
-    detail deeper than the budget, the detail is scaled too.  Vertices behind
-    the plane are left as they are (they are clipped).
-
-    Returns
-    -------
-    V_out : (n, 3) float array
-    info : dict
-        ``applied``, ``base_scale``, ``detail_scale_factor``.
-    """
-    from .laplacian import cotangent_laplacian, mass_matrix
-    from .solve import factorize
-
-    z = V[:, 2]
-    front = z >= 0
-    zmax = float(z[front].max()) if front.any() else 0.0
-    if zmax <= depth:
-        return V.copy(), {"applied": False, "base_scale": 1.0, "detail_scale_factor": 1.0}
-    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
-    t = (detail_scale * diag) ** 2
-    L = cotangent_laplacian(V, F)
-    M = mass_matrix(V, F, kind="voronoi")
-    zp = np.maximum(z, 0.0)
-    b = factorize(sp.csr_matrix(M + t * L), backend=backend).solve(M @ zp)
-    b = np.maximum(b, 0.0)
-    d = zp - b
-    fm = front
-
-    znew, s, detail_factor = fit_base_to_budget(zp[fm], b[fm], d[fm], depth)
-    out = V.copy()
-    out[fm, 2] = znew
-    return out, {"applied": True, "base_scale": s, "detail_scale_factor": detail_factor}
 
 
 # -- stages -----------------------------------------------------------------

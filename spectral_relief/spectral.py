@@ -54,7 +54,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._validate import check_mesh_arrays
-from .errors import MeshError, ParameterError, SolverError
+from .errors import ParameterError, SolverError
 
 __all__ = [
     "SpectralBasis",

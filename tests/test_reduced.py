@@ -92,7 +92,7 @@ def test_compress_keeps_detail_and_meets_budget():
     detail = 0.05 * rng.standard_normal(200)
     z = base + detail
     # Bumps keep their depth over the scaled base; hollows fall back to the
-    # linear map (the same rule as relief.compress_depth), so nothing in front
+    # linear map (the same rule as depth_budget.compress_depth), so nothing in front
     # of the plane goes behind it.
     out, info = _compress(z, base, detail, 0.5, None)
     np.testing.assert_allclose(out, np.maximum(0.5 * base + detail, 0.5 * z))

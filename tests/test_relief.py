@@ -7,7 +7,8 @@ import spectral_relief as sr
 from spectral_relief import MeshError, ParameterError, metrics as M
 from spectral_relief.cleanup import describe, repair
 from spectral_relief.laplacian import uniform_laplacian
-from spectral_relief.relief import ReliefParams, high_relief, nearest_component_pairs, relief_frame
+from spectral_relief.parts import nearest_component_pairs
+from spectral_relief.relief import ReliefParams, high_relief, relief_frame
 from spectral_relief.solid import is_watertight
 from spectral_relief.solve import ConstrainedSolver
 from spectral_relief.topology import face_components
