@@ -534,9 +534,11 @@ def _arpack(L, M, k, sigma, fac, tol, seed, labels, info, maxiter):
     n = L.shape[0]
     OPinv = LinearOperator((n, n), matvec=fac.solve, dtype=np.float64)
     v0 = np.random.default_rng(seed).standard_normal(n)
-    # ncv = 2k + 1 is ARPACK's usual choice; a few more vectors cut restarts on
-    # small k, while the re-orthogonalisation cost grows as ncv^2 n.
-    ncv = min(n, max(2 * k + 1, k + 20))
+    # ncv = 2k + 1 is ARPACK's usual choice, but its re-orthogonalisation cost
+    # grows as ncv^2 n: on the 556k-vertex bunny at k = 50, ncv = 76 took 142
+    # solves and less Gram-Schmidt time than ncv = 101 (154 solves).  A few
+    # more than k vectors cut restarts on small k.
+    ncv = min(n, max(3 * k // 2 + 1, k + 20))
     info["ncv"] = ncv
     try:
         lam, phi = eigsh(L, k=k, M=M, sigma=sigma, which="LM", OPinv=OPinv, v0=v0, tol=tol, ncv=ncv,

@@ -307,3 +307,19 @@ def test_cli_eigen_and_smooth(tmp_path, capsys):
     s = sr.load(tmp_path / "s.ply")
     assert s.n_vertices == V.shape[0]
     assert main(["smooth", str(tmp_path / "e.ply"), "-o", str(tmp_path / "t.ply")]) == 1  # no filter
+
+
+def test_arpack_basis_does_not_depend_on_backend():
+    # CHOLMOD (when installed) and scipy's SuperLU factor L - sigma M for the
+    # ARPACK path; the eigenvalues (ncv = 3k/2 + 1 here) must agree.
+    from spectral_relief.solve import available_backends
+
+    V, F = icosphere(4)
+    B_auto = compute_basis(V, F, 50, method="arpack")
+    B_lu = compute_basis(V, F, 50, method="arpack", backend="superlu")
+    assert B_auto.info["ncv"] == 76
+    assert np.allclose(B_auto.eigenvalues, B_lu.eigenvalues, rtol=1e-9, atol=1e-9)
+    _check_sphere(B_lu, 25)
+    if "cholmod" in available_backends():
+        assert B_auto.info["backend"] == "cholmod"
+    assert B_lu.info["backend"] == "superlu"
