@@ -46,6 +46,15 @@ def _svqb(Z: np.ndarray, drop: float = 1e-10) -> np.ndarray:
     return Z @ T
 
 
+def _mass_scaled(L, mdiag):
+    """``M^(1/2)``, ``M^(-1/2)`` (diagonals) and ``M^(-1/2) L M^(-1/2)`` for a lumped mass:
+    the generalised problem ``L x = lambda M x`` as a standard symmetric one."""
+    sq = np.sqrt(np.asarray(mdiag, dtype=np.float64))
+    isq = 1.0 / sq
+    Dm = sp.diags(isq)
+    return sq, isq, (Dm @ sp.csr_matrix(L) @ Dm).tocsr()
+
+
 def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float = 1e-10,
                 seed: int = 0, start: np.ndarray | None = None, guard: int | None = None,
                 maxiter: int = 100) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -84,10 +93,7 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
     """
     n = L.shape[0]
     mdiag = np.asarray(mdiag, dtype=np.float64)
-    sq = np.sqrt(mdiag)
-    isq = 1.0 / sq
-    Dm = sp.diags(isq)
-    Ls = (Dm @ sp.csr_matrix(L) @ Dm).tocsr()
+    sq, isq, Ls = _mass_scaled(L, mdiag)
     if guard is None:
         guard = max(10, k // 10)
     p = min(k + guard, n - 1)
@@ -238,10 +244,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     """
     n = L.shape[0]
     mdiag = np.asarray(mdiag, dtype=np.float64)
-    sq = np.sqrt(mdiag)
-    isq = 1.0 / sq
-    Dm = sp.diags(isq)
-    Ls = (Dm @ sp.csr_matrix(L) @ Dm).tocsr()
+    sq, isq, Ls = _mass_scaled(L, mdiag)
     if max_dim is None:
         max_dim = max(4 * k, k + 200)
     max_dim = int(min(max_dim, n - 1))

@@ -21,14 +21,9 @@ def _rel(X, V) -> float:
 
 
 def _load(path):
-    try:
-        from spectral_relief.io import load
-    except ImportError:
-        igl = pytest.importorskip("igl")
-        V, F = igl.read_triangle_mesh(str(path))
-        return np.asarray(V, np.float64), np.asarray(F, np.int64)
-    m = load(path)
-    return np.asarray(m.vertices), np.asarray(m.faces)
+    from spectral_relief.io import load
+
+    return tuple(load(path))
 
 
 def _one_per_component(L, rng, extra: int):
