@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, json_option
+from ._common import emit, json_option, parse_vector
 
 
 def _size(ctx, param, value):
@@ -22,13 +22,7 @@ def _size(ctx, param, value):
 def _view(text: str):
     """A named view, or x,y,z."""
     if "," in text:
-        try:
-            vec = tuple(float(x) for x in text.split(","))
-        except ValueError:
-            raise click.BadParameter(f"view {text!r}: give a name or x,y,z") from None
-        if len(vec) != 3:
-            raise click.BadParameter(f"view {text!r}: a vector needs 3 components")
-        return vec
+        return parse_vector(None, None, text)
     return text
 
 
@@ -116,14 +110,7 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
     m = load(mesh)
     views = [_view(v) for v in _split_views(sheet)] if sheet else [_view(view)]
     sc = _scalars(m, color, views[0])
-    up_vec = None
-    if up is not None:
-        try:
-            up_vec = tuple(float(x) for x in up.split(","))
-        except ValueError:
-            raise click.BadParameter(f"--up {up!r}: give x,y,z") from None
-        if len(up_vec) != 3:
-            raise click.BadParameter(f"--up {up!r}: give x,y,z")
+    up_vec = parse_vector(None, None, up)
     kwargs = dict(projection=projection, size=size, light=light, up=up_vec)
     if sc is not None:
         from ..colormap import scalar_range
