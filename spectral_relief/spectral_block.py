@@ -184,13 +184,15 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
         # New Y and new directions P, row chunk by row chunk in place:
         # P overwrites the first columns of Z once its chunk is used.
         na = act.size
+        # (When SVQB dropped directions, Z is narrower than P: own buffer.)
+        Pbuf = Z if q >= na else np.empty((n, na))
         for r in range(0, n, _ROWS):
             zr = Z[r:r + _ROWS]
             pr = zr @ Cz_act
             Y[r:r + _ROWS] = Y[r:r + _ROWS] @ Cy + zr @ Cz
-            zr[:, :na] = pr
-        P = Z[:, :na]
-        del Z
+            Pbuf[r:r + _ROWS, :na] = pr
+        P = Pbuf[:, :na]
+        del Z, Pbuf
         theta = vals
         LY = Lmul(Y)
     else:
@@ -206,20 +208,49 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
     return theta[:k].copy(), X, info
 
 
+def _cholqr(W: np.ndarray):
+    """``W = Q R`` by Cholesky QR, twice (CholQR2: orthogonal to round-off for
+    cond(W) up to ~1e7); all BLAS-3.  None when W is (nearly) rank deficient."""
+    R = np.eye(W.shape[1])
+    Q = W
+    for _ in range(2):
+        G = Q.T @ Q
+        try:
+            Rj = la.cholesky((G + G.T) / 2, lower=False)
+        except la.LinAlgError:
+            return None
+        d = np.abs(np.diag(Rj))
+        if d.min() < 1e-7 * d.max():
+            return None
+        Q = la.solve_triangular(Rj, Q.T, trans="T", lower=False, check_finite=False).T
+        R = Rj @ R
+    return np.asarray(Q, order="F"), R
+
+
 def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float = 1e-8,
                  seed: int = 0, block: int = 8, max_dim: int | None = None,
                  locked: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
     """Lowest ``k`` eigenpairs by block shift-invert Lanczos with full re-orthogonalisation.
 
     The Krylov space of ``T = M^(1/2) (L - sigma M)^-1 M^(1/2)`` grows by
-    ``block`` vectors at a time (one multi-RHS solve); each new block is
-    orthogonalised against the whole basis twice with matrix-matrix products
-    (BLAS-3, where ARPACK's one-vector-at-a-time Gram-Schmidt is memory-bound),
-    and ``Q^T (M^(-1/2) L M^(-1/2)) Q`` is extended at each check with one
-    matrix-matrix product, so a Rayleigh-Ritz step is a small dense
-    eigenproblem.  Residuals of the first ``k`` Ritz
-    pairs are checked explicitly from time to time; when the basis reaches
-    ``max_dim`` without convergence, the Ritz vectors are handed back with
+    ``block`` vectors at a time (one multi-RHS solve: CHOLMOD's supernodal
+    solve of 16 right-hand sides costs about 0.4 of 16 single solves at
+    0.5M vertices).  Each new block is orthogonalised against the whole basis
+    with matrix-matrix products (BLAS-3, where ARPACK's one-vector-at-a-time
+    Gram-Schmidt is memory-bound) and normalised by Cholesky QR; the
+    coefficients build the block tridiagonal ``H = Q^T T Q`` as they go, so
+    a Rayleigh-Ritz step is a small dense eigenproblem (eigenvalues
+    ``lambda = sigma + 1 / nu`` from the Ritz values ``nu`` of ``T``).
+
+    Convergence is checked without forming Ritz vectors: the Lanczos relation
+    ``T Q = Q H + Q_next B E^T`` gives the residual of a Ritz pair
+    ``(nu, Q s)`` of ``T`` as ``Q_next B s_last``, and the residual for the
+    Laplacian follows as ``(L' - lambda) y = -(L' - sigma) Q_next B s_last / nu``
+    (``L' = M^(-1/2) L M^(-1/2)``), one sparse product with ``block``
+    columns per check.  When every estimate is below ``tol``, the Ritz
+    vectors are formed once and their residuals computed explicitly; the
+    iteration goes on if any is not below ``tol``.  When the basis reaches
+    ``max_dim`` first, the Ritz vectors are handed back with
     ``converged=False`` (the caller polishes them with :func:`block_eigsh`).
 
     Parameters
@@ -232,10 +263,11 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         Largest basis, default ``max(4 k, k + 200)`` (memory: ``8 n max_dim`` bytes).
     locked : (n, c) float array, optional
         Known exact eigenvectors (M-orthonormal), e.g. the component
-        indicators of the null space.  They start the basis, so every Krylov
-        block is kept orthogonal to them.  A block Krylov space finds at most
-        ``block`` copies of an exactly repeated eigenvalue, so a null space
-        of more than ``block`` components must be given here.
+        indicators of the null space; returned as the first ``c`` pairs with
+        eigenvalue 0 (they must be eigenvectors of eigenvalue 0) and kept out
+        of the Krylov space.  A block Krylov space finds at most ``block``
+        copies of an exactly repeated eigenvalue, so a null space of more
+        than ``block`` components must be given here.
 
     Returns
     -------
@@ -245,104 +277,138 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     n = L.shape[0]
     mdiag = np.asarray(mdiag, dtype=np.float64)
     sq, isq, Ls = _mass_scaled(L, mdiag)
+    c0 = 0 if locked is None else int(np.asarray(locked).shape[1])
+    c0 = min(c0, k)
+    kk = k - c0  # pairs the Krylov space must deliver
     if max_dim is None:
         max_dim = max(4 * k, k + 200)
-    max_dim = int(min(max_dim, n - 1))
     b = int(block)
-    t_solve = t_spmm = t_check = 0.0
+    max_dim = int(max(min(max_dim, n - c0 - b), kk + b))
+    t_solve = t_spmm = t_check = t_orth = 0.0
     t_all = time.perf_counter()
-    # Fortran order: columns not reached yet are never touched (no memory).
-    extra = 0 if locked is None else int(np.asarray(locked).shape[1])
-    Q = np.empty((n, max_dim + extra + b), order="F")
-    A = np.zeros((max_dim + extra + b, max_dim + extra + b))
-    rng = np.random.default_rng(seed)
-    c0 = 0
-    if locked is not None and locked.shape[1]:
-        c0 = int(locked.shape[1])
-        Q[:, :c0] = la.qr(np.asarray(locked) * sq[:, None], mode="economic")[0]
-    W = rng.standard_normal((n, b))
+    Y0 = None
     if c0:
+        Y0 = np.asarray(locked, dtype=np.float64)[:, :c0] * sq[:, None]
+        Y0 = la.qr(Y0, mode="economic")[0]
+    if kk == 0:
+        return np.zeros(k), Y0 * isq[:, None], {
+            "converged": True, "n_converged": k, "iterations": 0, "krylov_dim": 0, "checks": 0,
+            "solves": 0, "block": b, "max_residual": 0.0, "solve_seconds": 0.0,
+            "spmm_seconds": 0.0, "check_seconds": 0.0, "orth_seconds": 0.0, "block_seconds": 0.0}
+    # Q holds the locked columns, then the Krylov blocks.  Fortran order:
+    # columns not reached yet are never touched (no memory).
+    Q = np.empty((n, c0 + max_dim + b), order="F")
+    if c0:
+        Q[:, :c0] = Y0
+    H = np.zeros((max_dim + b, max_dim + b))
+    rng = np.random.default_rng(seed)
+
+    def fresh(m):
+        """Random directions orthonormal to the first m columns of Q."""
+        W = rng.standard_normal((n, b))
         for _ in range(2):
-            W -= Q[:, :c0] @ (Q[:, :c0].T @ W)
-    Q[:, c0:c0 + b] = la.qr(W, mode="economic")[0]
-    m = c0 + b
-    max_dim = min(max_dim + c0, n - b)  # the basis can never exceed n columns
-    a_done = 0  # columns of A = Q^T L' Q filled so far
-    next_check = k + max(2 * b, k // 2)
+            W -= Q[:, :m] @ (Q[:, :m].T @ W)
+        return la.qr(W, mode="economic")[0]
+
+    Q[:, c0:c0 + b] = fresh(c0)
+    m = 0  # Krylov columns whose image under T is in H
     checks = 0
-    res = np.full(k, np.inf)
-    theta = C = None
-    j0 = 0  # leading Ritz pairs known to be converged
+    res = np.full(kk, np.inf)
+    nu = S = None
+    converged = False
+    next_check = kk + b
     while True:
-        if m >= next_check or m + b > max_dim:
-            checks += 1
-            t_c = time.perf_counter()
-            # Q^T L' Q for the columns added since the last check, in one
-            # matrix-matrix product (BLAS-3) instead of one per block.
-            t = time.perf_counter()
-            LW = Ls @ Q[:, a_done:m]
-            t_spmm += time.perf_counter() - t
-            A[:m, a_done:m] = Q[:, :m].T @ LW
-            A[a_done:m, :a_done] = A[:a_done, a_done:m].T
-            del LW
-            a_done = m
-            Am = A[:m, :m]
-            theta, C = la.eigh((Am + Am.T) / 2, subset_by_index=[0, min(k, m) - 1])
-            # Ritz pairs only improve as the space grows: residuals of the
-            # leading pairs that converged at an earlier check are not redone.
-            num = np.empty(theta.size - j0)
-            den = np.empty(theta.size - j0)
-            for c in range(j0, theta.size, 64):  # column chunks bound the memory
-                Y = Q[:, :m] @ C[:, c:c + 64]
-                t = time.perf_counter()
-                R = Ls @ Y
-                t_spmm += time.perf_counter() - t
-                R -= Y * theta[c:c + 64]
-                num[c - j0:c - j0 + Y.shape[1]] = np.sqrt(np.einsum("ij,ij,i->j", R, R, mdiag))
-                den[c - j0:c - j0 + Y.shape[1]] = np.sqrt(np.einsum("ij,ij,i->j", Y, Y, mdiag))
-                del R, Y
-            pos = theta[theta > 1e-12 * max(1.0, abs(theta).max())]
-            floor = pos.min() if pos.size else 1.0
-            res[j0:theta.size] = num / (np.maximum(np.abs(theta[j0:]), floor) * den)
-            ok = res[j0:theta.size] < tol
-            j0 += int(ok.size if ok.all() else np.argmin(ok))
-            t_check += time.perf_counter() - t_c
-            if j0 >= k:
-                break
-            if m + b > max_dim:
-                break
-            # grow by a quarter of k (at least 4 blocks) before the next check
-            next_check = m + max(4 * b, k // 4)
+        # --- one block step: W = T Q_j, orthogonalised, H column block j ---
+        j0, j1 = c0 + m, c0 + m + b
         t = time.perf_counter()
-        W = Q[:, m - b:m] * sq[:, None]
+        W = Q[:, j0:j1] * sq[:, None]
         W = np.asarray(solve(W)).reshape(n, b)
         W *= sq[:, None]
         t_solve += time.perf_counter() - t
-        # Lanczos: T Q_j lies, up to round-off, in span(Q_{j-1}, Q_j, Q_{j+1}),
-        # so orthogonalise against the last two blocks first (cheap), then one
-        # full pass removes the small rest (full re-orthogonalisation).
-        lo = max(0, m - 2 * b)
-        W -= Q[:, lo:m] @ (Q[:, lo:m].T @ W)
+        t = time.perf_counter()
+        # T Q_j lies, up to round-off, in span(Q_{j-1}, Q_j, Q_{j+1}): the last
+        # two blocks first (cheap), then full passes over the whole basis.
+        lo = max(c0, j0 - b)
+        Cl = Q[:, lo:j1].T @ W
+        W -= Q[:, lo:j1] @ Cl
+        H[lo - c0:m + b, m:m + b] += Cl
         before = np.linalg.norm(W, axis=0)
-        W -= Q[:, :m] @ (Q[:, :m].T @ W)
-        Qw, Rw = la.qr(W, mode="economic")
-        if np.abs(np.diag(Rw)).min() < 1e-10 * np.abs(np.diag(Rw)).max():
-            # (nearly) invariant subspace: continue with fresh random directions
-            W = rng.standard_normal((n, b))
-            for _ in range(2):
-                W -= Q[:, :m] @ (Q[:, :m].T @ W)
-            Qw = la.qr(W, mode="economic")[0]
+        for _ in range(2):
+            C = Q[:, :j1].T @ W
+            W -= Q[:, :j1] @ C
+            H[:m + b, m:m + b] += C[c0:]
+            after = np.linalg.norm(W, axis=0)
+            if (after >= 0.5 * before).all():
+                break  # "twice is enough": one pass kept most of the norm
+            before = after
+        qr = _cholqr(W)
+        if qr is None:
+            # (nearly) invariant subspace: go on with fresh directions
+            Qn, R = fresh(j1), np.zeros((b, b))
         else:
-            # a second full pass only if the new block lost much of its norm
-            if (np.abs(np.diag(Rw)) < 0.5 * before).any():
-                W = Qw - Q[:, :m] @ (Q[:, :m].T @ Qw)
-                Qw = la.qr(W, mode="economic")[0]
-        Q[:, m:m + b] = Qw
+            Qn, R = qr
+        Q[:, j1:j1 + b] = Qn
+        H[m + b:m + 2 * b, m:m + b] = R
         m += b
-    X = Q[:, :m] @ C
+        t_orth += time.perf_counter() - t
+        full = m + b > max_dim
+        if m < next_check and not full:
+            continue
+        # --- check: Ritz pairs of T from H, residual estimates ---
+        checks += 1
+        t = time.perf_counter()
+        Hm = H[:m, :m]
+        Hm = np.triu(Hm) + np.triu(Hm, 1).T  # upper part: the computed coefficients
+        nu, S = la.eigh(Hm, subset_by_index=[m - kk, m - 1])
+        nu, S = nu[::-1], S[:, ::-1]  # largest nu = smallest lambda first
+        lam = sigma + 1.0 / nu
+        Rb = R @ S[m - b:m]  # (b, kk): T-residual = Q_next @ Rb
+        Z = Q[:, j1:j1 + b]
+        t2 = time.perf_counter()
+        Z = Ls @ Z - sigma * Z
+        t_spmm += time.perf_counter() - t2
+        G = Z.T @ Z
+        num = np.sqrt(np.maximum(np.einsum("ij,ij->j", Rb, G @ Rb), 0.0)) / np.abs(nu)
+        pos = lam[lam > 1e-12 * max(1.0, abs(lam).max())]
+        floor = pos.min() if pos.size else 1.0
+        # The estimate is the y-space residual |(L' - lambda) y| / |lambda|
+        # (|y| = 1); the returned residual is the x-space one, computed
+        # explicitly below once every estimate is small.
+        est = num / np.maximum(np.abs(lam), floor)
+        t_check += time.perf_counter() - t
+        if (est < tol).all() or full:
+            t = time.perf_counter()
+            X = np.empty((n, kk))
+            num = np.empty(kk)
+            dn = np.empty(kk)
+            for c in range(0, kk, 64):  # column chunks bound the memory
+                Yc = Q[:, c0:c0 + m] @ S[:, c:c + 64]
+                t2 = time.perf_counter()
+                Rc = Ls @ Yc
+                t_spmm += time.perf_counter() - t2
+                Rc -= Yc * lam[c:c + 64]
+                num[c:c + Yc.shape[1]] = np.sqrt(np.einsum("ij,ij,i->j", Rc, Rc, mdiag))
+                dn[c:c + Yc.shape[1]] = np.sqrt(np.einsum("ij,ij,i->j", Yc, Yc, mdiag))
+                X[:, c:c + Yc.shape[1]] = Yc
+                del Rc, Yc
+            res = num / (np.maximum(np.abs(lam), floor) * dn)
+            t_check += time.perf_counter() - t
+            if (res < tol).all():
+                converged = True
+                break
+            if full:
+                break
+            del X
+        # next check after another tenth of the basis (at least one block)
+        next_check = m + b * max(1, int(0.1 * m) // b)
     del Q
-    info = {"converged": j0 >= k, "n_converged": int(min(j0, k)),
-            "iterations": m // b, "krylov_dim": m, "checks": checks, "solves": m - b, "block": b,
+    ok = res < tol
+    n_conv = kk if ok.all() else int(np.argmin(ok))
+    lam_all = np.concatenate([np.zeros(c0), lam])
+    Y = X if Y0 is None else np.hstack([Y0, X])
+    info = {"converged": converged, "n_converged": int(c0 + n_conv),
+            "iterations": m // b, "krylov_dim": m, "checks": checks, "solves": m, "block": b,
             "max_residual": float(res.max()), "solve_seconds": t_solve, "spmm_seconds": t_spmm,
-            "check_seconds": t_check, "block_seconds": time.perf_counter() - t_all}
-    return theta[:k].copy(), X[:, :k] * isq[:, None], info
+            "check_seconds": t_check, "orth_seconds": t_orth,
+            "block_seconds": time.perf_counter() - t_all}
+    return lam_all, Y * isq[:, None], info
