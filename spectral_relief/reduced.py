@@ -36,6 +36,18 @@ with ``constraints="soft"`` and the same weight: with ``m = n`` and no
 spectral compression the two agree to round-off (tested to 1e-6).  Against
 the hard solve it differs by the spikes' share (see docs/benchmarks/reduced.md).
 
+Refinement
+----------
+The Galerkin solution is the best in the basis for the energy, not for the
+depth: each attenuation point's response has a sharp part no low-frequency
+function holds, and the constraint rows, which see it, shift the basis
+coefficients to make up for it (on the bunny at m = 300 the Galerkin depth is
+1.56 % of the range away from the full solve, the best approximation in the
+same basis 0.13 %).  ``ReliefParams.refine`` cycles of a two-level Schwarz
+method fix most of it: an exact solve of the full soft system on a patch
+around every attenuation point, then the m x m correction
+(:meth:`ReliefSession._refine`).
+
 Spectral depth compression
 --------------------------
 After the solve the depth ``z`` (clamped at the plane) is split, in the basis,
@@ -55,6 +67,7 @@ m x m solve, the products with ``Phi`` and the clip and metrics.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import replace
 from typing import Callable
@@ -272,7 +285,7 @@ class ReducedSystem:
 
     def solve(self, V: np.ndarray, constrained: np.ndarray, targets: np.ndarray, *,
               weight: float, pseudo_edges=None, pseudo_offsets=None,
-              pseudo_weight: float = 0.1) -> np.ndarray:
+              pseudo_weight: float = 0.1, return_solver: bool = False):
         """Coefficients ``Y`` (m,) of the depth change: ``z' = V[:, 2] + Phi Y``.
 
         Parameters
@@ -287,6 +300,9 @@ class ReducedSystem:
         pseudo_edges : (p, 2) int array, optional
         pseudo_offsets : (p,) float array
             Depth offsets to keep along them.
+        return_solver : bool
+            Also return the function ``r -> A^-1 r`` of this system's m x m
+            matrix (the coarse correction of the session's refinement).
         """
         sp_ = self.space
         Pc = sp_.rows(constrained)
@@ -302,22 +318,28 @@ class ReducedSystem:
         import scipy.linalg
 
         try:
-            c, low = scipy.linalg.cho_factor(A, check_finite=False)
-            Y = scipy.linalg.cho_solve((c, low), rhs, check_finite=False)
+            cf = scipy.linalg.cho_factor(A, check_finite=False)
+
+            def coarse(r):
+                return scipy.linalg.cho_solve(cf, r, check_finite=False)
         except np.linalg.LinAlgError:
             # Singular in the subspace (a part with no constraint the basis
             # can tell apart): the least-norm solution.
-            Y = np.linalg.lstsq(A, rhs, rcond=None)[0]
+            pinv = np.linalg.pinv(A)
+
+            def coarse(r):
+                return pinv @ r
+        Y = coarse(rhs)
         if not np.all(np.isfinite(Y)):
             raise SolverError("the reduced relief solve is not finite")
-        return Y
+        return (Y, coarse) if return_solver else Y
 
 
 # Fields a session can change without starting over.
 _SESSION_FIELDS = frozenset({"k", "beta", "depth", "spectral_compression", "plane_offset", "weight",
                              "seed", "width", "base", "solid_resolution", "detail_scale",
                              "connect", "pseudo_weight", "basis_size", "constraints", "backend",
-                             "reseat"})
+                             "reseat", "refine", "refine_patch"})
 _EXACT_MAX_N = 60_000
 
 
@@ -337,12 +359,6 @@ class ReliefSession:
         True or a folder).
     space : Subspace, optional
         A basis on ``(V, F)`` to use instead of computing one.
-    post_smooth : int, default 0
-        Damped Jacobi sweeps of the full soft system after each reduced
-        solve (multigrid-style post-smoothing of what the basis cannot hold;
-        on a lifted basis 10 sweeps lowered the differential residual by
-        ~7%, 100 by ~20%, at 2 sparse products per sweep).
-
     Notes
     -----
     Caches: the scene (frame, perspective, visibility, parts), the basis
@@ -366,7 +382,7 @@ class ReliefSession:
     """
 
     def __init__(self, V, F, *, params=None, progress: Callable[[str], None] | None = None,
-                 cache=None, space: Subspace | None = None, post_smooth: int = 0):
+                 cache=None, space: Subspace | None = None):
         from . import relief as rl
         from .laplacian import cotangent_laplacian, mass_matrix
 
@@ -422,15 +438,8 @@ class ReliefSession:
         self._labels: dict = {}
         self._finish_cache: dict = {}
         self._pairs = None
-        self.post_smooth = int(post_smooth)
-        # Post-smoothing (multigrid style): damped Jacobi sweeps on the full
-        # soft system remove the high-frequency error that the basis cannot
-        # hold (kinks of a lifted basis).  diag(L^T L) and a Gershgorin bound
-        # of L^T L, without forming it.
-        L2 = self.L.multiply(self.L)
-        self._ltl_diag = np.asarray(L2.sum(axis=0)).ravel()
-        absL = abs(self.L)
-        self._ltl_rowabs = np.asarray(absL.T @ (absL @ np.ones(self.L.shape[0]))).ravel()
+        self._tree = self._L_csc = None  # the refinement's patch search, built on first use
+        self._patches: dict = {}  # patch factors per constraint set (the last 4)
         # The session's own k-means, so that its first solve costs no more than the others.
         if p.k <= sc.nvis:
             _, Vs_, _ = rl.place_plane(sc, p.plane_offset)
@@ -440,47 +449,82 @@ class ReliefSession:
             self._labels[(p.k, p.seed)] = cluster_xy(Vs_[:, :2], p.k, seed=p.seed)
             self.timings["session_kmeans"] = clock() - t0
 
-    def _post_smooth(self, D, Vs, cons, p, pairs, offsets) -> np.ndarray:
-        """``post_smooth`` damped Jacobi sweeps on the full soft system for the depth change ``D``.
+    def _refine(self, D, Vs, cons, p, pairs, offsets, space, coarse) -> np.ndarray:
+        """``p.refine`` two-level Schwarz cycles on the full soft system for the depth change ``D``.
 
-        The system is ``(L^T L + w^2 S + omega^2 B^T B) D = w^2 S d + omega^2 B^T o``
-        (S: the constrained rows, B: the pseudo-edges).  The damping 1 / (the
-        Gershgorin bound of D^-1 K) makes every sweep decrease the energy.
-        The exact solution is a fixed point, so with m = n nothing changes.
+        The soft system is ``H D = b`` with ``H = L^T L + w^2 S + omega^2 B^T B``
+        (S: the constrained rows, B: the pseudo-edges).  The Galerkin solution
+        in the basis misses what no low-frequency function holds: the sharp
+        part of each constraint's response, which in turn shifts the basis
+        coefficients (the constraint rows see it).  A cycle solves ``H``
+        exactly on a patch around every constraint (its ``size`` nearest
+        vertices, ``size = refine_patch * n / m``, so a patch spans about as
+        much surface as the basis' finest function; overlaps are averaged),
+        then corrects the basis coefficients with the same m x m matrix.  The
+        exact solution is a fixed point: with m = n nothing changes.
         """
+        from scipy.spatial import cKDTree
+
+        from .solve import factorize
+
         L = self.L
-        C = cons.vertices
-        w2 = float(p.weight) ** 2
         n = D.size
-        diag = self._ltl_diag.copy()
-        rowabs = self._ltl_rowabs.copy()
-        np.add.at(diag, C, w2)
-        np.add.at(rowabs, C, w2)
-        target = np.zeros(n)
-        target[C] = cons.depth - Vs[C, 2]
-        mask = np.zeros(n)
-        np.add.at(mask, C, w2)
-        Bop = None
+        C = np.asarray(cons.vertices)
+        w2 = float(p.weight) ** 2
+        sdiag = np.zeros(n)
+        np.add.at(sdiag, C, w2)
+        b = np.zeros(n)
+        np.add.at(b, C, w2 * (cons.depth - Vs[C, 2]))
+        Bop = BtB = None
+        o2 = float(p.pseudo_weight) ** 2
         if pairs is not None and len(pairs):
-            o2 = float(p.pseudo_weight) ** 2
             E = np.asarray(pairs)
             k = E.shape[0]
             Bop = sp.csr_matrix((np.tile([1.0, -1.0], k), (np.repeat(np.arange(k), 2), E.reshape(-1))),
                                 shape=(k, n))
-            ob = offsets - (Vs[E[:, 0], 2] - Vs[E[:, 1], 2])
-            bdeg = np.asarray(abs(Bop).sum(axis=0)).ravel()
-            diag += o2 * bdeg
-            rowabs += 2 * o2 * bdeg
-        omega = 1.0 / float(np.max(rowabs / np.maximum(diag, 1e-300)))
-        scale = omega / np.maximum(diag, 1e-300)
-        b = mask * target
-        if Bop is not None:
-            b = b + o2 * (Bop.T @ ob)
-        for _ in range(self.post_smooth):
-            r = b - (L.T @ (L @ D)) - mask * D
+            b += o2 * (Bop.T @ (offsets - (Vs[E[:, 0], 2] - Vs[E[:, 1], 2])))
+            BtB = sp.csr_matrix(Bop.T @ Bop)
+
+        def residual(x):
+            r = b - L.T @ (L @ x) - sdiag * x
             if Bop is not None:
-                r = r - o2 * (Bop.T @ (Bop @ D))
-            D = D + scale * r
+                r -= o2 * (Bop.T @ (Bop @ x))
+            return r
+
+        if self._tree is None:
+            self._tree = cKDTree(self.scene.deformed)
+            self._L_csc = L.tocsc()
+        size = int(min(n, max(32, round(p.refine_patch * n / max(space.m, 1)))))
+        centres = np.unique(C)
+        # The patch factors depend on the constrained vertices, the weights and
+        # the patch size only: a sweep over beta, depth or compression reuses them.
+        key = (hashlib.sha1(centres.tobytes()).hexdigest(), w2, o2 if Bop is not None else None,
+               None if Bop is None else hashlib.sha1(np.asarray(pairs).tobytes()).hexdigest(), size)
+        cached = self._patches.get(key)
+        if cached is None:
+            _, idx = self._tree.query(self.scene.deformed[centres], k=size)
+            idx = np.sort(np.asarray(idx, dtype=np.int64).reshape(centres.size, size), axis=1)
+            inv_count = 1.0 / np.maximum(np.bincount(idx.reshape(-1), minlength=n), 1.0)
+            patches = []
+            for rows in idx:
+                Lp = self._L_csc[:, rows]
+                Kp = sp.csr_matrix(Lp.T @ Lp) + sp.diags(sdiag[rows])
+                if BtB is not None:
+                    Kp = Kp + o2 * BtB[rows][:, rows]
+                # a patch holding a whole unconstrained component is singular
+                eps = 1e-12 * float(Kp.diagonal().mean() or 1.0)
+                patches.append((rows, factorize(sp.csc_matrix(Kp + eps * sp.identity(size)))))
+            if len(self._patches) >= 4:
+                self._patches.pop(next(iter(self._patches)))
+            cached = self._patches[key] = (patches, inv_count)
+        patches, inv_count = cached
+        for _ in range(int(p.refine)):
+            r = residual(D)
+            dD = np.zeros(n)
+            for rows, fac in patches:
+                dD[rows] += fac.solve(r[rows])
+            D = D + dD * inv_count
+            D = D + space.apply(coarse(space.apply_t(residual(D))))
         return D
 
     @property
@@ -555,13 +599,19 @@ class ReliefSession:
             ratio = float(np.median(cons.depth / np.maximum(zs[cons.vertices], 1e-12 * sc.diag)))
             offsets = (Vs[pairs[:, 0], 2] - Vs[pairs[:, 1], 2]) * min(max(ratio, 0.0), 1.0)
 
+        t_refine = 0.0
+
         def run(c):
-            Y = system.solve(Vs, c.vertices, c.depth, weight=p.weight, pseudo_edges=pairs,
-                             pseudo_offsets=offsets, pseudo_weight=p.pseudo_weight)
+            nonlocal t_refine
+            Y, coarse = system.solve(Vs, c.vertices, c.depth, weight=p.weight, pseudo_edges=pairs,
+                                     pseudo_offsets=offsets, pseudo_weight=p.pseudo_weight,
+                                     return_solver=True)
             X = Vs.copy()
             D = space.apply(Y)
-            if self.post_smooth:
-                D = self._post_smooth(D, Vs, c, p, pairs, offsets)
+            if p.refine:
+                t = clock()
+                D = self._refine(D, Vs, c, p, pairs, offsets, space, coarse)
+                t_refine += clock() - t
             X[:, 2] += D
             return X
 
@@ -591,7 +641,8 @@ class ReliefSession:
         info = {"backend": "dense", "parts_anchored": anchored,
                 "pseudo_edges": 0 if pairs is None else int(pairs.shape[0]),
                 "reduced": {"basis_size": m, "basis": self.space.info.get("kind"),
-                            "solve_seconds": t_solve,
+                            "solve_seconds": t_solve, "refine": int(p.refine),
+                            "refine_seconds": t_refine,
                             "basis_info": {k: v for k, v in self.space.info.items()
                                            if isinstance(v, (int, float, str))}}}
         res = rl.finish_relief(X, scene=sc, p=p, shift=shift, Vin=Vin, L=self.L, delta=delta,

@@ -142,6 +142,16 @@ class ReliefParams:
     proxy_method : {"clustering", "clustering+quadric", "quadric"}, default "clustering"
         Reduced solver: how the proxy is decimated (vertex clustering is O(n);
         quadric edge collapse is better and much slower on large meshes).
+    refine : int, default 2
+        Reduced solver: two-level cycles after the m x m solve, each an exact
+        solve of the full soft system on a patch around every attenuation
+        point followed by a correction of the basis coefficients
+        (:meth:`spectral_relief.reduced.ReliefSession`); they restore the
+        sharp part of each point's response that no low-frequency basis
+        holds.  0: the plain Galerkin solution.
+    refine_patch : float, default 2.0
+        Reduced solver: vertices per refinement patch, in multiples of
+        n / basis_size (> 0).
     """
 
     k: int = 64
@@ -172,6 +182,8 @@ class ReliefParams:
     basis: str = "auto"
     proxy_vertices: int = 20000
     proxy_method: str = "clustering"
+    refine: int = 2
+    refine_patch: float = 2.0
 
     def validate(self) -> "ReliefParams":
         """Check every field; raise ParameterError naming the first bad one."""
@@ -208,6 +220,9 @@ class ReliefParams:
                 raise ParameterError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if not isinstance(self.basis_size, (int, np.integer)) or self.basis_size < 1:
             raise ParameterError(f"basis_size must be an integer >= 1, got {self.basis_size!r}")
+        if not isinstance(self.refine, (int, np.integer)) or self.refine < 0:
+            raise ParameterError(f"refine must be an integer >= 0, got {self.refine!r}")
+        positive("refine_patch", self.refine_patch, allow_none=False)
         if not isinstance(self.proxy_vertices, (int, np.integer)) or self.proxy_vertices < 100:
             raise ParameterError(f"proxy_vertices must be an integer >= 100, got {self.proxy_vertices!r}")
         s = self.spectral_compression

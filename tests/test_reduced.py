@@ -119,12 +119,32 @@ def test_ritz_gives_m_orthonormal_basis_with_sphere_spectrum():
     np.testing.assert_allclose(S.eigenvalues, ref, atol=0.1)
 
 
+def test_refinement_brings_a_small_basis_closer_to_the_full_solve(scene):
+    # The patch solves restore the sharp response at the attenuation points
+    # that 30 basis functions cannot hold; each cycle must get closer.
+    V, F = scene
+    common = dict(k=12, weight=10.0, perspective=False)
+    full = _by_input_vertex(high_relief(V, F, params=ReliefParams(constraints="soft", **common)), len(V))
+    s = ReliefSession(V, F, params=ReliefParams(solver="reduced", basis="exact", basis_size=30, **common))
+    errs = []
+    for cycles in (0, 1, 3):
+        res = s.solve(refine=cycles)
+        assert res.metrics["reduced"]["refine"] == cycles
+        b = _by_input_vertex(res, len(V))
+        ok = ~np.isnan(full[:, 2]) & ~np.isnan(b[:, 2])
+        errs.append(float(np.sqrt(np.mean((full[ok, 2] - b[ok, 2]) ** 2))))
+    assert errs[0] > errs[1] > errs[2], errs
+    assert errs[2] < 0.5 * errs[0], errs
+
+
 @pytest.mark.parametrize("params,msg", [
     (dict(solver="reduced", spectral_compression=1.5), "spectral_compression"),
     (dict(spectral_compression=0.5), "needs solver='reduced'"),
     (dict(solver="reduced", basis_size=0), "basis_size"),
     (dict(solver="fast"), "solver"), (dict(solver="reduced", basis="svd"), "basis"),
     (dict(solver="reduced", proxy_vertices=10), "proxy_vertices"),
+    (dict(solver="reduced", refine=-1), "refine"),
+    (dict(solver="reduced", refine_patch=0.0), "refine_patch"),
 ])
 def test_bad_reduced_parameters(params, msg):
     with pytest.raises(ParameterError, match=msg):
@@ -187,9 +207,10 @@ def test_scans_reduced_close_to_full_soft_and_improving(name):
         ok = ~np.isnan(a[:, 2]) & ~np.isnan(b[:, 2])
         errs.append(float(np.sqrt(np.mean((a[ok, 2] - b[ok, 2]) ** 2))
                           / full.metrics["output_depth_range"]))
-    # Measured (docs/benchmarks/reduced.md): horse 1.0%, bunny 3.2% at m = 300
-    # on the clipped surfaces; the 2% holds for the horse only.
-    assert errs[-1] < (0.02 if name == "horse.ply" else 0.035), errs
+    # Measured (docs/benchmarks/reduced.md), with the default 2 refinement
+    # cycles: horse 0.81%, bunny 1.56% at m = 300 on the clipped surfaces
+    # (plain Galerkin: 0.99% and 3.2%).
+    assert errs[-1] < 0.02, errs
     assert errs[0] > errs[1] > errs[2], errs
 
 

@@ -84,6 +84,11 @@ def _beta(ctx, param, value):
 @click.option("--proxy-method", type=click.Choice(["clustering", "clustering+quadric", "quadric"]),
               default="clustering", show_default=True,
               help="Reduced solver: decimation of the proxy.")
+@click.option("--refine", type=int, default=2, show_default=True,
+              help="Reduced solver: cycles of exact patch solves around the attenuation points "
+                   "after the basis solve (0: none).")
+@click.option("--refine-patch", type=float, default=2.0, show_default=True,
+              help="Reduced solver: vertices per refinement patch, in multiples of n / m.")
 @click.option("--no-repair", is_flag=True, help="Use the mesh as loaded (default: repair first).")
 @click.option("--no-reseat", is_flag=True,
               help="Clip the reconstruction as it is, even where it sinks visible parts behind "
@@ -95,7 +100,7 @@ def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
             perspective_strength, plane_offset, depth, width, base, solid_resolution,
             surface_out, laplacian, constraints, weight, connect, seed, backend, solver,
             basis_size, spectral_compression, basis_kind, proxy_vertices, proxy_method,
-            no_repair, no_reseat, render_png, as_json):
+            refine, refine_patch, no_repair, no_reseat, render_png, as_json):
     """Turn the 3D scene MESH into a high relief and write it to OUTPUT."""
     from ..cleanup import repair
     from ..io import _format_of, load, save
@@ -109,7 +114,8 @@ def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
         constraints=constraints, weight=weight, connect=connect, seed=seed,
         solid_resolution=solid_resolution, backend=backend, solver=solver,
         basis_size=basis_size, spectral_compression=spectral_compression, basis=basis_kind,
-        proxy_vertices=proxy_vertices, proxy_method=proxy_method, reseat=not no_reseat).validate()
+        proxy_vertices=proxy_vertices, proxy_method=proxy_method, refine=refine,
+        refine_patch=refine_patch, reseat=not no_reseat).validate()
     # Check the outputs' formats before any work, so nothing is written on bad input.
     _format_of(Path(output))
     if surface_out:

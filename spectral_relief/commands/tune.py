@@ -11,7 +11,8 @@ or a JSON object, e.g.::
 
 Keys are ReliefParams fields a session can change (k, beta, depth,
 spectral_compression, plane_offset, weight, seed, width, base,
-solid_resolution, detail_scale, connect, pseudo_weight, basis_size; dashes
+solid_resolution, detail_scale, connect, pseudo_weight, basis_size, refine,
+refine_patch; dashes
 may replace underscores), plus ``output`` (a path; default: ``--output`` with
 ``{i}`` replaced by the line's number).  Changes accumulate from line to line.
 Blank lines and lines starting with ``#`` are skipped.  A bad line prints a
