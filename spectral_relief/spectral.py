@@ -30,14 +30,16 @@ Solvers (``method``)
 ``"arpack"``: scipy ``eigsh`` in shift-invert mode around a small negative
 ``sigma``, with ``OPinv`` from :func:`spectral_relief.solve.factorize` (CHOLMOD
 when installed).  ``"block"``: block shift-invert Lanczos with full
-re-orthogonalisation (:func:`spectral_block.krylov_eigsh`), 8 right-hand
-sides per solve and all orthogonalisation as matrix-matrix products, polished
-by a shift-invert LOBPCG when its basis hits the memory cap; faster for many
-pairs (bunny, k = 200: 15.7 s vs ARPACK's 25.6 s; k = 50: 5.8 s vs 3.8 s,
-measured with other jobs on the machine).  ``"dense"``: LAPACK on the full
-matrices, for small meshes (and the only way to get all ``n`` pairs).
-``"auto"`` picks dense for ``n <= 1500`` or ``k >= n - 1``, block for
-``k >= 100``, else arpack.
+re-orthogonalisation (:func:`spectral_block.krylov_eigsh`), 4 (k < 100) or 8
+right-hand sides per solve, all orthogonalisation as matrix-matrix products,
+Rayleigh-Ritz on the Lanczos matrix and residuals estimated from the Lanczos
+relation (checked explicitly at the end), polished by a shift-invert LOBPCG
+when its basis hits the memory cap; faster for many pairs and on large meshes
+(556k-vertex bunny, one quiet run each: k = 200 in 99 s, k = 50 in 35 s
+against ARPACK's 45 s; at 139k, k = 50: 8.5 s vs 9.0 s).  ``"dense"``:
+LAPACK on the full matrices, for small meshes (and the only way to get all
+``n`` pairs).  ``"auto"`` picks dense for ``n <= 1500`` or ``k >= n - 1``,
+block for ``k >= 100`` or ``n >= 100,000`` (with a lumped mass), else arpack.
 """
 
 from __future__ import annotations
@@ -67,6 +69,9 @@ __all__ = [
 
 _FORMAT_VERSION = 1
 _DENSE_MAX_N = 1500
+
+
+_BLOCK_MIN_N = 100_000  # from here on the block method beats ARPACK at every k measured
 
 
 def mesh_hash(V: np.ndarray, F: np.ndarray) -> str:
@@ -454,7 +459,7 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
     if method == "auto":
         if n <= _DENSE_MAX_N or k >= n - 1:
             method = "dense"
-        elif k >= 100 and _is_diagonal(M):
+        elif (k >= 100 or n >= _BLOCK_MIN_N) and _is_diagonal(M):
             method = "block"
         else:
             method = "arpack"

@@ -17,6 +17,7 @@ memory is about ``3 p n`` floats for a block of ``p`` columns.
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -208,6 +209,56 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
     return theta[:k].copy(), X, info
 
 
+_SPLIT_ROWS = 100_000  # below this, one BLAS call; above, row halves on two threads
+
+
+def _row_slices(n: int):
+    workers = min(2, os.cpu_count() or 1)
+    if workers == 1 or n < _SPLIT_ROWS:
+        return [slice(0, n)]
+    step = -(-n // workers)
+    return [slice(r, min(n, r + step)) for r in range(0, n, step)]
+
+
+def _pool():
+    global _POOL
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="spectral-gemm")
+    return _POOL
+
+
+_POOL = None
+
+
+def _t_dot(Q: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """``Q^T W`` for tall ``Q``, ``W``: row halves on two threads.
+
+    These products are bound by memory bandwidth, which one core does not
+    saturate; each thread's BLAS call stays single-threaded (the caller's
+    thread limit), so the BLAS pools do not fight.
+    """
+    sl = _row_slices(Q.shape[0])
+    if len(sl) == 1:
+        return Q.T @ W
+    parts = list(_pool().map(lambda r: Q[r].T @ W[r], sl))
+    return sum(parts[1:], parts[0])
+
+
+def _t_sub(W: np.ndarray, Q: np.ndarray, C: np.ndarray) -> None:
+    """``W -= Q C`` in place, row halves on two threads (see :func:`_t_dot`)."""
+    sl = _row_slices(Q.shape[0])
+    if len(sl) == 1:
+        W -= Q @ C
+        return
+
+    def one(r):
+        W[r] -= Q[r] @ C
+
+    list(_pool().map(one, sl))
+
+
 def _cholqr(W: np.ndarray):
     """``W = Q R`` by Cholesky QR, twice (CholQR2: orthogonal to round-off for
     cond(W) up to ~1e7); all BLAS-3.  None when W is (nearly) rank deficient."""
@@ -222,13 +273,15 @@ def _cholqr(W: np.ndarray):
         d = np.abs(np.diag(Rj))
         if d.min() < 1e-7 * d.max():
             return None
-        Q = la.solve_triangular(Rj, Q.T, trans="T", lower=False, check_finite=False).T
+        # W R^-1 as one matrix product (a triangular solve with n right-hand
+        # sides of length b is ten times slower here)
+        Q = Q @ la.solve_triangular(Rj, np.eye(Rj.shape[0]), lower=False, check_finite=False)
         R = Rj @ R
-    return np.asarray(Q, order="F"), R
+    return Q, R
 
 
 def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float = 1e-8,
-                 seed: int = 0, block: int = 8, max_dim: int | None = None,
+                 seed: int = 0, block: int | None = None, max_dim: int | None = None,
                  locked: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
     """Lowest ``k`` eigenpairs by block shift-invert Lanczos with full re-orthogonalisation.
 
@@ -257,8 +310,10 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     ----------
     L, mdiag, k, sigma, solve, tol, seed
         As for :func:`block_eigsh`.
-    block : int
-        Right-hand sides per solve.
+    block : int, optional
+        Right-hand sides per solve; default 4 for k < 100, else 8 (a block of
+        b has polynomial degree dim / b: small k needs the degree more than
+        the cheaper multi-RHS solves).
     max_dim : int, optional
         Largest basis, default ``max(4 k, k + 200)`` (memory: ``8 n max_dim`` bytes).
     locked : (n, c) float array, optional
@@ -282,7 +337,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     kk = k - c0  # pairs the Krylov space must deliver
     if max_dim is None:
         max_dim = max(4 * k, k + 200)
-    b = int(block)
+    b = int(block) if block is not None else (4 if k < 100 else 8)
     max_dim = int(max(min(max_dim, n - c0 - b), kk + b))
     t_solve = t_spmm = t_check = t_orth = 0.0
     t_all = time.perf_counter()
@@ -312,7 +367,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
 
     Q[:, c0:c0 + b] = fresh(c0)
     m = 0  # Krylov columns whose image under T is in H
-    checks = 0
+    checks = final_rr = explicit = 0
     res = np.full(kk, np.inf)
     nu = S = None
     converged = False
@@ -334,8 +389,8 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         H[lo - c0:m + b, m:m + b] += Cl
         before = np.linalg.norm(W, axis=0)
         for _ in range(2):
-            C = Q[:, :j1].T @ W
-            W -= Q[:, :j1] @ C
+            C = _t_dot(Q[:, :j1], W)
+            _t_sub(W, Q[:, :j1], C)
             H[:m + b, m:m + b] += C[c0:]
             after = np.linalg.norm(W, axis=0)
             if (after >= 0.5 * before).all():
@@ -377,20 +432,31 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         est = num / np.maximum(np.abs(lam), floor)
         t_check += time.perf_counter() - t
         if (est < tol).all() or full:
+            explicit += 1
             t = time.perf_counter()
             X = np.empty((n, kk))
-            num = np.empty(kk)
-            dn = np.empty(kk)
-            for c in range(0, kk, 64):  # column chunks bound the memory
-                Yc = Q[:, c0:c0 + m] @ S[:, c:c + 64]
-                t2 = time.perf_counter()
-                Rc = Ls @ Yc
-                t_spmm += time.perf_counter() - t2
-                Rc -= Yc * lam[c:c + 64]
-                num[c:c + Yc.shape[1]] = np.sqrt(np.einsum("ij,ij,i->j", Rc, Rc, mdiag))
-                dn[c:c + Yc.shape[1]] = np.sqrt(np.einsum("ij,ij,i->j", Yc, Yc, mdiag))
-                X[:, c:c + Yc.shape[1]] = Yc
-                del Rc, Yc
+            LX = np.empty((n, kk))
+            for c in range(0, kk, 64):  # column chunks bound the temporaries
+                X[:, c:c + 64] = Q[:, c0:c0 + m] @ S[:, c:c + 64]
+            if c0:
+                _t_sub(X, Q[:, :c0], _t_dot(Q[:, :c0], X))
+            t2 = time.perf_counter()
+            for c in range(0, kk, 64):
+                LX[:, c:c + 64] = Ls @ X[:, c:c + 64]
+            t_spmm += time.perf_counter() - t2
+            # Guard: should the Ritz vectors have lost orthonormality (beyond
+            # 1e-12), a last Rayleigh-Ritz step on them (k x k) restores it.
+            G = X.T @ X
+            if np.abs(G - np.eye(kk)).max() > 1e-12:
+                A = X.T @ LX
+                lam, Cr = la.eigh((A + A.T) / 2, (G + G.T) / 2)
+                X = X @ Cr
+                LX = LX @ Cr
+                final_rr += 1
+            LX -= X * lam
+            num = np.sqrt(np.einsum("ij,ij,i->j", LX, LX, mdiag))
+            dn = np.sqrt(np.einsum("ij,ij,i->j", X, X, mdiag))
+            del LX
             res = num / (np.maximum(np.abs(lam), floor) * dn)
             t_check += time.perf_counter() - t
             if (res < tol).all():
@@ -409,6 +475,6 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     info = {"converged": converged, "n_converged": int(c0 + n_conv),
             "iterations": m // b, "krylov_dim": m, "checks": checks, "solves": m, "block": b,
             "max_residual": float(res.max()), "solve_seconds": t_solve, "spmm_seconds": t_spmm,
-            "check_seconds": t_check, "orth_seconds": t_orth,
+            "check_seconds": t_check, "orth_seconds": t_orth, "final_rayleigh_ritz": final_rr, "explicit_checks": explicit,
             "block_seconds": time.perf_counter() - t_all}
     return lam_all, Y * isq[:, None], info

@@ -323,3 +323,20 @@ def test_arpack_basis_does_not_depend_on_backend():
     if "cholmod" in available_backends():
         assert B_auto.info["backend"] == "cholmod"
     assert B_lu.info["backend"] == "superlu"
+
+
+def test_block_lanczos_two_thread_updates_and_semi_orthogonality(monkeypatch):
+    # The split row products run above 100k vertices only; force them here
+    # and check the result against ARPACK: eigenvalues, residuals and
+    # M-orthonormality (guarded by a last Rayleigh-Ritz step).
+    from spectral_relief import spectral_block
+
+    monkeypatch.setattr(spectral_block, "_SPLIT_ROWS", 0)
+    V, F = icosphere(4)
+    ref = compute_basis(V, F, 40, method="arpack")
+    B = compute_basis(V, F, 40, method="block")
+    assert B.info["krylov_dim"] > 40 and B.info["converged"]
+    np.testing.assert_allclose(B.eigenvalues[1:], ref.eigenvalues[1:], rtol=1e-9)
+    L, _ = laplacian(V, F)
+    assert residuals(B, L).max() < 1e-8
+    assert orthonormality_error(B) < 1e-10
