@@ -170,11 +170,12 @@ def test_cli_reduced_relief_and_tune(tmp_path, scene, capsys, monkeypatch):
     out = tmp_path / "r.ply"
     assert main(["relief", str(src), "-o", str(out), "--k", "8", "--solver", "reduced",
                  "--basis-size", "80", "--spectral-compression", "0.3", "--depth", "0.5",
-                 "--json"]) == 0
+                 "--refine", "1", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
-    assert out.is_file() and rep["reduced"]["basis_size"] == 80
+    assert out.is_file() and rep["reduced"]["basis_size"] == 80 and rep["reduced"]["refine"] == 1
     assert rep["output_depth_range"] <= 0.5 + 1e-9
-    lines = "k=8 depth=0.4\n# a comment\n{\"beta\": 0.3, \"spectral_compression\": 0.5}\nk=0\n"
+    lines = ("k=8 depth=0.4 refine=0\n# a comment\n{\"beta\": 0.3, \"spectral_compression\": 0.5}\n"
+             "k=0\n")
     monkeypatch.setattr("sys.stdin", io.StringIO(lines))
     pattern = str(tmp_path / "t{i}.ply")
     assert main(["tune", str(src), "-o", pattern, "--k", "8", "--basis-size", "80"]) == 1
