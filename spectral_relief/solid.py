@@ -72,12 +72,18 @@ def clip_at_plane(V, F) -> ClipResult:
     fb = behind[F]                      # (m, 3)
     nb = fb.sum(axis=1)
     keep_whole = F[nb == 0]
+    # Only faces with one or two corners behind are cut: work on those alone
+    # (a few percent of the faces), not on every edge of the mesh.
+    part = np.flatnonzero((nb > 0) & (nb < 3))
+    Fp, fbp, nbp = F[part], fb[part], nb[part]
+    mp = part.size
     # Cut edges: each edge with one end behind and one in front gets one new
     # vertex, shared by the faces on both sides of the edge.
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    E = np.concatenate([Fp[:, [0, 1]], Fp[:, [1, 2]], Fp[:, [2, 0]]])
     crossing = behind[E[:, 0]] != behind[E[:, 1]]
     Ec = np.sort(E[crossing], axis=1)
     uniq, inv = np.unique(Ec, axis=0, return_inverse=True)
+    uniq = uniq.reshape(-1, 2)
     za, zb = z[uniq[:, 0]], z[uniq[:, 1]]
     t = za / (za - zb)
     P = V[uniq[:, 0]] + t[:, None] * (V[uniq[:, 1]] - V[uniq[:, 0]])
@@ -92,17 +98,16 @@ def clip_at_plane(V, F) -> ClipResult:
         per_edge = on_plane_end[inv.reshape(-1)]
         hit = np.flatnonzero(crossing)[per_edge >= 0]
         edge_vertex[hit] = per_edge[per_edge >= 0]
-    m = F.shape[0]
-    # ev[f, j]: new vertex on edge j of face f (edge j runs from corner j to j+1).
-    ev = edge_vertex.reshape(3, m).T
+    # ev[f, j]: new vertex on edge j of cut face f (edge j runs from corner j to j+1).
+    ev = edge_vertex.reshape(3, mp).T
 
     new_faces = [keep_whole]
     for count in (1, 2):
-        sel = np.flatnonzero(nb == count)
+        sel = np.flatnonzero(nbp == count)
         if sel.size == 0:
             continue
-        corners = F[sel]
-        flags = fb[sel]
+        corners = Fp[sel]
+        flags = fbp[sel]
         # Rotate each face so that corner 0 is the odd one out: the single
         # vertex behind (count 1) or the single vertex in front (count 2).
         odd = flags if count == 1 else ~flags
