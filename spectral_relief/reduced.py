@@ -341,6 +341,7 @@ _SESSION_FIELDS = frozenset({"k", "beta", "depth", "spectral_compression", "plan
                              "connect", "pseudo_weight", "basis_size", "constraints", "backend",
                              "reseat", "refine", "refine_patch"})
 _EXACT_MAX_N = 60_000
+_PATCH_MAX = 4000  # vertices per refinement patch, at most
 
 
 class ReliefSession:
@@ -494,7 +495,9 @@ class ReliefSession:
         if self._tree is None:
             self._tree = cKDTree(self.scene.deformed)
             self._L_csc = L.tocsc()
-        size = int(min(n, max(32, round(p.refine_patch * n / max(space.m, 1)))))
+        # Capped: patch factors cost ~size^1.5 each; at 2.2M vertices and m = 300
+        # uncapped patches (14.8k vertices) took 10 s for 64 points.
+        size = int(min(n, _PATCH_MAX, max(32, round(p.refine_patch * n / max(space.m, 1)))))
         centres = np.unique(C)
         # The patch factors depend on the constrained vertices, the weights and
         # the patch size only: a sweep over beta, depth or compression reuses them.

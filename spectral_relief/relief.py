@@ -151,7 +151,7 @@ class ReliefParams:
         holds.  0: the plain Galerkin solution.
     refine_patch : float, default 2.0
         Reduced solver: vertices per refinement patch, in multiples of
-        n / basis_size (> 0).
+        n / basis_size (> 0; at most 4000 vertices per patch).
     """
 
     k: int = 64
