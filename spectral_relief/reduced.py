@@ -367,7 +367,8 @@ class ReliefSession:
     with the cotangent operator, so its frequencies are geometric), the
     Galerkin matrix ``G`` of the relief operator, the lumped mass, the
     differential coordinates, the k-means labels per ``(k, seed)``, the
-    pseudo-edge pairs, and the edges and input normals of the metrics.
+    pseudo-edge pairs, the refinement's patch factors per constraint set, and
+    the edges and input normals of the metrics.
     :meth:`solve` with new values of the fields in ``_SESSION_FIELDS`` (k,
     beta, depth, spectral_compression, plane_offset, weight, width, ...)
     costs a new k-means for a new ``k``, an m x m solve, a few products with
@@ -450,8 +451,8 @@ class ReliefSession:
             self._labels[(p.k, p.seed)] = cluster_xy(Vs_[:, :2], p.k, seed=p.seed)
             self.timings["session_kmeans"] = clock() - t0
 
-    def _refine(self, D, Vs, cons, p, pairs, offsets, space, coarse) -> np.ndarray:
-        """``p.refine`` two-level Schwarz cycles on the full soft system for the depth change ``D``.
+    def _refine(self, D, Vs, cons, p, cycles, pairs, offsets, space, coarse) -> np.ndarray:
+        """``cycles`` two-level Schwarz cycles on the full soft system for the depth change ``D``.
 
         The soft system is ``H D = b`` with ``H = L^T L + w^2 S + omega^2 B^T B``
         (S: the constrained rows, B: the pseudo-edges).  The Galerkin solution
@@ -521,7 +522,7 @@ class ReliefSession:
                 self._patches.pop(next(iter(self._patches)))
             cached = self._patches[key] = (patches, inv_count)
         patches, inv_count = cached
-        for _ in range(int(p.refine)):
+        for _ in range(int(cycles)):
             r = residual(D)
             dD = np.zeros(n)
             for rows, fac in patches:
@@ -603,6 +604,7 @@ class ReliefSession:
             offsets = (Vs[pairs[:, 0], 2] - Vs[pairs[:, 1], 2]) * min(max(ratio, 0.0), 1.0)
 
         t_refine = 0.0
+        cycles = p.refine if p.refine is not None else (2 if space.P is None else 0)
 
         def run(c):
             nonlocal t_refine
@@ -611,9 +613,9 @@ class ReliefSession:
                                      return_solver=True)
             X = Vs.copy()
             D = space.apply(Y)
-            if p.refine:
+            if cycles:
                 t = clock()
-                D = self._refine(D, Vs, c, p, pairs, offsets, space, coarse)
+                D = self._refine(D, Vs, c, p, cycles, pairs, offsets, space, coarse)
                 t_refine += clock() - t
             X[:, 2] += D
             return X
@@ -644,7 +646,7 @@ class ReliefSession:
         info = {"backend": "dense", "parts_anchored": anchored,
                 "pseudo_edges": 0 if pairs is None else int(pairs.shape[0]),
                 "reduced": {"basis_size": m, "basis": self.space.info.get("kind"),
-                            "solve_seconds": t_solve, "refine": int(p.refine),
+                            "solve_seconds": t_solve, "refine": int(cycles),
                             "refine_seconds": t_refine,
                             "basis_info": {k: v for k, v in self.space.info.items()
                                            if isinstance(v, (int, float, str))}}}

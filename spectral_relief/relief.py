@@ -142,13 +142,16 @@ class ReliefParams:
     proxy_method : {"clustering", "clustering+quadric", "quadric"}, default "clustering"
         Reduced solver: how the proxy is decimated (vertex clustering is O(n);
         quadric edge collapse is better and much slower on large meshes).
-    refine : int, default 2
+    refine : int, optional
         Reduced solver: two-level cycles after the m x m solve, each an exact
         solve of the full soft system on a patch around every attenuation
         point followed by a correction of the basis coefficients
         (:meth:`spectral_relief.reduced.ReliefSession`); they restore the
         sharp part of each point's response that no low-frequency basis
-        holds.  0: the plain Galerkin solution.
+        holds.  0: the plain Galerkin solution.  None (default): 2 with an
+        exact basis, 0 with a proxy basis (whose error is the lifted
+        functions' kinks everywhere, which the patches do not reach: at 2.2M
+        vertices 2 cycles cost ~10 s and moved the depth metrics by under 1%).
     refine_patch : float, default 2.0
         Reduced solver: vertices per refinement patch, in multiples of
         n / basis_size (> 0; at most 4000 vertices per patch).
@@ -182,7 +185,7 @@ class ReliefParams:
     basis: str = "auto"
     proxy_vertices: int = 20000
     proxy_method: str = "clustering"
-    refine: int = 2
+    refine: int | None = None
     refine_patch: float = 2.0
 
     def validate(self) -> "ReliefParams":
@@ -220,7 +223,7 @@ class ReliefParams:
                 raise ParameterError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if not isinstance(self.basis_size, (int, np.integer)) or self.basis_size < 1:
             raise ParameterError(f"basis_size must be an integer >= 1, got {self.basis_size!r}")
-        if not isinstance(self.refine, (int, np.integer)) or self.refine < 0:
+        if self.refine is not None and (not isinstance(self.refine, (int, np.integer)) or self.refine < 0):
             raise ParameterError(f"refine must be an integer >= 0, got {self.refine!r}")
         positive("refine_patch", self.refine_patch, allow_none=False)
         if not isinstance(self.proxy_vertices, (int, np.integer)) or self.proxy_vertices < 100:

@@ -126,6 +126,7 @@ def test_refinement_brings_a_small_basis_closer_to_the_full_solve(scene):
     common = dict(k=12, weight=10.0, perspective=False)
     full = _by_input_vertex(high_relief(V, F, params=ReliefParams(constraints="soft", **common)), len(V))
     s = ReliefSession(V, F, params=ReliefParams(solver="reduced", basis="exact", basis_size=30, **common))
+    assert s.solve().metrics["reduced"]["refine"] == 2  # the default with an exact basis
     errs = []
     for cycles in (0, 1, 3):
         res = s.solve(refine=cycles)
@@ -225,3 +226,4 @@ def test_session_with_a_proxy_basis(scene):
     z = res.surface.vertices[:, 2]
     assert np.isfinite(z).all() and z.min() >= 0 and z.max() <= 0.4 + 1e-12
     assert res.metrics["reduced"]["basis"] == "lifted"
+    assert res.metrics["reduced"]["refine"] == 0  # the default with a proxy basis

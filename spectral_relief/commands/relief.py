@@ -84,9 +84,10 @@ def _beta(ctx, param, value):
 @click.option("--proxy-method", type=click.Choice(["clustering", "clustering+quadric", "quadric"]),
               default="clustering", show_default=True,
               help="Reduced solver: decimation of the proxy.")
-@click.option("--refine", type=int, default=2, show_default=True,
+@click.option("--refine", type=int, default=None,
               help="Reduced solver: cycles of exact patch solves around the attenuation points "
-                   "after the basis solve (0: none).")
+                   "after the basis solve (0: none; default 2 with an exact basis, 0 with a "
+                   "proxy basis).")
 @click.option("--refine-patch", type=float, default=2.0, show_default=True,
               help="Reduced solver: vertices per refinement patch, in multiples of n / m.")
 @click.option("--no-repair", is_flag=True, help="Use the mesh as loaded (default: repair first).")
