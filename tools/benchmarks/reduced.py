@@ -92,6 +92,7 @@ def _accuracy_section(scratch: Path, quick: bool) -> str:
             r = session.solve(basis_size=m)
             solve_t.append(time.perf_counter() - t0)
             errs.append(_rms(a, _by_vertex(r, n), rng))
+        errs.append(_rms(a, _by_vertex(session.solve(basis_size=300, refine=0), n), rng))
         rows.append(f"| {name} | {n:,} | {t_soft:.2f} | {t_hard:.2f} | "
                     f"{_rms(a, _by_vertex(hard, n), rng) * 100:.1f}% | {t_basis:.1f} | {t_sess:.2f} | "
                     + " | ".join(f"{e * 100:.2f}%" for e in errs)
@@ -104,11 +105,13 @@ def _accuracy_section(scratch: Path, quick: bool) -> str:
         "soft relief's depth range. `basis` is `compute_basis(V, F, 300, laplacian=\"uniform\")` "
         "(block Lanczos; a cached basis loads in well under a second: a small time here means the "
         "cache answered). `session` is the set-up after the basis (Ritz rotation, Galerkin matrix); "
-        "`solve` is one `ReliefSession.solve` including clip and metrics.",
+        "`solve` is one `ReliefSession.solve` including clip and metrics. The m columns use the "
+        "default 2 refinement cycles (patch solves around the attenuation points, "
+        "`ReliefParams.refine`); the last column is m = 300 without them (plain Galerkin).",
         "",
         "| mesh | vertices | full soft (s) | full hard (s) | hard vs soft | basis (s) | session (s) "
-        "| m = 100 | m = 200 | m = 300 | solve (ms) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| m = 100 | m = 200 | m = 300 | m = 300, refine 0 | solve (ms) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows, ""])
 
 
@@ -190,17 +193,18 @@ def _sweep_section(scratch: Path, quick: bool) -> str:
         session = ReliefSession(V, F, params=ReliefParams(solver="reduced", basis_size=300, **base))
         t_setup = time.perf_counter() - t0
         settings = _sweep_settings()[: 5 if quick else 20]
-        solve_ms = 1000 * session.solve(**settings[1]).metrics["reduced"]["solve_seconds"]
-        for light in (True, False):
+        solve_ms = 1000 * session.solve(refine=0, **settings[1]).metrics["reduced"]["solve_seconds"]
+        for refine, light in ((0, True), (0, False), (2, True), (2, False)):
             session._labels = {key: v for key, v in session._labels.items() if key[0] == 64}
+            session._patches.clear()
             times = []
             t0 = time.perf_counter()
             for s in settings:
                 t1 = time.perf_counter()
-                session.solve(metrics=not light, **s)
+                session.solve(metrics=not light, refine=refine, **s)
                 times.append(time.perf_counter() - t1)
             t_sweep = time.perf_counter() - t0
-            rows.append(f"| {lap} | {'no' if light else 'yes'} | {t_full:.1f} | {t_setup:.1f} | "
+            rows.append(f"| {lap} | {refine} | {'no' if light else 'yes'} | {t_full:.1f} | {t_setup:.1f} | "
                         f"{len(settings)} | {t_sweep:.2f} | {1000 * np.median(times):.0f} | "
                         f"{1000 * max(times):.0f} | {solve_ms:.1f} | "
                         f"{'yes' if t_sweep < t_full else 'no'} |")
@@ -214,11 +218,12 @@ def _sweep_section(scratch: Path, quick: bool) -> str:
         "with the full solver (default hard constraints) from the same mesh arrays, end to end. "
         "`set-up` is the session's one-off cost (scene, proxy basis, Galerkin); `m x m solve` is the "
         "reduced solve itself inside one re-solve (the rest is k-means for a new k, the n x m "
-        "products, depth budget, clip and metrics).",
+        "products, depth budget, clip and metrics). `refine` is `ReliefParams.refine`: the patch "
+        "factors are built once per constraint set (a new k) and reused for the other settings.",
         "",
-        "| operator | metrics | full solve (s) | session set-up (s) | settings | sweep total (s) "
+        "| operator | refine | metrics | full solve (s) | session set-up (s) | settings | sweep total (s) "
         "| per setting, median (ms) | max (ms) | reduced solve (ms) | sweep < one full solve |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
         *rows, ""])
 
 
@@ -236,8 +241,10 @@ def _large_section(scratch: Path, quick: bool) -> str:
     for label, params in (("full, soft", ReliefParams(constraints="soft", **base)),
                           ("full, hard", ReliefParams(**base)),
                           ("reduced, proxy", ReliefParams(solver="reduced", basis="proxy",
-                                                          basis_size=300, **base))):
-        if quick and label != "reduced, proxy":
+                                                          basis_size=300, **base)),
+                          ("reduced, proxy, refine 2", ReliefParams(solver="reduced", basis="proxy",
+                                                                    basis_size=300, refine=2, **base))):
+        if quick and not label.startswith("reduced, proxy"):
             continue
         t0 = time.perf_counter()
         res = high_relief(V, F, params=params)
@@ -259,7 +266,9 @@ def _large_section(scratch: Path, quick: bool) -> str:
         "`high_relief` from the mesh arrays (no perspective, no depth budget, weight 10), each run "
         "in the same process one after the other; peak memory is the process's high-water mark so "
         "far (it only grows). The reduced run includes building the proxy (vertex clustering to "
-        "~20k vertices), the prolongation and the coarse eigenbasis (m = 300).",
+        "~20k vertices), the prolongation and the coarse eigenbasis (m = 300); with a proxy basis "
+        "the default is no refinement cycles (the last run: 2). The comparison row is the default "
+        "reduced run against the full soft one.",
         "",
         "| run | time (s) | depth range | depth ratio | differential residual | visible kept "
         "| depth order kept | normal dev. mean (deg) | peak memory (MiB) |",
@@ -271,8 +280,8 @@ def run(scratch: Path, quick: bool) -> str:
     skip = set(os.environ.get("REDUCED_BENCH_SKIP", "").split(","))
     parts = ["## Reduced-form relief (issue 9)", "",
              f"Machine: {_machine()}.",
-             f"Measured while other sessions shared the machine (1-minute load average "
-             f"{_load_avg()} at the start), so wall times are inflated.", ""]
+             f"1-minute load average {_load_avg()} at the start (above 1: other work shared the "
+             f"2 cores, and wall times are inflated).", ""]
     for num, fn in (("1", _accuracy_section), ("2", _proxy_section), ("3", _sweep_section),
                     ("4", _large_section)):
         if num in skip:

@@ -1,17 +1,11 @@
-"""Benchmark of the spectral module: eigenbasis timings, smoothing, compression.
+"""Benchmark of the spectral applications: smoothing and compression.
 
-1. ``compute_basis`` for k = 50 and 200 on the bunny (36k vertices) and on
-   Loop-subdivided bunnies (~144k, ~575k), next to a plain
-   ``scipy.sparse.linalg.eigsh(L, k, M, sigma=sigma)`` (scipy's own SuperLU
-   shift-invert) on the same matrices in the same run.
-2. Heat-kernel and low-pass smoothing vs pymeshlab's Taubin smoothing and
+(The eigenbasis timings are ``tools/bench eigen``, tools/benchmarks/eigen.py.)
+
+1. Heat-kernel and low-pass smoothing vs pymeshlab's Taubin smoothing and
    plain uniform Laplacian smoothing on a noisy horse: time, volume change,
    Hausdorff distance to the input, RMS distance to the clean mesh.
-3. Karni-Gotsman rate-distortion table on the horse.
-
-Environment: ``SPECTRAL_BENCH_PEER_BUDGET`` (seconds, default 900): a plain
-eigsh run is skipped when the same k on the next smaller mesh took more than
-budget / 4.5 (it would not finish within the budget; about 4x more vertices).
+2. Karni-Gotsman rate-distortion table on the horse.
 """
 
 from __future__ import annotations
@@ -33,82 +27,6 @@ machine_line = None  # set by tools/bench: one description of the machine for ev
 def _used(V, F):
     u = np.unique(F)
     return V[u], np.searchsorted(u, F)
-
-
-def _eigen_section(scratch: Path, quick: bool) -> str:
-    from scipy.sparse.linalg import eigsh
-    from threadpoolctl import threadpool_limits
-
-    from spectral_relief.laplacian import laplacian
-    from spectral_relief.spectral import _default_sigma, compute_basis
-
-    budget = float(os.environ.get("SPECTRAL_BENCH_PEER_BUDGET", "900"))
-    meshes = [("stanford-bunny.obj", _meshes.shared("stanford-bunny.obj"))]
-    if not quick:
-        meshes += [("bunny, Loop x1", _meshes.subdivided("stanford-bunny.obj", 130_000, scratch)),
-                   ("bunny, Loop x2", _meshes.subdivided("stanford-bunny.obj", 500_000, scratch))]
-    ks = [50] if quick else [50, 200]
-    rows = []
-    last_peer = {}
-    for label, path in meshes:
-        V, F = _meshes.load_arrays(path)
-        Vu, Fu = _used(V, F)
-        L, M = laplacian(Vu, Fu, kind="cotan")
-        sigma = _default_sigma(M)
-        n = Vu.shape[0]
-        for k in ks:
-            t = time.perf_counter()
-            B = compute_basis(V, F, k)
-            ours = time.perf_counter() - t
-            info = B.info
-            peer = None
-            agree = None
-            prev = last_peer.get(k)
-            if prev is None or prev * 4.5 <= budget:
-                # Same thread limit as ours (1), so the comparison is about the
-                # algorithm, not about BLAS pools fighting on 2 shared cores.
-                with threadpool_limits(limits=1):
-                    t = time.perf_counter()
-                    lam = eigsh(L, k=k, M=M, sigma=sigma, which="LM", tol=1e-10,
-                                v0=np.random.default_rng(0).standard_normal(n),
-                                return_eigenvectors=False)
-                    peer = time.perf_counter() - t
-                lam = np.sort(lam)
-                last_peer[k] = peer
-                ref = B.eigenvalues
-                agree = float(np.max(np.abs(lam[1:] - ref[1:]) / ref[1:]))
-            else:
-                last_peer[k] = float("inf")
-            rows.append((label, n, k, info.get("method"), info.get("backend"), ours,
-                         info.get("laplacian_seconds", 0.0), info.get("factor_seconds", 0.0),
-                         info.get("krylov_dim", info.get("ncv")), peer, agree))
-            print(f"  eigen {label} n={n} k={k}: ours {ours:.1f} s ({info.get('method')}), "
-                  f"peer {peer if peer is None else round(peer, 1)} s", file=sys.stderr, flush=True)
-            del B
-    out = ["### Eigenbasis: `compute_basis` vs plain `eigsh`\n",
-           "Ours: `compute_basis(V, F, k)` with the defaults (cotangent Laplacian, Voronoi "
-           "mass, method `auto`: ARPACK + CHOLMOD for k < 100, block Lanczos + CHOLMOD for "
-           "k >= 100; one BLAS thread), total time including the Laplacian build. Peer: "
-           "`scipy.sparse.linalg.eigsh(L, k, M, sigma=sigma, tol=1e-10)` on the same L, M and "
-           "sigma (scipy factors L - sigma M with its default SuperLU), also with one BLAS "
-           "thread. Eigenvalue agreement: max relative difference over the non-zero "
-           "eigenvalues. Measured while other sessions shared the machine, so times vary by "
-           "tens of percent between runs.\n",
-           "| mesh | vertices | k | ours: method | backend | ours (s) | of which Laplacian | factor | "
-           "Krylov dim / ncv | plain eigsh (s) | speed-up | eigenvalues agree |",
-           "|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for (label, n, k, meth, be, ours, tl, tf, dim, peer, agree) in rows:
-        ps = f"{peer:.1f}" if peer is not None else "not run"
-        sp_ = f"{peer / ours:.1f}x" if peer is not None else "-"
-        ag = f"{agree:.1e}" if agree is not None else "-"
-        out.append(f"| {label} | {n:,} | {k} | {meth} | {be} | {ours:.1f} | {tl:.1f} | {tf:.1f} | "
-                   f"{dim} | {ps} | {sp_} | {ag} |")
-    skipped = [r for r in rows if r[9] is None]
-    if skipped:
-        out.append("\n'not run': the plain eigsh run was skipped because the same k on the "
-                   f"~4x smaller mesh already took more than {budget / 4.5:.0f} s "
-                   f"(budget {budget:.0f} s, `SPECTRAL_BENCH_PEER_BUDGET`).")
-    return "\n".join(out) + "\n"
 
 
 def _volume(V, F):
@@ -240,10 +158,9 @@ def _compression_section(scratch: Path, quick: bool) -> str:
 def run(scratch: Path, quick: bool) -> str:
     """Markdown section of the spectral benchmark (see the module docstring)."""
     t0 = time.perf_counter()
-    parts = ["## Spectral basis, smoothing, compression\n",
+    parts = ["## Spectral smoothing and compression\n",
              f"Machine: {machine_line()}. Written by `tools/bench spectral` "
              "(tools/benchmarks/spectral.py).\n"]
-    parts.append(_eigen_section(scratch, quick))
     parts.append(_smoothing_section(quick))
     parts.append(_compression_section(scratch, quick))
     parts.append(f"Whole benchmark: {time.perf_counter() - t0:.0f} s.\n")
