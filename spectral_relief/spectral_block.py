@@ -1,8 +1,11 @@
-"""Block shift-invert eigensolver for ``L x = lambda M x`` with a diagonal ``M``.
+"""Block shift-invert eigensolvers for ``L x = lambda M x`` with a diagonal ``M``.
 
 ARPACK spends most of its time on large meshes re-orthogonalising one Krylov
-vector at a time (memory-bound BLAS-2; DESIGN.md section 11).  This solver is
-LOBPCG (Knyazev 2001) with the exact shift-invert operator
+vector at a time (memory-bound BLAS-2; DESIGN.md section 11) and solving one
+right-hand side at a time.  :func:`krylov_eigsh` is a block shift-invert
+Lanczos method (several right-hand sides per solve, orthogonalisation as
+matrix-matrix products); :func:`block_eigsh`, used to polish its Ritz vectors
+when its basis reaches the memory cap, is LOBPCG (Knyazev 2001) with the exact shift-invert operator
 ``(L - sigma M)^-1`` as preconditioner: every iteration solves all active
 right-hand sides in one call (CHOLMOD's supernodal solve is BLAS-3), and all
 orthogonalisation and Rayleigh-Ritz work is matrix-matrix products.
@@ -287,10 +290,11 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
 
     The Krylov space of ``T = M^(1/2) (L - sigma M)^-1 M^(1/2)`` grows by
     ``block`` vectors at a time (one multi-RHS solve: CHOLMOD's supernodal
-    solve of 16 right-hand sides costs about 0.4 of 16 single solves at
-    0.5M vertices).  Each new block is orthogonalised against the whole basis
-    with matrix-matrix products (BLAS-3, where ARPACK's one-vector-at-a-time
-    Gram-Schmidt is memory-bound) and normalised by Cholesky QR; the
+    solve of 4 or 8 right-hand sides costs about 0.4-0.5 of as many single
+    solves at 0.5M vertices).  Each new block is orthogonalised against the
+    whole basis with matrix-matrix products (BLAS-3, where ARPACK's
+    one-vector-at-a-time Gram-Schmidt is memory-bound; on row halves in two
+    threads above 100k rows) and normalised by Cholesky QR; the
     coefficients build the block tridiagonal ``H = Q^T T Q`` as they go, so
     a Rayleigh-Ritz step is a small dense eigenproblem (eigenvalues
     ``lambda = sigma + 1 / nu`` from the Ritz values ``nu`` of ``T``).
