@@ -496,13 +496,14 @@ class ReliefSession:
         if self._tree is None:
             self._tree = cKDTree(self.scene.deformed)
             self._L_csc = L.tocsc()
-        # Capped: patch factors cost ~size^1.5 each; at 2.2M vertices and m = 300
-        # uncapped patches (14.8k vertices) took 10 s for 64 points.
+        # Capped: at 2.2M vertices and m = 300 the first 2-cycle solve, which
+        # builds the 64 patch factors, took 18.2 s with 14.8k-vertex patches and
+        # 7.1 s with 4000 (1.6 s once cached; measured beside the test suite).
         size = int(min(n, _PATCH_MAX, max(32, round(p.refine_patch * n / max(space.m, 1)))))
         centres = np.unique(C)
         # The patch factors depend on the constrained vertices, the weights and
         # the patch size only: a sweep over beta, depth or compression reuses them.
-        key = (hashlib.sha1(centres.tobytes()).hexdigest(), w2, o2 if Bop is not None else None,
+        key = (hashlib.sha1(np.sort(C).tobytes()).hexdigest(), w2, o2 if Bop is not None else None,
                None if Bop is None else hashlib.sha1(np.asarray(pairs).tobytes()).hexdigest(), size)
         cached = self._patches.get(key)
         if cached is None:

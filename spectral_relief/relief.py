@@ -151,7 +151,8 @@ class ReliefParams:
         holds.  0: the plain Galerkin solution.  None (default): 2 with an
         exact basis, 0 with a proxy basis (whose error is the lifted
         functions' kinks everywhere, which the patches do not reach: at 2.2M
-        vertices 2 cycles cost ~10 s and moved the depth metrics by under 1%).
+        vertices 2 cycles cost 7 s on the first solve, 1.6 s once the patch
+        factors are cached, and moved the depth metrics by under 1%).
     refine_patch : float, default 2.0
         Reduced solver: vertices per refinement patch, in multiples of
         n / basis_size (> 0; at most 4000 vertices per patch).

@@ -69,9 +69,7 @@ __all__ = [
 
 _FORMAT_VERSION = 1
 _DENSE_MAX_N = 1500
-
-
-_BLOCK_MIN_N = 100_000  # from here on the block method beats ARPACK at every k measured
+_BLOCK_MIN_N = 100_000  # from here on the block method beat ARPACK at every k measured
 
 
 def mesh_hash(V: np.ndarray, F: np.ndarray) -> str:

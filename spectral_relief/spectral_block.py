@@ -5,8 +5,8 @@ vector at a time (memory-bound BLAS-2; DESIGN.md section 11) and solving one
 right-hand side at a time.  :func:`krylov_eigsh` is a block shift-invert
 Lanczos method (several right-hand sides per solve, orthogonalisation as
 matrix-matrix products); :func:`block_eigsh`, used to polish its Ritz vectors
-when its basis reaches the memory cap, is LOBPCG (Knyazev 2001) with the exact shift-invert operator
-``(L - sigma M)^-1`` as preconditioner: every iteration solves all active
+when its basis reaches the memory cap, is LOBPCG (Knyazev 2001) with the
+exact shift-invert operator ``(L - sigma M)^-1`` as preconditioner: every iteration solves all active
 right-hand sides in one call (CHOLMOD's supernodal solve is BLAS-3), and all
 orthogonalisation and Rayleigh-Ritz work is matrix-matrix products.
 
@@ -223,6 +223,9 @@ def _row_slices(n: int):
     return [slice(r, min(n, r + step)) for r in range(0, n, step)]
 
 
+_POOL = None  # two threads for the row halves, made on first use
+
+
 def _pool():
     global _POOL
     if _POOL is None:
@@ -230,9 +233,6 @@ def _pool():
 
         _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="spectral-gemm")
     return _POOL
-
-
-_POOL = None
 
 
 def _t_dot(Q: np.ndarray, W: np.ndarray) -> np.ndarray:
@@ -276,8 +276,8 @@ def _cholqr(W: np.ndarray):
         d = np.abs(np.diag(Rj))
         if d.min() < 1e-7 * d.max():
             return None
-        # W R^-1 as one matrix product (a triangular solve with n right-hand
-        # sides of length b is ten times slower here)
+        # W R^-1 as one matrix product: CholQR2 of 556k x 8 took 0.04 s this
+        # way, 0.08 s with a triangular solve on n right-hand sides
         Q = Q @ la.solve_triangular(Rj, np.eye(Rj.shape[0]), lower=False, check_finite=False)
         R = Rj @ R
     return Q, R
@@ -349,11 +349,12 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     if c0:
         Y0 = np.asarray(locked, dtype=np.float64)[:, :c0] * sq[:, None]
         Y0 = la.qr(Y0, mode="economic")[0]
-    if kk == 0:
+    if kk == 0:  # the locked vectors are all that was asked for
         return np.zeros(k), Y0 * isq[:, None], {
             "converged": True, "n_converged": k, "iterations": 0, "krylov_dim": 0, "checks": 0,
             "solves": 0, "block": b, "max_residual": 0.0, "solve_seconds": 0.0,
-            "spmm_seconds": 0.0, "check_seconds": 0.0, "orth_seconds": 0.0, "block_seconds": 0.0}
+            "spmm_seconds": 0.0, "check_seconds": 0.0, "orth_seconds": 0.0,
+            "final_rayleigh_ritz": 0, "explicit_checks": 0, "block_seconds": 0.0}
     # Q holds the locked columns, then the Krylov blocks.  Fortran order:
     # columns not reached yet are never touched (no memory).
     Q = np.empty((n, c0 + max_dim + b), order="F")
@@ -479,6 +480,6 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     info = {"converged": converged, "n_converged": int(c0 + n_conv),
             "iterations": m // b, "krylov_dim": m, "checks": checks, "solves": m, "block": b,
             "max_residual": float(res.max()), "solve_seconds": t_solve, "spmm_seconds": t_spmm,
-            "check_seconds": t_check, "orth_seconds": t_orth, "final_rayleigh_ritz": final_rr, "explicit_checks": explicit,
-            "block_seconds": time.perf_counter() - t_all}
+            "check_seconds": t_check, "orth_seconds": t_orth, "final_rayleigh_ritz": final_rr,
+            "explicit_checks": explicit, "block_seconds": time.perf_counter() - t_all}
     return lam_all, Y * isq[:, None], info

@@ -12,8 +12,7 @@ or a JSON object, e.g.::
 Keys are ReliefParams fields a session can change (k, beta, depth,
 spectral_compression, plane_offset, weight, seed, width, base,
 solid_resolution, detail_scale, connect, pseudo_weight, basis_size, refine,
-refine_patch; dashes
-may replace underscores), plus ``output`` (a path; default: ``--output`` with
+refine_patch; dashes may replace underscores), plus ``output`` (a path; default: ``--output`` with
 ``{i}`` replaced by the line's number).  Changes accumulate from line to line.
 Blank lines and lines starting with ``#`` are skipped.  A bad line prints a
 JSON line with ``"error"`` and the session goes on; the exit status is then 1.

@@ -22,7 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 SHARED_MESHES = Path(os.environ.get("SPECTRAL_RELIEF_MESHES", ROOT.parent / "shared" / "meshes"))
 
-__all__ = ["SHARED_MESHES", "shared", "subdivided", "load_arrays"]
+__all__ = ["SHARED_MESHES", "shared", "subdivided", "load_arrays", "used_part"]
 
 
 def shared(name: str) -> Path:
@@ -102,3 +102,11 @@ def load_arrays(path: Path):
     m = ms.current_mesh()
     return (np.ascontiguousarray(m.vertex_matrix(), dtype=np.float64),
             np.ascontiguousarray(m.face_matrix(), dtype=np.int64))
+
+
+def used_part(V, F):
+    """``(V, F)`` without the vertices no face uses (indices renumbered)."""
+    import numpy as np
+
+    u = np.unique(F)
+    return V[u], np.searchsorted(u, F)

@@ -26,11 +26,6 @@ import _meshes  # noqa: E402
 machine_line = None  # set by tools/bench: one description of the machine for every table
 
 
-def _used(V, F):
-    u = np.unique(F)
-    return V[u], np.searchsorted(u, F)
-
-
 def _eigen_section(scratch: Path, quick: bool) -> str:
     from scipy.sparse.linalg import eigsh
     from threadpoolctl import threadpool_limits
@@ -48,7 +43,7 @@ def _eigen_section(scratch: Path, quick: bool) -> str:
     last_peer = {}
     for label, path in meshes:
         V, F = _meshes.load_arrays(path)
-        Vu, Fu = _used(V, F)
+        Vu, Fu = _meshes.used_part(V, F)
         L, M = laplacian(Vu, Fu, kind="cotan")
         sigma = _default_sigma(M)
         n = Vu.shape[0]

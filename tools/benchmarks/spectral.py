@@ -24,11 +24,6 @@ import _meshes  # noqa: E402
 machine_line = None  # set by tools/bench: one description of the machine for every table
 
 
-def _used(V, F):
-    u = np.unique(F)
-    return V[u], np.searchsorted(u, F)
-
-
 def _volume(V, F):
     return float(np.einsum("ij,ij->i", V[F[:, 0]], np.cross(V[F[:, 1]], V[F[:, 2]])).sum() / 6.0)
 
@@ -58,7 +53,7 @@ def _smoothing_section(quick: bool) -> str:
     from spectral_relief.topology import boundary_edge_count
 
     V0, F = _meshes.load_arrays(_meshes.shared("horse.ply"))
-    V0, F = _used(V0, F)
+    V0, F = _meshes.used_part(V0, F)
     diag = float(np.linalg.norm(np.ptp(V0, axis=0)))
     rng = np.random.default_rng(7)
     V = V0 + rng.standard_normal(V0.shape) * (0.002 * diag)  # isotropic noise, 0.2% of diagonal
