@@ -213,6 +213,7 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
 
 
 _SPLIT_ROWS = 100_000  # below this, one BLAS call; above, row halves on two threads
+_PREFAULT = True  # touch the basis pages ahead on a thread (see _Prefault)
 
 
 def _row_slices(n: int):
@@ -262,13 +263,142 @@ def _t_sub(W: np.ndarray, Q: np.ndarray, C: np.ndarray) -> None:
     list(_pool().map(one, sl))
 
 
+def _t_mul(Q: np.ndarray, S: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = Q S`` for tall ``Q``: row halves on two threads (compute-bound
+    here, so two cores give close to 2x)."""
+    sl = _row_slices(Q.shape[0])
+    if len(sl) == 1:
+        np.matmul(Q, S, out=out)
+        return
+
+    def one(r):
+        np.matmul(Q[r], S, out=out[r])
+
+    list(_pool().map(one, sl))
+
+
+_SPMM_ROWS = 32768  # row chunk of the threaded sparse products
+
+
+def _row_blocks(A) -> list:
+    """``A`` (CSR) cut once into row chunks for :func:`_t_spmm`, grouped by the
+    thread (:func:`_row_slices`) that multiplies them (slicing a CSR matrix
+    copies it, so this is done once per matrix)."""
+    A = sp.csr_matrix(A)
+    return [[(slice(c, min(r.stop, c + _SPMM_ROWS)), A[c:min(r.stop, c + _SPMM_ROWS)])
+             for c in range(r.start, r.stop, _SPMM_ROWS)] for r in _row_slices(A.shape[0])]
+
+
+def _t_spmm(blocks: list, X: np.ndarray, out: np.ndarray | None = None,
+            shift: np.ndarray | None = None) -> np.ndarray:
+    """``A X`` (or ``A X - X diag(shift)``) for ``A`` given as :func:`_row_blocks`
+    and a dense ``X``: one thread per group of row chunks (scipy's sparse
+    kernels release the GIL).
+
+    ``X`` is made C-ordered first (scipy's CSR kernel reads it row by row).
+    Each chunk's product is a small temporary the allocator recycles, written
+    into ``out``: fresh pages for an ``n x k`` temporary cost more than the
+    product itself at 0.5M rows on this project's machine (first-touch faults).
+    """
+    X = np.ascontiguousarray(X)
+    n = blocks[-1][-1][0].stop
+    if out is None:
+        out = np.empty((n, X.shape[1]))
+
+    def one(chunks):
+        for r, B in chunks:
+            Y = B @ X
+            if shift is not None:
+                Y -= X[r] * shift
+            out[r] = Y
+
+    if len(blocks) == 1:
+        one(blocks[0])
+    else:
+        list(_pool().map(one, blocks))
+    return out
+
+
+def _basis_buffer(n: int, cols: int) -> np.ndarray:
+    """An uninitialised ``(n, cols)`` Fortran-order array for the Krylov basis.
+
+    Its pages are faulted in one block at a time as the basis grows.  numpy
+    asks the kernel for transparent huge pages on large arrays; where the
+    kernel compacts memory on such a fault (``defrag = madvise``, the Debian
+    default), each first touch of a block stalled: 3.0 s of a 24 s k = 50
+    solve at 556k vertices on this project's machine.  An anonymous map
+    advised ``MADV_NOHUGEPAGE`` faults 4 KiB pages without compaction.
+    """
+    import mmap
+
+    nbytes = 8 * n * cols
+    advice = getattr(mmap, "MADV_NOHUGEPAGE", None)
+    if advice is None or nbytes < (64 << 20):
+        return np.empty((n, cols), order="F")
+    buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    try:
+        buf.madvise(advice)
+    except OSError:
+        pass
+    return np.frombuffer(buf, dtype=np.float64).reshape((n, cols), order="F")
+
+
+class _Prefault:
+    """Touch the Krylov basis' pages a few blocks ahead, on a thread of its own.
+
+    The first write into a new block of the basis faults its pages in (22-26
+    ms per 4 x 0.5M block here, 1.3 s of a k = 50 solve).  ``ctypes.memset``
+    releases the GIL, so the faults are taken while the main thread is in a
+    solve.  Only for a :func:`_basis_buffer` in Fortran order.
+    """
+
+    def __init__(self, Q: np.ndarray, written: int):
+        import ctypes
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._memset = ctypes.memset
+        self._Q = Q
+        self._col = 8 * Q.shape[0]
+        self._ncols = Q.shape[1]
+        self._done = written  # columns touched so far (never written to again here)
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="spectral-prefault")
+        self._jobs: list = []
+
+    def ahead(self, start: int, upto: int) -> None:
+        """Fault in columns ``[start, upto)`` not touched yet (in the background).
+        The caller writes none of them before :meth:`wait`."""
+        lo, upto = max(start, self._done), min(upto, self._ncols)
+        if upto > lo:
+            self._done = upto
+            # Q goes with the job, so it outlives the job even if the caller fails
+            self._jobs.append(self._pool.submit(self._touch, self._Q, lo, upto))
+
+    def _touch(self, Q: np.ndarray, lo: int, upto: int) -> None:
+        self._memset(Q.ctypes.data + lo * self._col, 0, (upto - lo) * self._col)
+
+    def wait(self) -> None:
+        """Block until every requested column is touched."""
+        for job in self._jobs:
+            job.result()
+        self._jobs.clear()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+        self._Q = None
+
+
+def _col_norms(W: np.ndarray) -> np.ndarray:
+    """Column 2-norms without an ``n x b`` temporary."""
+    return np.sqrt(np.einsum("ij,ij->j", W, W))
+
+
 def _cholqr(W: np.ndarray):
     """``W = Q R`` by Cholesky QR, twice (CholQR2: orthogonal to round-off for
     cond(W) up to ~1e7); all BLAS-3.  None when W is (nearly) rank deficient."""
     R = np.eye(W.shape[1])
     Q = W
     for _ in range(2):
-        G = Q.T @ Q
+        G = _t_dot(Q, Q)
         try:
             Rj = la.cholesky((G + G.T) / 2, lower=False)
         except la.LinAlgError:
@@ -278,7 +408,10 @@ def _cholqr(W: np.ndarray):
             return None
         # W R^-1 as one matrix product: CholQR2 of 556k x 8 took 0.04 s this
         # way, 0.08 s with a triangular solve on n right-hand sides
-        Q = Q @ la.solve_triangular(Rj, np.eye(Rj.shape[0]), lower=False, check_finite=False)
+        Rinv = la.solve_triangular(Rj, np.eye(Rj.shape[0]), lower=False, check_finite=False)
+        out = np.empty(Q.shape)
+        _t_mul(Q, Rinv, out)
+        Q = out
         R = Rj @ R
     return Q, R
 
@@ -336,6 +469,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     n = L.shape[0]
     mdiag = np.asarray(mdiag, dtype=np.float64)
     sq, isq, Ls = _mass_scaled(L, mdiag)
+    Ls_rows = _row_blocks(Ls)
     c0 = 0 if locked is None else int(np.asarray(locked).shape[1])
     c0 = min(c0, k)
     kk = k - c0  # pairs the Krylov space must deliver
@@ -357,7 +491,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
             "final_rayleigh_ritz": 0, "explicit_checks": 0, "block_seconds": 0.0}
     # Q holds the locked columns, then the Krylov blocks.  Fortran order:
     # columns not reached yet are never touched (no memory).
-    Q = np.empty((n, c0 + max_dim + b), order="F")
+    Q = _basis_buffer(n, c0 + max_dim + b)
     if c0:
         Q[:, :c0] = Y0
     H = np.zeros((max_dim + b, max_dim + b))
@@ -371,6 +505,8 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         return la.qr(W, mode="economic")[0]
 
     Q[:, c0:c0 + b] = fresh(c0)
+    prefault = (_Prefault(Q, c0 + b) if _PREFAULT and Q.flags.f_contiguous and n >= _SPLIT_ROWS
+                else None)
     m = 0  # Krylov columns whose image under T is in H
     checks = final_rr = explicit = 0
     res = np.full(kk, np.inf)
@@ -381,6 +517,8 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         # --- one block step: W = T Q_j, orthogonalised, H column block j ---
         j0, j1 = c0 + m, c0 + m + b
         t = time.perf_counter()
+        if prefault is not None:  # the two blocks after the one this step writes
+            prefault.ahead(j1 + b, j1 + 3 * b)
         W = Q[:, j0:j1] * sq[:, None]
         W = np.asarray(solve(W)).reshape(n, b)
         W *= sq[:, None]
@@ -389,15 +527,15 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         # T Q_j lies, up to round-off, in span(Q_{j-1}, Q_j, Q_{j+1}): the last
         # two blocks first (cheap), then full passes over the whole basis.
         lo = max(c0, j0 - b)
-        Cl = Q[:, lo:j1].T @ W
-        W -= Q[:, lo:j1] @ Cl
+        Cl = _t_dot(Q[:, lo:j1], W)
+        _t_sub(W, Q[:, lo:j1], Cl)
         H[lo - c0:m + b, m:m + b] += Cl
-        before = np.linalg.norm(W, axis=0)
+        before = _col_norms(W)
         for _ in range(2):
             C = _t_dot(Q[:, :j1], W)
             _t_sub(W, Q[:, :j1], C)
             H[:m + b, m:m + b] += C[c0:]
-            after = np.linalg.norm(W, axis=0)
+            after = _col_norms(W)
             if (after >= 0.5 * before).all():
                 break  # "twice is enough": one pass kept most of the norm
             before = after
@@ -407,6 +545,8 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
             Qn, R = fresh(j1), np.zeros((b, b))
         else:
             Qn, R = qr
+        if prefault is not None:
+            prefault.wait()
         Q[:, j1:j1 + b] = Qn
         H[m + b:m + 2 * b, m:m + b] = R
         m += b
@@ -425,7 +565,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         Rb = R @ S[m - b:m]  # (b, kk): T-residual = Q_next @ Rb
         Z = Q[:, j1:j1 + b]
         t2 = time.perf_counter()
-        Z = Ls @ Z - sigma * Z
+        Z = _t_spmm(Ls_rows, Z) - sigma * Z
         t_spmm += time.perf_counter() - t2
         G = Z.T @ Z
         num = np.sqrt(np.maximum(np.einsum("ij,ij->j", Rb, G @ Rb), 0.0)) / np.abs(nu)
@@ -440,25 +580,25 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
             explicit += 1
             t = time.perf_counter()
             X = np.empty((n, kk))
-            LX = np.empty((n, kk))
             for c in range(0, kk, 64):  # column chunks bound the temporaries
-                X[:, c:c + 64] = Q[:, c0:c0 + m] @ S[:, c:c + 64]
+                _t_mul(Q[:, c0:c0 + m], S[:, c:c + 64], X[:, c:c + 64])
             if c0:
                 _t_sub(X, Q[:, :c0], _t_dot(Q[:, :c0], X))
-            t2 = time.perf_counter()
-            for c in range(0, kk, 64):
-                LX[:, c:c + 64] = Ls @ X[:, c:c + 64]
-            t_spmm += time.perf_counter() - t2
             # Guard: should the Ritz vectors have lost orthonormality (beyond
             # 1e-12), a last Rayleigh-Ritz step on them (k x k) restores it.
-            G = X.T @ X
+            G = _t_dot(X, X)
+            t2 = time.perf_counter()
             if np.abs(G - np.eye(kk)).max() > 1e-12:
+                LX = _t_spmm(Ls_rows, X)
                 A = X.T @ LX
                 lam, Cr = la.eigh((A + A.T) / 2, (G + G.T) / 2)
                 X = X @ Cr
                 LX = LX @ Cr
+                LX -= X * lam
                 final_rr += 1
-            LX -= X * lam
+            else:  # the residual L'X - X diag(lam) in one pass
+                LX = _t_spmm(Ls_rows, X, shift=lam)
+            t_spmm += time.perf_counter() - t2
             num = np.sqrt(np.einsum("ij,ij,i->j", LX, LX, mdiag))
             dn = np.sqrt(np.einsum("ij,ij,i->j", X, X, mdiag))
             del LX
@@ -472,6 +612,9 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
             del X
         # next check after another tenth of the basis (at least one block)
         next_check = m + b * max(1, int(0.1 * m) // b)
+    if prefault is not None:
+        prefault.wait()
+        prefault.close()
     del Q
     ok = res < tol
     n_conv = kk if ok.all() else int(np.argmin(ok))

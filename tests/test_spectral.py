@@ -340,3 +340,31 @@ def test_block_lanczos_two_thread_updates_and_semi_orthogonality(monkeypatch):
     L, _ = laplacian(V, F)
     assert residuals(B, L).max() < 1e-8
     assert orthonormality_error(B) < 1e-10
+
+
+def test_threaded_products_match_numpy(monkeypatch):
+    # The row-split helpers of the block solver against plain products: several
+    # row chunks per thread, a shifted product written into a given array, and
+    # the basis buffer (an anonymous map above 64 MiB) behaving as an array.
+    from spectral_relief import spectral_block as sb
+
+    monkeypatch.setattr(sb, "_SPLIT_ROWS", 0)
+    monkeypatch.setattr(sb, "_SPMM_ROWS", 700)
+    rng = np.random.default_rng(3)
+    A = sp.random(5003, 5003, density=1e-3, random_state=4, format="csr")
+    X = np.asfortranarray(rng.standard_normal((5003, 7)))
+    blocks = sb._row_blocks(A)
+    assert len(blocks) == 2 and len(blocks[0]) > 1
+    np.testing.assert_allclose(sb._t_spmm(blocks, X), A @ X, rtol=1e-13, atol=1e-13)
+    shift = rng.standard_normal(7)
+    out = np.empty((5003, 7))
+    sb._t_spmm(blocks, X, out=out, shift=shift)
+    np.testing.assert_allclose(out, A @ X - X * shift, rtol=1e-13, atol=1e-13)
+    S = rng.standard_normal((7, 3))
+    out = np.empty((5003, 3))
+    sb._t_mul(X, S, out)
+    np.testing.assert_allclose(out, X @ S, rtol=1e-13, atol=1e-13)
+    Q = sb._basis_buffer(100_000, 90)  # 72 MB
+    assert Q.shape == (100_000, 90) and Q.flags.f_contiguous and Q.flags.writeable
+    Q[:, 5:9] = 1.0
+    assert Q[:, 5:9].sum() == 400_000.0
