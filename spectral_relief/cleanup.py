@@ -16,7 +16,8 @@ from . import _meshlab, topology
 from .errors import MeshError, ParameterError
 from .mesh import Mesh
 
-__all__ = ["describe", "repair", "decimate", "RepairReport", "MeshDescription"]
+__all__ = ["describe", "repair", "decimate", "cluster_vertices", "face_areas", "RepairReport",
+           "MeshDescription"]
 
 
 @dataclass(frozen=True)
@@ -60,9 +61,69 @@ class MeshDescription:
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Area of every triangle, ``(m,)``."""
-    e1 = V[F[:, 1]] - V[F[:, 0]]
-    e2 = V[F[:, 2]] - V[F[:, 0]]
-    return 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    out = np.empty(F.shape[0])
+    # Chunks of 256k faces keep the temporaries small enough to be recycled:
+    # whole-array temporaries at 4.4M faces spent most of 2.3 s in page faults.
+    for a in range(0, F.shape[0], 1 << 18):
+        f = F[a:a + (1 << 18)]
+        e1 = V[f[:, 1]] - V[f[:, 0]]
+        e2 = V[f[:, 2]] - V[f[:, 0]]
+        out[a:a + f.shape[0]] = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    return out
+
+
+def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertex clustering on a uniform grid (Rossignac and Borrel 1993).
+
+    Every vertex moves to the mean of the vertices in its grid cell; a face
+    survives when its three vertices fall in three different cells, once
+    (faces on the same three cells are duplicates, whatever their
+    orientation: the first is kept); cells no surviving face uses are
+    dropped.  O(n) apart from two sorts.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    cell : float
+        Edge length of the grid cells (model units), > 0.
+
+    Returns
+    -------
+    Vc : (q, 3) float array
+    Fc : (p, 3) int array
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    if not (np.isfinite(cell) and cell > 0):
+        raise ParameterError(f"cell size must be positive and finite, got {cell}")
+    lo = V.min(axis=0)
+    cells_per_axis = np.floor((V.max(axis=0) - lo) / cell) + 1.0
+    if not np.all(np.isfinite(cells_per_axis)) or float(np.sum(np.log2(cells_per_axis))) > 62:
+        raise ParameterError(f"cell size {cell:g} is too small for this mesh's extent; use a larger one")
+    ijk = np.floor((V - lo) / cell).astype(np.int64)
+    dims = ijk.max(axis=0) + 1
+    key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
+    cells, label = np.unique(key, return_inverse=True)
+    q = cells.size
+    Fc = label[F]
+    Fc = Fc[(Fc[:, 0] != Fc[:, 1]) & (Fc[:, 1] != Fc[:, 2]) & (Fc[:, 0] != Fc[:, 2])]
+    srt = np.sort(Fc, axis=1)
+    order = np.lexsort((srt[:, 2], srt[:, 1], srt[:, 0]))
+    new_row = np.ones(order.size, dtype=bool)
+    new_row[1:] = np.any(srt[order[1:]] != srt[order[:-1]], axis=1)
+    # the first face of each group of equal rows, in the input order
+    first = np.minimum.reduceat(order, np.flatnonzero(new_row)) if order.size else order
+    Fc = Fc[np.sort(first)]
+    count = np.bincount(label, minlength=q).astype(np.float64)
+    Vc = np.stack([np.bincount(label, weights=V[:, d], minlength=q) for d in range(3)], axis=1)
+    Vc /= count[:, None]
+    used = np.zeros(q, dtype=bool)
+    used[Fc.ravel()] = True
+    remap = np.cumsum(used) - 1
+    return Vc[used], remap[Fc]
 
 
 def describe(mesh: Mesh) -> MeshDescription:
@@ -251,8 +312,8 @@ def decimate(
     method : {"quadric", "clustering"}
         ``"quadric"``: quadric edge collapse (best quality, O(n log n)).
         ``"clustering"``: vertex clustering on a grid (fast, O(n), lower
-        quality); the cell size is ``cell_size`` (model units) or is chosen
-        from the target count.
+        quality; :func:`cluster_vertices`); the cell size is ``cell_size``
+        (model units) or is chosen from the target count.
     preserve_boundary, preserve_topology : bool, default True
         Options of the quadric edge collapse.
     cell_size : float, optional
@@ -282,20 +343,25 @@ def decimate(
         raise ParameterError(f"target_faces must be >= 1, got {target_faces}")
     if target_faces is not None and target_faces >= mesh.n_faces:
         return mesh
-    ms = _meshlab.meshset_from_arrays(mesh.vertices, mesh.faces)
-    if method == "quadric":
-        _meshlab.apply_filter(
-            ms, "quadric_decimation", targetfacenum=int(target_faces),
-            preserveboundary=preserve_boundary, preservetopology=preserve_topology,
-            preservenormal=True, optimalplacement=True, planarquadric=True, autoclean=True)
-    else:
+    if method == "clustering":
         if cell_size is None:
             # Faces scale with the square of the cells per unit length; the
             # area over the target face count sets a cell edge.
             area = float(face_areas(mesh.vertices, mesh.faces).sum())
             cell_size = float(np.sqrt(2.0 * area / max(target_faces, 1)))
-        pml = _meshlab.pymeshlab()
-        _meshlab.apply_filter(ms, "clustering_decimation", threshold=pml.PureValue(cell_size))
+        # Our own clustering, not pymeshlab's: at 2.2M vertices its filter took
+        # 7.8 s plus 3.1 s to copy the mesh in; this takes about 1.5 s.
+        V, F = cluster_vertices(mesh.vertices, mesh.faces, cell_size)
+        F = F[face_areas(V, F) > 0]  # zero-area faces (three cells in a row) go
+        used = np.unique(F)
+        if F.shape[0] == 0:
+            raise MeshError(f"{mesh.name or 'mesh'}: decimation left no faces; ask for more faces")
+        return Mesh(V[used], np.searchsorted(used, F), name=mesh.name)
+    ms = _meshlab.meshset_from_arrays(mesh.vertices, mesh.faces)
+    _meshlab.apply_filter(
+        ms, "quadric_decimation", targetfacenum=int(target_faces),
+        preserveboundary=preserve_boundary, preservetopology=preserve_topology,
+        preservenormal=True, optimalplacement=True, planarquadric=True, autoclean=True)
     _meshlab.apply_filter(ms, "remove_null_faces")
     _meshlab.apply_filter(ms, "remove_unreferenced_vertices")
     V, F = _meshlab.arrays_from_meshset(ms)

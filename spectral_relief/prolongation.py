@@ -1,8 +1,8 @@
 """A spectral basis computed on a decimated proxy and lifted to the full mesh.
 
 Computing 200+ exact eigenpairs of a mesh with millions of vertices costs
-minutes (DESIGN.md 11).  Here a proxy of ~20k vertices (pymeshlab vertex
-clustering, O(n)) defines a prolongation operator ``P`` (n x q): each full
+minutes (DESIGN.md 11).  Here a proxy of ~20k vertices (vertex clustering,
+O(n): :func:`spectral_relief.cleanup.cluster_vertices`) defines a prolongation operator ``P`` (n x q): each full
 vertex takes the barycentric interpolation of the proxy's values at its
 closest point on the proxy surface (open3d's closest-point query), smoothed by
 a few Jacobi steps of the full mesh's own operator,
@@ -145,7 +145,8 @@ def build_proxy(V, F, *, target_vertices: int = 20000, method: str = "clustering
     Parameters
     ----------
     method : {"clustering", "clustering+quadric", "quadric"}
-        Vertex clustering (O(n), pymeshlab), quadric edge collapse (better,
+        Vertex clustering (O(n), :func:`~spectral_relief.cleanup.cluster_vertices`;
+        1.8 s at 2.2M vertices with the repair), quadric edge collapse (better,
         ~85 s at 2M vertices here), or clustering to ~4x the target followed
         by quadric edge collapse to the target.
 

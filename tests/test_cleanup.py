@@ -102,3 +102,37 @@ def test_clean_decimate_bunny_to_2000(tmp_path):
     d = describe(load(out))
     assert 0 < d.faces <= 2000
     assert d.non_manifold_edges == 0
+
+
+def test_cluster_vertices_against_its_definition_and_pymeshlab():
+    # Each output vertex is the mean of the input vertices in one grid cell;
+    # faces span three distinct cells and appear once; the counts are close
+    # to pymeshlab's own vertex clustering with the same cell size.
+    from spectral_relief import _meshlab
+    from spectral_relief.cleanup import cluster_vertices
+
+    V, F = icosphere(5)
+    V = V * np.array([1.0, 0.8, 1.3])
+    cell = 0.12
+    Vc, Fc = cluster_vertices(V, F, cell)
+    ijk = np.floor((V - V.min(0)) / cell).astype(int)
+    cells = {}
+    for i, c in enumerate(map(tuple, ijk)):
+        cells.setdefault(c, []).append(i)
+    means = {c: V[idx].mean(0) for c, idx in cells.items()}
+    out_cells = [tuple(np.floor((v - V.min(0)) / cell).astype(int)) for v in Vc]
+    for v, c in zip(Vc, out_cells):
+        assert c in means and np.allclose(v, means[c])
+    assert len(set(out_cells)) == len(Vc)
+    assert np.all((Fc[:, 0] != Fc[:, 1]) & (Fc[:, 1] != Fc[:, 2]) & (Fc[:, 0] != Fc[:, 2]))
+    assert len({tuple(sorted(f)) for f in Fc.tolist()}) == len(Fc)
+    assert np.array_equal(np.unique(Fc), np.arange(len(Vc)))
+    ms = _meshlab.meshset_from_arrays(V, F)
+    _meshlab.apply_filter(ms, "clustering_decimation", threshold=_meshlab.pymeshlab().PureValue(cell))
+    Vp, Fp = _meshlab.arrays_from_meshset(ms)
+    assert abs(len(Vc) - len(Vp)) < 0.15 * len(Vp)
+    assert abs(len(Fc) - len(Fp)) < 0.15 * len(Fp)
+    with pytest.raises(ParameterError):
+        cluster_vertices(V, F, 0.0)
+    with pytest.raises(ParameterError):
+        cluster_vertices(V, F, 1e-300)
