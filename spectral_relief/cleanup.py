@@ -77,11 +77,11 @@ def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
     """Vertex clustering on a uniform grid (Rossignac and Borrel 1993).
 
-    Every vertex moves to the mean of the vertices in its grid cell; a face
-    survives when its three vertices fall in three different cells, once
-    (faces on the same three cells are duplicates, whatever their
-    orientation: the first is kept); cells no surviving face uses are
-    dropped.  O(n) apart from two sorts.
+    Every vertex moves to the mean of the (face-referenced) vertices in its
+    grid cell; a face survives when its three vertices fall in three
+    different cells, once (faces on the same three cells are duplicates,
+    whatever their orientation: the first is kept); cells no surviving face
+    uses are dropped.  O(n) apart from two sorts.
 
     Parameters
     ----------
@@ -99,6 +99,10 @@ def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndar
     F = np.asarray(F, dtype=np.int64)
     if not (np.isfinite(cell) and cell > 0):
         raise ParameterError(f"cell size must be positive and finite, got {cell}")
+    # Vertices no face uses take no part (they would shift their cells' means).
+    ref = np.unique(F)
+    if ref.size < V.shape[0]:
+        V, F = V[ref], np.searchsorted(ref, F)
     lo = V.min(axis=0)
     cells_per_axis = np.floor((V.max(axis=0) - lo) / cell) + 1.0
     if not np.all(np.isfinite(cells_per_axis)) or float(np.sum(np.log2(cells_per_axis))) > 62:

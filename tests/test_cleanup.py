@@ -136,3 +136,14 @@ def test_cluster_vertices_against_its_definition_and_pymeshlab():
         cluster_vertices(V, F, 0.0)
     with pytest.raises(ParameterError):
         cluster_vertices(V, F, 1e-300)
+
+
+def test_cluster_vertices_ignores_unreferenced_vertices():
+    from spectral_relief.cleanup import cluster_vertices
+
+    V, F = icosphere(3)
+    Vx = np.vstack([V, V[:5] + 0.01])  # stray points next to used ones
+    a = cluster_vertices(V, F, 0.3)
+    b = cluster_vertices(Vx, F, 0.3)
+    np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_allclose(a[0], b[0])
