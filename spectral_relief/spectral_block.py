@@ -513,6 +513,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     nu = S = None
     converged = False
     next_check = kk + b
+    last = None  # (m, largest estimate) at the previous check
     while True:
         # --- one block step: W = T Q_j, orthogonalised, H column block j ---
         j0, j1 = c0 + m, c0 + m + b
@@ -610,8 +611,19 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
             if full:
                 break
             del X
-        # next check after another tenth of the basis (at least one block)
-        next_check = m + b * max(1, int(0.1 * m) // b)
+        # Next check after another tenth of the basis (at least one block),
+        # or sooner: when the largest estimate has been falling, at the block
+        # where its rate since the last check says it reaches tol.  k = 50
+        # stopped at a basis of 192 instead of 200 at 556k vertices (196 at
+        # 139k); checking after every block would cost 35 checks, not 18.
+        steps = max(1, int(0.1 * m) // b)
+        worst = float(est.max())
+        if last is not None and 0.0 < worst < last[1] and m > last[0]:
+            rate = (worst / last[1]) ** (b / (m - last[0]))  # per block
+            need = int(np.ceil(np.log(tol / worst) / np.log(rate))) if worst > tol else 1
+            steps = max(1, min(steps, need))
+        last = (m, worst)
+        next_check = m + b * steps
     if prefault is not None:
         prefault.wait()
         prefault.close()
