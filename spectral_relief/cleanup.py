@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _meshlab, topology
+from .topology import drop_unreferenced
 from .errors import MeshError, ParameterError
 from .mesh import Mesh
 
@@ -65,7 +66,8 @@ def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     F = np.asarray(F)
     out = np.empty(F.shape[0])
     # Chunks of 256k faces keep the temporaries small enough to be recycled:
-    # whole-array temporaries at 4.4M faces spent most of 2.3 s in page faults.
+    # 4.4M faces (2.2M-vertex bunny) took 0.45 s so, 1.7 s with whole-array
+    # temporaries (fresh pages for each).
     for a in range(0, F.shape[0], 1 << 18):
         f = F[a:a + (1 << 18)]
         e1 = V[f[:, 1]] - V[f[:, 0]]
@@ -80,8 +82,8 @@ def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndar
     Every vertex moves to the mean of the (face-referenced) vertices in its
     grid cell; a face survives when its three vertices fall in three
     different cells, once (faces on the same three cells are duplicates,
-    whatever their orientation: the first is kept); cells no surviving face
-    uses are dropped.  O(n) apart from two sorts.
+    whatever their orientation: the first is kept), and has an area; cells
+    no surviving face uses are dropped.  O(n) apart from two sorts.
 
     Parameters
     ----------
@@ -99,10 +101,7 @@ def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndar
     F = np.asarray(F, dtype=np.int64)
     if not (np.isfinite(cell) and cell > 0):
         raise ParameterError(f"cell size must be positive and finite, got {cell}")
-    # Vertices no face uses take no part (they would shift their cells' means).
-    ref = np.unique(F)
-    if ref.size < V.shape[0]:
-        V, F = V[ref], np.searchsorted(ref, F)
+    V, F, _ = drop_unreferenced(V, F)  # they would shift their cells' means
     lo = V.min(axis=0)
     cells_per_axis = np.floor((V.max(axis=0) - lo) / cell) + 1.0
     if not np.all(np.isfinite(cells_per_axis)) or float(np.sum(np.log2(cells_per_axis))) > 62:
@@ -124,10 +123,9 @@ def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndar
     count = np.bincount(label, minlength=q).astype(np.float64)
     Vc = np.stack([np.bincount(label, weights=V[:, d], minlength=q) for d in range(3)], axis=1)
     Vc /= count[:, None]
-    used = np.zeros(q, dtype=bool)
-    used[Fc.ravel()] = True
-    remap = np.cumsum(used) - 1
-    return Vc[used], remap[Fc]
+    Fc = Fc[face_areas(Vc, Fc) > 0]  # three cells in a row: no area
+    Vc, Fc, _ = drop_unreferenced(Vc, Fc)
+    return Vc, Fc
 
 
 def describe(mesh: Mesh) -> MeshDescription:
@@ -354,13 +352,11 @@ def decimate(
             area = float(face_areas(mesh.vertices, mesh.faces).sum())
             cell_size = float(np.sqrt(2.0 * area / max(target_faces, 1)))
         # Our own clustering, not pymeshlab's: at 2.2M vertices its filter took
-        # 7.8 s plus 3.1 s to copy the mesh in; this takes about 1.5 s.
+        # 7.8 s plus 3.1 s to copy the mesh in; this takes 0.46 s.
         V, F = cluster_vertices(mesh.vertices, mesh.faces, cell_size)
-        F = F[face_areas(V, F) > 0]  # zero-area faces (three cells in a row) go
-        used = np.unique(F)
         if F.shape[0] == 0:
             raise MeshError(f"{mesh.name or 'mesh'}: decimation left no faces; ask for more faces")
-        return Mesh(V[used], np.searchsorted(used, F), name=mesh.name)
+        return Mesh(V, F, name=mesh.name)
     ms = _meshlab.meshset_from_arrays(mesh.vertices, mesh.faces)
     _meshlab.apply_filter(
         ms, "quadric_decimation", targetfacenum=int(target_faces),

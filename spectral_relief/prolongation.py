@@ -146,7 +146,7 @@ def build_proxy(V, F, *, target_vertices: int = 20000, method: str = "clustering
     ----------
     method : {"clustering", "clustering+quadric", "quadric"}
         Vertex clustering (O(n), :func:`~spectral_relief.cleanup.cluster_vertices`;
-        1.8 s at 2.2M vertices with the repair), quadric edge collapse (better,
+        1.2-1.8 s at 2.2M vertices with the repair), quadric edge collapse (better,
         ~85 s at 2M vertices here), or clustering to ~4x the target followed
         by quadric edge collapse to the target.
 

@@ -35,8 +35,8 @@ right-hand sides per solve, all orthogonalisation as matrix-matrix products,
 Rayleigh-Ritz on the Lanczos matrix and residuals estimated from the Lanczos
 relation (checked explicitly at the end), polished by a shift-invert LOBPCG
 when its basis hits the memory cap; faster for many pairs and on large meshes
-(556k-vertex bunny, one quiet run each: k = 200 in 99 s, k = 50 in 35 s
-against ARPACK's 45 s; at 139k, k = 50: 8.5 s vs 9.0 s).  ``"dense"``:
+(556k-vertex bunny: k = 50 in 22.3 s, k = 200 in 84.9 s, against 30.3-30.9 s
+for ARPACK with the same CHOLMOD factor at k = 50; docs/benchmarks/eigen.md).  ``"dense"``:
 LAPACK on the full matrices, for small meshes (and the only way to get all
 ``n`` pairs).  ``"auto"`` picks dense for ``n <= 1500`` or ``k >= n - 1``,
 block for ``k >= 100`` or ``n >= 100,000`` (with a lumped mass), else arpack.
@@ -380,20 +380,14 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
 
     # Unreferenced vertices have no area: leave them out of the eigenproblem
     # (their eigenvector rows and mass are 0; see the module notes).
-    used = np.zeros(n, dtype=bool)
-    used[F.reshape(-1)] = True
-    if used.all():
-        Vs, Fs = V, F
-    else:
-        remap = np.cumsum(used) - 1
-        Vs, Fs = V[used], remap[F]
+    from .topology import drop_unreferenced, vertex_components
+
+    Vs, Fs, used = drop_unreferenced(V, F)
     if k > Vs.shape[0]:
         raise ParameterError(f"k={k} exceeds the {Vs.shape[0]} vertices used by faces")
     t0 = time.perf_counter()
     L, M = _operators(Vs, Fs, kind=laplacian)
     t_ops = time.perf_counter() - t0
-    from .topology import vertex_components
-
     labels = vertex_components(Vs.shape[0], Fs)[1]
     lam, phi, info = eigenpairs(L, M, k, sigma=sigma, tol=tol, seed=seed, backend=backend,
                                 method=method, labels=labels,

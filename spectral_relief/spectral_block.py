@@ -213,7 +213,6 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
 
 
 _SPLIT_ROWS = 100_000  # below this, one BLAS call; above, row halves on two threads
-_PREFAULT = True  # touch the basis pages ahead on a thread (see _Prefault)
 
 
 def _row_slices(n: int):
@@ -500,13 +499,11 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     def fresh(m):
         """Random directions orthonormal to the first m columns of Q."""
         W = rng.standard_normal((n, b))
-        for _ in range(2):
-            W -= Q[:, :m] @ (Q[:, :m].T @ W)
+        _orth_against(W, Q[:, :m])
         return la.qr(W, mode="economic")[0]
 
     Q[:, c0:c0 + b] = fresh(c0)
-    prefault = (_Prefault(Q, c0 + b) if _PREFAULT and Q.flags.f_contiguous and n >= _SPLIT_ROWS
-                else None)
+    prefault = _Prefault(Q, c0 + b) if n >= _SPLIT_ROWS else None
     m = 0  # Krylov columns whose image under T is in H
     checks = final_rr = explicit = 0
     res = np.full(kk, np.inf)

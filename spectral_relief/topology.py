@@ -21,7 +21,26 @@ __all__ = [
     "non_manifold_edge_count",
     "non_manifold_vertex_count",
     "euler_characteristic",
+    "drop_unreferenced",
 ]
+
+
+def drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(V, F)`` without the vertices no face uses, faces renumbered.
+
+    Returns
+    -------
+    V : (q, 3) array
+    F : (m, 3) int array
+    used : (n,) bool array
+        Which input vertices were kept (all True: ``V`` and ``F`` are the inputs).
+    """
+    F = np.asarray(F)
+    used = np.zeros(len(V), dtype=bool)
+    used[F.reshape(-1)] = True
+    if used.all():
+        return V, F, used
+    return V[used], (np.cumsum(used) - 1)[F], used
 
 
 def _half_edges(F: np.ndarray) -> np.ndarray:

@@ -106,7 +106,6 @@ def load_arrays(path: Path):
 
 def used_part(V, F):
     """``(V, F)`` without the vertices no face uses (indices renumbered)."""
-    import numpy as np
+    from spectral_relief.topology import drop_unreferenced
 
-    u = np.unique(F)
-    return V[u], np.searchsorted(u, F)
+    return drop_unreferenced(V, F)[:2]
