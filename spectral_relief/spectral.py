@@ -476,12 +476,15 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
 
         A = (L - sigma * M).tocsc()
         t1 = time.perf_counter()
-        # One BLAS thread: on 2 cores the BLAS pools of numpy and CHOLMOD fight
-        # (DESIGN.md section 11: 25 s vs 15 s at 134k vertices).
-        with threadpool_limits(limits=threads):
+        # The factorisation alone runs on every core (nothing else runs then):
+        # 1.9-2.0 s instead of 2.9 s at 556k vertices on 2 cores.  The solver
+        # after it keeps `threads`: on 2 cores the BLAS pools of numpy and
+        # CHOLMOD fight (DESIGN.md section 11: 25 s vs 15 s at 134k vertices).
+        with threadpool_limits(limits=_factor_threads(threads)):
             fac = factorize(A, backend=backend)
-            info["backend"] = fac.backend
-            info["factor_seconds"] = time.perf_counter() - t1
+        info["backend"] = fac.backend
+        info["factor_seconds"] = time.perf_counter() - t1
+        with threadpool_limits(limits=threads):
             if method == "arpack":
                 lam, phi = _arpack(L, M, k, sigma, fac, tol, seed, labels, info, maxiter)
             else:
@@ -491,9 +494,27 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
     return lam, phi, info
 
 
+def _factor_threads(threads: int | None) -> int | None:
+    """BLAS threads for the one-off factorisation: the cores this process may
+    use, unless ``OPENBLAS_NUM_THREADS`` or ``OMP_NUM_THREADS`` caps them (as
+    Dask does for its workers); never fewer than ``threads``."""
+    if threads is None:
+        return None
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        value = os.environ.get(var, "")
+        if value.isdigit() and int(value) > 0:
+            cores = min(cores, int(value))
+    return max(int(threads), cores)
+
+
 def _is_diagonal(M: sp.spmatrix) -> bool:
     M = sp.csr_matrix(M)
-    return M.nnz == np.count_nonzero(M.diagonal()) and (M - sp.diags(M.diagonal())).nnz == 0
+    rows = np.repeat(np.arange(M.shape[0]), np.diff(M.indptr))
+    return bool(np.all(M.indices == rows))  # every stored entry on the diagonal
 
 
 def _block(L, M, k, sigma, fac, tol, seed, labels, info, maxiter, start):
@@ -568,9 +589,12 @@ def _indicators(labels: np.ndarray, mdiag: np.ndarray, count: int) -> np.ndarray
 def _finish(L, M, lam, phi, labels, seed):
     """Null space by component indicators, M-normalisation, canonical signs."""
     lam = np.asarray(lam, dtype=np.float64).copy()
-    phi = np.array(phi, dtype=np.float64, order="C")
+    # In place when the solver's array allows it (it is this module's own):
+    # a copy of an n x k array costs its page faults, ~0.2 s at 556k x 50.
+    phi = np.require(phi, np.float64, ["C_CONTIGUOUS", "WRITEABLE"])
     n = phi.shape[0]
     mdiag = M.diagonal()
+    diagonal = _is_diagonal(M)
     if labels is not None and lam.size:
         ncomp = int(labels.max()) + 1
         nz = min(ncomp, lam.size)
@@ -580,12 +604,14 @@ def _finish(L, M, lam, phi, labels, seed):
         lam[:nz] = 0.0
     # Normalise in the M-norm (solvers return M-orthonormal vectors; this
     # removes the last round-off and makes cached and fresh bases agree).
-    norms = np.sqrt(np.einsum("ij,ij->j", phi, M @ phi))
-    phi /= norms
+    if diagonal:
+        norms = np.sqrt(np.einsum("i,ij,ij->j", mdiag, phi, phi))
+    else:
+        norms = np.sqrt(np.einsum("ij,ij->j", phi, M @ phi))
     probe = np.random.default_rng(0x5EC7).standard_normal(n)
-    s = np.sign(probe @ (M @ phi))
+    s = np.sign((probe * mdiag) @ phi if diagonal else probe @ (M @ phi))
     s[s == 0] = 1.0
-    phi *= s
+    phi *= s / norms  # one pass: the sign does not depend on the positive norm
     return lam, phi
 
 

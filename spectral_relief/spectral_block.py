@@ -225,6 +225,76 @@ def _row_slices(n: int):
 
 _POOL = None  # two threads for the row halves, made on first use
 
+# numpy's own OpenBLAS, called through ctypes (which releases the GIL).
+# numpy 2.4's matmul held the GIL for the tall-skinny products of this
+# module below about 130 basis columns: the two row-half threads ran one after
+# the other, and Q^T W read the basis at 6 GB/s; the same call through
+# ctypes ran both halves at once, 14-17 GB/s (556k x 8..192 times 556k x 4, on
+# this project's 2-core machine).  None when the library or symbol is not
+# found: the numpy products are used then.
+_DGEMM = None
+_DGEMM_LOADED = False
+
+
+def _dgemm():
+    global _DGEMM, _DGEMM_LOADED
+    if not _DGEMM_LOADED:
+        _DGEMM_LOADED = True
+        try:
+            import ctypes
+            import glob
+
+            libs = sorted(glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir,
+                                                 "numpy.libs", "libscipy_openblas64_*.so*")))
+            f = getattr(ctypes.CDLL(libs[0]), "scipy_cblas_dgemm64_")
+            i64, vp = ctypes.c_int64, ctypes.c_void_p
+            f.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, i64, i64, i64, ctypes.c_double,
+                          vp, i64, vp, i64, ctypes.c_double, vp, i64]
+            f.restype = None
+            _DGEMM = f
+        except (IndexError, OSError, AttributeError):
+            _DGEMM = None
+    return _DGEMM
+
+
+def _blas_view(A: np.ndarray):
+    """``(pointer, leading dimension, transposed)`` of a 2-D float64 array that
+    BLAS reads in place (column-major, or row-major as a transposed
+    column-major), else None."""
+    if A.dtype != np.float64 or A.ndim != 2 or min(A.shape) < 1:
+        return None
+    (s0, s1), (r, c) = A.strides, A.shape
+    if s0 == 8 and s1 % 8 == 0 and s1 >= 8 * r:
+        return A.ctypes.data, s1 // 8, False
+    if s1 == 8 and s0 % 8 == 0 and s0 >= 8 * c:
+        return A.ctypes.data, s0 // 8, True
+    return None
+
+
+def _gemm(alpha: float, A: np.ndarray, B: np.ndarray, beta: float, C: np.ndarray) -> None:
+    """``C = alpha A B + beta C`` in place (BLAS dgemm through ctypes when it
+    can read the arrays as they are, else numpy)."""
+    f = _dgemm()
+    da, db, dc = (_blas_view(X) for X in (A, B, C)) if f is not None else (None, None, None)
+    if da is None or db is None or dc is None:
+        P = A @ B
+        if alpha != 1.0:
+            P *= alpha
+        if beta == 0.0:
+            C[...] = P
+        else:
+            if beta != 1.0:
+                C *= beta
+            C += P
+        return
+    m, k = A.shape
+    n = B.shape[1]
+    if dc[2]:  # C row-major: compute C^T = B^T A^T, column-major
+        da, db = (db[0], db[1], not db[2]), (da[0], da[1], not da[2])
+        m, n = n, m
+    f(102, 112 if da[2] else 111, 112 if db[2] else 111, m, n, k, float(alpha),
+      da[0], da[1], db[0], db[1], float(beta), dc[0], dc[1])
+
 
 def _pool():
     global _POOL
@@ -245,7 +315,13 @@ def _t_dot(Q: np.ndarray, W: np.ndarray) -> np.ndarray:
     sl = _row_slices(Q.shape[0])
     if len(sl) == 1:
         return Q.T @ W
-    parts = list(_pool().map(lambda r: Q[r].T @ W[r], sl))
+
+    def one(r):
+        out = np.empty((Q.shape[1], W.shape[1]), order="F")
+        _gemm(1.0, Q[r].T, W[r], 0.0, out)
+        return out
+
+    parts = list(_pool().map(one, sl))
     return sum(parts[1:], parts[0])
 
 
@@ -257,7 +333,7 @@ def _t_sub(W: np.ndarray, Q: np.ndarray, C: np.ndarray) -> None:
         return
 
     def one(r):
-        W[r] -= Q[r] @ C
+        _gemm(-1.0, Q[r], C, 1.0, W[r])
 
     list(_pool().map(one, sl))
 
@@ -271,7 +347,7 @@ def _t_mul(Q: np.ndarray, S: np.ndarray, out: np.ndarray) -> None:
         return
 
     def one(r):
-        np.matmul(Q[r], S, out=out[r])
+        _gemm(1.0, Q[r], S, 0.0, out[r])
 
     list(_pool().map(one, sl))
 
@@ -318,8 +394,9 @@ def _t_spmm(blocks: list, X: np.ndarray, out: np.ndarray | None = None,
     return out
 
 
-def _basis_buffer(n: int, cols: int) -> np.ndarray:
-    """An uninitialised ``(n, cols)`` Fortran-order array for the Krylov basis.
+def _basis_buffer(n: int, cols: int, order: str = "F") -> np.ndarray:
+    """An uninitialised ``(n, cols)`` array (Fortran order by default) for the
+    Krylov basis or the Ritz vectors.
 
     Its pages are faulted in one block at a time as the basis grows.  numpy
     asks the kernel for transparent huge pages on large arrays; where the
@@ -333,13 +410,13 @@ def _basis_buffer(n: int, cols: int) -> np.ndarray:
     nbytes = 8 * n * cols
     advice = getattr(mmap, "MADV_NOHUGEPAGE", None)
     if advice is None or nbytes < (64 << 20):
-        return np.empty((n, cols), order="F")
+        return np.empty((n, cols), order=order)
     buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
     try:
         buf.madvise(advice)
     except OSError:
         pass
-    return np.frombuffer(buf, dtype=np.float64).reshape((n, cols), order="F")
+    return np.frombuffer(buf, dtype=np.float64).reshape((n, cols), order=order)
 
 
 class _Prefault:
@@ -391,12 +468,13 @@ def _col_norms(W: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ij,ij->j", W, W))
 
 
-def _cholqr(W: np.ndarray):
+def _cholqr(W: np.ndarray, out: np.ndarray | None = None):
     """``W = Q R`` by Cholesky QR, twice (CholQR2: orthogonal to round-off for
-    cond(W) up to ~1e7); all BLAS-3.  None when W is (nearly) rank deficient."""
+    cond(W) up to ~1e7); all BLAS-3.  None when W is (nearly) rank deficient.
+    ``Q`` is written into ``out`` when given (a block of the basis: no copy)."""
     R = np.eye(W.shape[1])
     Q = W
-    for _ in range(2):
+    for p in range(2):
         G = _t_dot(Q, Q)
         try:
             Rj = la.cholesky((G + G.T) / 2, lower=False)
@@ -408,9 +486,9 @@ def _cholqr(W: np.ndarray):
         # W R^-1 as one matrix product: CholQR2 of 556k x 8 took 0.04 s this
         # way, 0.08 s with a triangular solve on n right-hand sides
         Rinv = la.solve_triangular(Rj, np.eye(Rj.shape[0]), lower=False, check_finite=False)
-        out = np.empty(Q.shape)
-        _t_mul(Q, Rinv, out)
-        Q = out
+        dst = out if p == 1 and out is not None else np.empty(Q.shape, order="F")
+        _t_mul(Q, Rinv, dst)
+        Q = dst
         R = Rj @ R
     return Q, R
 
@@ -447,9 +525,11 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     L, mdiag, k, sigma, solve, tol, seed
         As for :func:`block_eigsh`.
     block : int, optional
-        Right-hand sides per solve; default 4 for k < 100, else 8 (a block of
+        Right-hand sides per solve; default 6 for k < 100, else 8 (a block of
         b has polynomial degree dim / b: small k needs the degree more than
-        the cheaper multi-RHS solves).
+        the cheaper multi-RHS solves).  At k = 50, 6 took 4.0-4.2 s against
+        4.7 s for 4 at 139k vertices, 15.7-15.9 s against 16.2-17.7 s at 556k
+        (basis 222 against 192-196); 8 was slower at 556k (18.4-19.2 s).
     max_dim : int, optional
         Largest basis, default ``max(4 k, k + 200)`` (memory: ``8 n max_dim`` bytes).
     locked : (n, c) float array, optional
@@ -474,7 +554,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     kk = k - c0  # pairs the Krylov space must deliver
     if max_dim is None:
         max_dim = max(4 * k, k + 200)
-    b = int(block) if block is not None else (4 if k < 100 else 8)
+    b = int(block) if block is not None else (6 if k < 100 else 8)
     max_dim = int(max(min(max_dim, n - c0 - b), kk + b))
     t_solve = t_spmm = t_check = t_orth = 0.0
     t_all = time.perf_counter()
@@ -511,6 +591,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     converged = False
     next_check = kk + b
     last = None  # (m, largest estimate) at the previous check
+    Zbuf = None  # (L' - sigma) Q_next of a check, one buffer for all checks
     while True:
         # --- one block step: W = T Q_j, orthogonalised, H column block j ---
         j0, j1 = c0 + m, c0 + m + b
@@ -537,15 +618,14 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
             if (after >= 0.5 * before).all():
                 break  # "twice is enough": one pass kept most of the norm
             before = after
-        qr = _cholqr(W)
-        if qr is None:
-            # (nearly) invariant subspace: go on with fresh directions
-            Qn, R = fresh(j1), np.zeros((b, b))
-        else:
-            Qn, R = qr
         if prefault is not None:
             prefault.wait()
-        Q[:, j1:j1 + b] = Qn
+        qr = _cholqr(W, out=Q[:, j1:j1 + b])  # written into the basis
+        if qr is None:
+            # (nearly) invariant subspace: go on with fresh directions
+            Q[:, j1:j1 + b], R = fresh(j1), np.zeros((b, b))
+        else:
+            R = qr[1]
         H[m + b:m + 2 * b, m:m + b] = R
         m += b
         t_orth += time.perf_counter() - t
@@ -561,11 +641,12 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         nu, S = nu[::-1], S[:, ::-1]  # largest nu = smallest lambda first
         lam = sigma + 1.0 / nu
         Rb = R @ S[m - b:m]  # (b, kk): T-residual = Q_next @ Rb
-        Z = Q[:, j1:j1 + b]
         t2 = time.perf_counter()
-        Z = _t_spmm(Ls_rows, Z) - sigma * Z
+        if Zbuf is None:
+            Zbuf = np.empty((n, b))
+        Z = _t_spmm(Ls_rows, Q[:, j1:j1 + b], out=Zbuf, shift=np.full(b, sigma))
         t_spmm += time.perf_counter() - t2
-        G = Z.T @ Z
+        G = _t_dot(Z, Z)
         num = np.sqrt(np.maximum(np.einsum("ij,ij->j", Rb, G @ Rb), 0.0)) / np.abs(nu)
         pos = lam[lam > 1e-12 * max(1.0, abs(lam).max())]
         floor = pos.min() if pos.size else 1.0
@@ -577,7 +658,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         if (est < tol).all() or full:
             explicit += 1
             t = time.perf_counter()
-            X = np.empty((n, kk))
+            X = _basis_buffer(n, kk, order="C")  # C order: the sparse products read rows
             for c in range(0, kk, 64):  # column chunks bound the temporaries
                 _t_mul(Q[:, c0:c0 + m], S[:, c:c + 64], X[:, c:c + 64])
             if c0:
@@ -628,10 +709,19 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     ok = res < tol
     n_conv = kk if ok.all() else int(np.argmin(ok))
     lam_all = np.concatenate([np.zeros(c0), lam])
-    Y = X if Y0 is None else np.hstack([Y0, X])
+    # Back to x = M^(-1/2) y in place, or into one new buffer with the locked
+    # vectors first: every fresh n x k array costs its page faults.
+    if Y0 is None:
+        X *= isq[:, None]
+        Y = X
+    else:
+        Y = _basis_buffer(n, c0 + kk, order="C")
+        np.multiply(Y0, isq[:, None], out=Y[:, :c0])
+        np.multiply(X, isq[:, None], out=Y[:, c0:])
     info = {"converged": converged, "n_converged": int(c0 + n_conv),
             "iterations": m // b, "krylov_dim": m, "checks": checks, "solves": m, "block": b,
             "max_residual": float(res.max()), "solve_seconds": t_solve, "spmm_seconds": t_spmm,
             "check_seconds": t_check, "orth_seconds": t_orth, "final_rayleigh_ritz": final_rr,
             "explicit_checks": explicit, "block_seconds": time.perf_counter() - t_all}
-    return lam_all, Y * isq[:, None], info
+    return lam_all, Y, info
+

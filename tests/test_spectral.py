@@ -364,7 +364,46 @@ def test_threaded_products_match_numpy(monkeypatch):
     out = np.empty((5003, 3))
     sb._t_mul(X, S, out)
     np.testing.assert_allclose(out, X @ S, rtol=1e-13, atol=1e-13)
+    C = np.asfortranarray(rng.standard_normal((5003, 3)))
+    np.testing.assert_allclose(sb._t_dot(X, C), X.T @ C, rtol=1e-12, atol=1e-12)
+    W = C.copy()
+    sb._t_sub(W, X, S)
+    np.testing.assert_allclose(W, C - X @ S, rtol=1e-12, atol=1e-12)
     Q = sb._basis_buffer(100_000, 90)  # 72 MB
     assert Q.shape == (100_000, 90) and Q.flags.f_contiguous and Q.flags.writeable
     Q[:, 5:9] = 1.0
     assert Q[:, 5:9].sum() == 400_000.0
+
+
+@pytest.mark.parametrize("use_ctypes", [True, False])
+def test_gemm_every_layout_matches_numpy(monkeypatch, use_ctypes):
+    # C = alpha A B + beta C through BLAS in place: column- and row-major
+    # operands, transposed views and slices with a leading dimension; with the
+    # ctypes path off, the numpy fallback.
+    from spectral_relief import spectral_block as sb
+
+    if use_ctypes and sb._dgemm() is None:
+        pytest.skip("numpy's OpenBLAS symbol was not found; the numpy fallback is tested")
+    if not use_ctypes:
+        monkeypatch.setattr(sb, "_dgemm", lambda: None)
+    rng = np.random.default_rng(5)
+    base = rng.standard_normal((40, 30))
+    for order_a in "CF":
+        for order_b in "CF":
+            for order_c in "CF":
+                A = np.array(base[:13, :7], order=order_a)
+                B = np.array(rng.standard_normal((7, 5)), order=order_b)
+                C0 = np.array(rng.standard_normal((13, 5)), order=order_c)
+                for alpha, beta in [(1.0, 0.0), (-1.0, 1.0), (0.5, -2.0)]:
+                    C = C0.copy(order="K")
+                    sb._gemm(alpha, A, B, beta, C)
+                    np.testing.assert_allclose(C, alpha * (A @ B) + beta * C0, rtol=1e-13, atol=1e-13)
+    big = np.asfortranarray(rng.standard_normal((50, 20)))
+    A, B = big[3:40, 2:9].T, big[5:42, 10:14]  # strided views: lda = 50
+    C = np.zeros((7, 4), order="F")
+    sb._gemm(1.0, A, B, 0.0, C)
+    np.testing.assert_allclose(C, A @ B, rtol=1e-13, atol=1e-13)
+    S = rng.standard_normal((7, 4))
+    ref = big[:, :7] @ S
+    sb._gemm(1.0, big[:, :7], S, 0.0, big[:, 15:19])  # a column block written in place
+    np.testing.assert_allclose(big[:, 15:19], ref, rtol=1e-13, atol=1e-13)

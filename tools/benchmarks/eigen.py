@@ -56,9 +56,12 @@ def _eigen_section(scratch: Path, quick: bool) -> str:
             agree = None
             prev = last_peer.get(k)
             if prev is None or prev * 4.5 <= budget:
-                # Same thread limit as ours (1), so the comparison is about the
-                # algorithm, not about BLAS pools fighting on 2 shared cores.
-                with threadpool_limits(limits=1):
+                # A plain call: the libraries' own thread defaults (every core).
+                # Ours factors on every core and splits its dense products over
+                # two threads, so the peer is not held to one (it was until
+                # 2026-12-15: 65.8 s with one thread, 58.0 s without a limit,
+                # 556k vertices, k = 50, in hand runs).
+                with threadpool_limits(limits=None):
                     t = time.perf_counter()
                     lam = eigsh(L, k=k, M=M, sigma=sigma, which="LM", tol=1e-10,
                                 v0=np.random.default_rng(0).standard_normal(n),
@@ -79,16 +82,17 @@ def _eigen_section(scratch: Path, quick: bool) -> str:
     out = [
            "Ours: `compute_basis(V, F, k)` with the defaults (cotangent Laplacian, Voronoi "
            "mass, method `auto`: ARPACK + CHOLMOD for k < 100 below 100k vertices; otherwise "
-           "block shift-invert Lanczos (4 right-hand sides per CHOLMOD solve for k < 100, 8 "
+           "block shift-invert Lanczos (6 right-hand sides per CHOLMOD solve for k < 100, 8 "
            "from k = 100, BLAS-3 "
            "re-orthogonalisation, residuals estimated from the Lanczos relation and "
-           "checked explicitly at the end, relative residual 1e-8); one BLAS thread, with "
+           "checked explicitly at the end, relative residual 1e-8); the factorisation on "
+           "every core, then one BLAS thread per call, with "
            "the memory-bound dense products and the sparse products of the block method "
            "split by rows over two threads), "
-           "total time including the Laplacian build. Peer: "
+           "total time including the Laplacian build. Peer: a plain "
            "`scipy.sparse.linalg.eigsh(L, k, M, sigma=sigma, tol=1e-10)` on the same L, M and "
-           "sigma (scipy factors L - sigma M with its default SuperLU), also with one BLAS "
-           "thread. Eigenvalue agreement: max relative difference over the non-zero "
+           "sigma (scipy factors L - sigma M with its default SuperLU), with the libraries' "
+           "default threads (every core). Eigenvalue agreement: max relative difference over the non-zero "
            "eigenvalues. Times on this machine vary by 10-30% between runs.\n",
            "| mesh | vertices | k | ours: method | backend | ours (s) | of which Laplacian | factor | "
            "Krylov dim / ncv | plain eigsh (s) | speed-up | eigenvalues agree |",
