@@ -540,6 +540,12 @@ class ReliefSession:
     def solve(self, params=None, *, metrics: bool = True, **changes):
         """A relief for new parameters.
 
+        Runs with one BLAS thread per library: a re-solve is a chain of small
+        dense and sparse steps, and on 2 cores the BLAS pools of numpy and
+        scipy kept waking each other (a 300 x 300 Cholesky took 31 ms instead
+        of 1 ms; the 20-setting sweep at 556k vertices took 4.9 s instead of
+        3.6 s).
+
         Parameters
         ----------
         params : ReliefParams, optional
@@ -557,6 +563,12 @@ class ReliefSession:
             ``metrics["reduced"]`` holds the basis size, the solve's own time
             and the basis information.
         """
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1):
+            return self._solve(params, metrics, changes)
+
+    def _solve(self, params, metrics: bool, changes: dict):
         from . import relief as rl
 
         p = params if params is not None else self.params

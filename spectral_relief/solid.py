@@ -47,13 +47,16 @@ class ClipResult:
     cut_vertices: int
 
 
-def clip_at_plane(V, F) -> ClipResult:
+def clip_at_plane(V, F, *, check: bool = True) -> ClipResult:
     """Keep the part of the mesh with ``z >= 0``; cut crossing triangles at ``z = 0``.
 
     Parameters
     ----------
     V : (n, 3) float array
     F : (m, 3) int array
+    check : bool, default True
+        Validate the arrays first; False is for callers that pass arrays
+        they validated already (the relief pipeline, once per re-solve).
 
     Returns
     -------
@@ -65,12 +68,16 @@ def clip_at_plane(V, F) -> ClipResult:
     triangles), one with two behind becomes a smaller triangle; orientation is
     kept.  Vertices exactly on the plane count as in front.  Fully vectorised.
     """
-    V, F = check_mesh_arrays(V, F)
+    if check:
+        V, F = check_mesh_arrays(V, F)
     n = V.shape[0]
     z = V[:, 2]
     behind = z < 0
     fb = behind[F]                      # (m, 3)
-    nb = fb.sum(axis=1)
+    # corners behind per face; three int8 adds: 1 ms for 1.1M faces, where
+    # fb.sum(axis=1) took 15 ms
+    i8 = fb.view(np.int8)
+    nb = i8[:, 0] + i8[:, 1] + i8[:, 2]
     keep_whole = F[nb == 0]
     # Only faces with one or two corners behind are cut: work on those alone
     # (a few percent of the faces), not on every edge of the mesh.
@@ -101,7 +108,7 @@ def clip_at_plane(V, F) -> ClipResult:
     # ev[f, j]: new vertex on edge j of cut face f (edge j runs from corner j to j+1).
     ev = edge_vertex.reshape(3, mp).T
 
-    new_faces = [keep_whole]
+    new_faces = []
     for count in (1, 2):
         sel = np.flatnonzero(nbp == count)
         if sel.size == 0:
@@ -120,9 +127,13 @@ def clip_at_plane(V, F) -> ClipResult:
             new_faces.append(np.stack([e[:, 0], c[:, 2], e[:, 2]], 1))
         else:           # only c0 in front: triangle (c0, e0, e2)
             new_faces.append(np.stack([c[:, 0], e[:, 0], e[:, 2]], 1))
-    Fn = np.concatenate(new_faces) if new_faces else np.zeros((0, 3), np.int64)
-    # Faces that collapsed onto a reused on-plane vertex have no area.
-    Fn = Fn[(Fn[:, 0] != Fn[:, 1]) & (Fn[:, 1] != Fn[:, 2]) & (Fn[:, 2] != Fn[:, 0])]
+    if new_faces:
+        Fc = np.concatenate(new_faces)
+        # Cut faces that collapsed onto a reused on-plane vertex have no area.
+        Fc = Fc[(Fc[:, 0] != Fc[:, 1]) & (Fc[:, 1] != Fc[:, 2]) & (Fc[:, 2] != Fc[:, 0])]
+        Fn = np.concatenate([keep_whole, Fc])
+    else:
+        Fn = keep_whole
     Vall = np.vstack([V, P])
     used = np.zeros(Vall.shape[0], bool)
     used[Fn.reshape(-1)] = True

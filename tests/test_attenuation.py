@@ -48,6 +48,23 @@ def test_kmeans_selection_is_visible_closest_per_cluster():
         assert depth[v] == depth[members].min()
 
 
+def test_attenuation_point_ties_go_to_the_lowest_index():
+    # Quantised depths make ties in every cluster: the definition (smallest
+    # depth, then lowest index) checked by brute force.
+    rng = np.random.default_rng(8)
+    n, k = 3000, 9
+    depth = rng.integers(0, 4, n).astype(float)
+    labels = rng.integers(0, k, n)
+    visible = rng.random(n) < 0.7
+    clusters, verts = attenuation_points(depth, labels, visible, k)
+    want = []
+    for c in range(k):
+        members = np.flatnonzero((labels == c) & visible)
+        if members.size:
+            want.append((c, members[np.argmin(depth[members])]))  # argmin: first of the ties
+    assert [(int(c), int(v)) for c, v in zip(clusters, verts)] == want
+
+
 def test_cluster_without_visible_vertex_gets_none():
     depth = np.array([1.0, 2.0, 3.0, 4.0])
     labels = np.array([0, 0, 1, 1])
