@@ -275,7 +275,8 @@ def _gemm(alpha: float, A: np.ndarray, B: np.ndarray, beta: float, C: np.ndarray
     """``C = alpha A B + beta C`` in place (BLAS dgemm through ctypes when it
     can read the arrays as they are, else numpy)."""
     f = _dgemm()
-    da, db, dc = (_blas_view(X) for X in (A, B, C)) if f is not None else (None, None, None)
+    ok = f is not None and C.flags.writeable
+    da, db, dc = (_blas_view(X) for X in (A, B, C)) if ok else (None, None, None)
     if da is None or db is None or dc is None:
         P = A @ B
         if alpha != 1.0:

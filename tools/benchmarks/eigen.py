@@ -8,6 +8,7 @@ shift-invert) on the same matrices in the same run.
 Environment: ``SPECTRAL_BENCH_PEER_BUDGET`` (seconds, default 900): a plain
 eigsh run is skipped when the same k on the next smaller mesh took more than
 budget / 4.5 (it would not finish within the budget; about 4x more vertices).
+``SPECTRAL_BENCH_REPEATS`` (default 3): runs of each k = 50 row (medians).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def _eigen_section(scratch: Path, quick: bool) -> str:
     from spectral_relief.spectral import _default_sigma, compute_basis
 
     budget = float(os.environ.get("SPECTRAL_BENCH_PEER_BUDGET", "900"))
+    repeats = 1 if quick else int(os.environ.get("SPECTRAL_BENCH_REPEATS", "3"))
     meshes = [("stanford-bunny.obj", _meshes.shared("stanford-bunny.obj"))]
     if not quick:
         meshes += [("bunny, Loop x1", _meshes.subdivided("stanford-bunny.obj", 130_000, scratch)),
@@ -48,14 +50,18 @@ def _eigen_section(scratch: Path, quick: bool) -> str:
         sigma = _default_sigma(M)
         n = Vu.shape[0]
         for k in ks:
-            t = time.perf_counter()
-            B = compute_basis(V, F, k)
-            ours = time.perf_counter() - t
-            info = B.info
-            peer = None
-            agree = None
+            # k = 50 runs `repeats` times each, alternating ours and the peer,
+            # and reports medians: single runs moved by 10-30% on this machine.
+            reps = repeats if k == 50 else 1
+            runs_ours, runs_peer = [], []
             prev = last_peer.get(k)
-            if prev is None or prev * 4.5 <= budget:
+            with_peer = prev is None or prev * 4.5 <= budget
+            for _ in range(reps):
+                t = time.perf_counter()
+                B = compute_basis(V, F, k)
+                runs_ours.append(time.perf_counter() - t)
+                if not with_peer:
+                    continue
                 # A plain call: the libraries' own thread defaults (every core).
                 # Ours factors on every core and splits its dense products over
                 # two threads, so the peer is not held to one (it was until
@@ -66,7 +72,13 @@ def _eigen_section(scratch: Path, quick: bool) -> str:
                     lam = eigsh(L, k=k, M=M, sigma=sigma, which="LM", tol=1e-10,
                                 v0=np.random.default_rng(0).standard_normal(n),
                                 return_eigenvectors=False)
-                    peer = time.perf_counter() - t
+                    runs_peer.append(time.perf_counter() - t)
+            ours = float(np.median(runs_ours))
+            info = B.info
+            peer = None
+            agree = None
+            if with_peer:
+                peer = float(np.median(runs_peer))
                 lam = np.sort(lam)
                 last_peer[k] = peer
                 ref = B.eigenvalues
@@ -75,7 +87,8 @@ def _eigen_section(scratch: Path, quick: bool) -> str:
                 last_peer[k] = float("inf")
             rows.append((label, n, k, info.get("method"), info.get("backend"), ours,
                          info.get("laplacian_seconds", 0.0), info.get("factor_seconds", 0.0),
-                         info.get("krylov_dim", info.get("ncv")), peer, agree))
+                         info.get("krylov_dim", info.get("ncv")), peer, agree,
+                         runs_ours, runs_peer))
             print(f"  eigen {label} n={n} k={k}: ours {ours:.1f} s ({info.get('method')}), "
                   f"peer {peer if peer is None else round(peer, 1)} s", file=sys.stderr, flush=True)
             del B
@@ -93,16 +106,21 @@ def _eigen_section(scratch: Path, quick: bool) -> str:
            "`scipy.sparse.linalg.eigsh(L, k, M, sigma=sigma, tol=1e-10)` on the same L, M and "
            "sigma (scipy factors L - sigma M with its default SuperLU), with the libraries' "
            "default threads (every core). Eigenvalue agreement: max relative difference over the non-zero "
-           "eigenvalues. Times on this machine vary by 10-30% between runs.\n",
+           f"eigenvalues. Times on this machine vary by 10-30% between runs, so k = 50 runs {repeats} "
+           "times each (ours and the peer alternating): the median, and in brackets the range; the "
+           "speed-up is the ratio of the medians; the Laplacian and factor columns are the last run's.\n",
            "| mesh | vertices | k | ours: method | backend | ours (s) | of which Laplacian | factor | "
            "Krylov dim / ncv | plain eigsh (s) | speed-up | eigenvalues agree |",
            "|---|---:|---:|---|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for (label, n, k, meth, be, ours, tl, tf, dim, peer, agree) in rows:
-        ps = f"{peer:.1f}" if peer is not None else "not run"
-        sp_ = f"{peer / ours:.1f}x" if peer is not None else "-"
+    def spread(runs):
+        return "" if len(runs) < 2 else f" ({min(runs):.1f}-{max(runs):.1f})"
+
+    for (label, n, k, meth, be, ours, tl, tf, dim, peer, agree, r_ours, r_peer) in rows:
+        ps = f"{peer:.1f}{spread(r_peer)}" if peer is not None else "not run"
+        sp_ = f"{peer / ours:.2f}x" if peer is not None else "-"
         ag = f"{agree:.1e}" if agree is not None else "-"
-        out.append(f"| {label} | {n:,} | {k} | {meth} | {be} | {ours:.1f} | {tl:.1f} | {tf:.1f} | "
-                   f"{dim} | {ps} | {sp_} | {ag} |")
+        out.append(f"| {label} | {n:,} | {k} | {meth} | {be} | {ours:.1f}{spread(r_ours)} | {tl:.1f} | "
+                   f"{tf:.1f} | {dim} | {ps} | {sp_} | {ag} |")
     skipped = [r for r in rows if r[9] is None]
     if skipped:
         out.append("\n'not run': the plain eigsh run was skipped because the same k on the "
