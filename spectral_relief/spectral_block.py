@@ -590,7 +590,10 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     res = np.full(kk, np.inf)
     nu = S = None
     converged = False
-    next_check = kk + b
+    # First check at a basis of twice the wanted pairs: none converged all of
+    # them sooner (k = 50 needs ~4.4 k, k = 200 ~3.2 k), and with blocks of 6
+    # the tenth-of-the-basis rule below checked after every block up to 120.
+    next_check = 2 * kk + b
     last = None  # (m, largest estimate) at the previous check
     Zbuf = None  # (L' - sigma) Q_next of a check, one buffer for all checks
     while True:
