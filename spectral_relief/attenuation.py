@@ -126,11 +126,14 @@ def attenuation_points(depth, labels, visible, k: int) -> tuple[np.ndarray, np.n
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     lab = np.asarray(labels, dtype=np.int64)[idx]
     d = depth[idx]
+    d = np.where(np.isnan(d), np.inf, d)  # NaN last, as a sort would put it
     # Each cluster's smallest depth, then its first vertex at that depth (idx
     # ascends): 3 ms where a three-key lexsort took 32 ms at 556k vertices.
-    dmin = np.full(int(lab.max()) + 1, np.inf)
-    np.minimum.at(dmin, lab, d)
-    at_min = np.flatnonzero(d == dmin[lab])
+    lo = int(lab.min())
+    slot = lab - lo  # any integer labels, negative ones too
+    dmin = np.full(int(slot.max()) + 1, np.inf)
+    np.minimum.at(dmin, slot, d)
+    at_min = np.flatnonzero(d == dmin[slot])
     clusters, first = np.unique(lab[at_min], return_index=True)
     return clusters.astype(np.int64), idx[at_min[first]].astype(np.int64)
 

@@ -540,7 +540,8 @@ class ReliefSession:
     def solve(self, params=None, *, metrics: bool = True, **changes):
         """A relief for new parameters.
 
-        Runs with one BLAS thread per library: a re-solve is a chain of small
+        Runs with one BLAS thread per library (OpenMP, which scikit-learn's
+        k-means uses, keeps its threads): a re-solve is a chain of small
         dense and sparse steps, and on 2 cores the BLAS pools of numpy and
         scipy kept waking each other (a 300 x 300 Cholesky took 31 ms instead
         of 1 ms; the 20-setting sweep at 556k vertices took 4.9 s instead of
@@ -565,7 +566,7 @@ class ReliefSession:
         """
         from threadpoolctl import threadpool_limits
 
-        with threadpool_limits(limits=1):
+        with threadpool_limits(limits=1, user_api="blas"):  # OpenMP (k-means) keeps its threads
             return self._solve(params, metrics, changes)
 
     def _solve(self, params, metrics: bool, changes: dict):

@@ -648,7 +648,9 @@ def finish_relief(X: np.ndarray, *, scene: Scene, p: ReliefParams, shift: np.nda
     say("clip")
     from .solid import clip_at_plane
 
-    clip = clip_at_plane(Xc, Fs, check=False)  # the scene's arrays, validated once
+    # The scene's faces were validated once; the coordinates come from the
+    # solver, and the Mesh made from the result below checks them.
+    clip = clip_at_plane(Xc, Fs, check=False)
     if clip.faces.shape[0] == 0:
         raise MeshError("nothing of the relief is left in front of the plane")
     surface = Mesh(clip.vertices * scale, clip.faces)

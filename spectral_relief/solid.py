@@ -78,7 +78,9 @@ def clip_at_plane(V, F, *, check: bool = True) -> ClipResult:
     # fb.sum(axis=1) took 15 ms
     i8 = fb.view(np.int8)
     nb = i8[:, 0] + i8[:, 1] + i8[:, 2]
-    keep_whole = F[nb == 0]
+    # Faces with a repeated corner have no area and are dropped, as the cut
+    # faces that collapse are below (three column compares: a few ms).
+    keep_whole = F[(nb == 0) & (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 2] != F[:, 0])]
     # Only faces with one or two corners behind are cut: work on those alone
     # (a few percent of the faces), not on every edge of the mesh.
     part = np.flatnonzero((nb > 0) & (nb < 3))

@@ -318,7 +318,8 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
         Approximate eigenvectors (e.g. a coarse basis prolongated to this
         mesh) used as the block solver's start; ignored by other methods.
     threads : int or None
-        BLAS threads during the solve (see :func:`eigenpairs`).
+        BLAS threads during the solve; the factorisation uses every core
+        (see :func:`eigenpairs`).
     maxiter : int, optional
         Iteration limit: ARPACK restarts; for the block solver, 8 * maxiter
         is the largest Krylov basis and maxiter the polishing iterations.
@@ -434,6 +435,10 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
         the libraries' defaults.  One thread by default: numpy's OpenBLAS and
         CHOLMOD's BLAS each start their own pool, and on 2 shared cores they
         fight (a 2562 x 46 block update ran 45x slower with default threads).
+        The factorisation before the solve runs alone and uses every core
+        this process may use (at least ``threads``; ``OPENBLAS_NUM_THREADS``,
+        ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` cap it); with ``None`` it
+        too keeps the libraries' defaults.
 
     Returns
     -------
@@ -496,16 +501,17 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
 
 def _factor_threads(threads: int | None) -> int | None:
     """BLAS threads for the one-off factorisation: the cores this process may
-    use, unless ``OPENBLAS_NUM_THREADS`` or ``OMP_NUM_THREADS`` caps them (as
-    Dask does for its workers); never fewer than ``threads``."""
+    use (its CPU affinity, as the BLAS library's own default), unless
+    ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` caps
+    them (as Dask does for its workers); never fewer than ``threads``."""
     if threads is None:
         return None
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         cores = os.cpu_count() or 1
-    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
-        value = os.environ.get(var, "")
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        value = os.environ.get(var, "").split(",")[0].strip()
         if value.isdigit() and int(value) > 0:
             cores = min(cores, int(value))
     return max(int(threads), cores)

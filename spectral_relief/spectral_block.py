@@ -239,7 +239,6 @@ _DGEMM_LOADED = False
 def _dgemm():
     global _DGEMM, _DGEMM_LOADED
     if not _DGEMM_LOADED:
-        _DGEMM_LOADED = True
         try:
             import ctypes
             import glob
@@ -254,6 +253,7 @@ def _dgemm():
             _DGEMM = f
         except (IndexError, OSError, AttributeError):
             _DGEMM = None
+        _DGEMM_LOADED = True  # after _DGEMM: a concurrent first call sees one or the other
     return _DGEMM
 
 
@@ -275,7 +275,11 @@ def _gemm(alpha: float, A: np.ndarray, B: np.ndarray, beta: float, C: np.ndarray
     """``C = alpha A B + beta C`` in place (BLAS dgemm through ctypes when it
     can read the arrays as they are, else numpy)."""
     f = _dgemm()
-    ok = f is not None and C.flags.writeable
+    # BLAS only for what it can do safely: matching shapes (no bounds checks
+    # there), a writeable output that shares no memory with the inputs.
+    ok = (f is not None and C.flags.writeable and A.ndim == B.ndim == C.ndim == 2
+          and A.shape[1] == B.shape[0] and C.shape == (A.shape[0], B.shape[1])
+          and not np.shares_memory(C, A) and not np.shares_memory(C, B))
     da, db, dc = (_blas_view(X) for X in (A, B, C)) if ok else (None, None, None)
     if da is None or db is None or dc is None:
         P = A @ B
@@ -664,7 +668,8 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
             t = time.perf_counter()
             X = _basis_buffer(n, kk, order="C")  # C order: the sparse products read rows
             for c in range(0, kk, 64):  # column chunks bound the temporaries
-                _t_mul(Q[:, c0:c0 + m], S[:, c:c + 64], X[:, c:c + 64])
+                # S is reversed (a negative stride): a contiguous copy for BLAS
+                _t_mul(Q[:, c0:c0 + m], np.ascontiguousarray(S[:, c:c + 64]), X[:, c:c + 64])
             if c0:
                 _t_sub(X, Q[:, :c0], _t_dot(Q[:, :c0], X))
             # Guard: should the Ritz vectors have lost orthonormality (beyond

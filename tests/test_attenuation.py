@@ -65,6 +65,14 @@ def test_attenuation_point_ties_go_to_the_lowest_index():
     assert [(int(c), int(v)) for c, v in zip(clusters, verts)] == want
 
 
+def test_attenuation_points_any_labels_and_nan_depth_last():
+    depth = np.array([np.nan, 2.0, 1.0, np.nan, 5.0, 3.0])
+    labels = np.array([-4, -4, -4, 7, 7, 7])
+    visible = np.ones(6, bool)
+    clusters, verts = attenuation_points(depth, labels, visible, 2)
+    assert clusters.tolist() == [-4, 7] and verts.tolist() == [2, 5]
+
+
 def test_cluster_without_visible_vertex_gets_none():
     depth = np.array([1.0, 2.0, 3.0, 4.0])
     labels = np.array([0, 0, 1, 1])

@@ -26,6 +26,18 @@ def test_clip_sphere_cuts_cleanly():
     assert face_areas(r.vertices, r.faces).sum() == pytest.approx(2 * np.pi * 1.3, rel=0.02)
 
 
+def test_clip_drops_faces_with_a_repeated_corner():
+    # In front of the plane or cut, a face with a repeated vertex has no area
+    # and is not kept; with check=False (the pipeline's call) the same.
+    V = np.array([[0, 0, 1.0], [1, 0, 1.0], [0, 1, 1.0], [1, 1, -1.0]])
+    F = np.array([[0, 1, 2], [0, 0, 1], [1, 3, 3], [2, 1, 3]])
+    for check in (True, False):
+        r = clip_at_plane(V, F, check=check)
+        assert np.all((r.faces[:, 0] != r.faces[:, 1]) & (r.faces[:, 1] != r.faces[:, 2])
+                      & (r.faces[:, 2] != r.faces[:, 0]))
+        assert r.faces.shape[0] == 3  # the front face and the quad left of the cut one
+
+
 def test_clip_keeps_orientation():
     V = np.array([[0, 0, 1.0], [1, 0, -1.0], [0, 1, -1.0]])
     r = clip_at_plane(V, [[0, 1, 2]])

@@ -407,3 +407,14 @@ def test_gemm_every_layout_matches_numpy(monkeypatch, use_ctypes):
     ref = big[:, :7] @ S
     sb._gemm(1.0, big[:, :7], S, 0.0, big[:, 15:19])  # a column block written in place
     np.testing.assert_allclose(big[:, 15:19], ref, rtol=1e-13, atol=1e-13)
+    # An output overlapping an input is left to numpy (BLAS would read what
+    # it has overwritten); mismatched shapes raise instead of writing past C.
+    X = np.asfortranarray(rng.standard_normal((30, 5)))
+    S3 = rng.standard_normal((3, 3))
+    want = X[:, :3] @ S3
+    sb._gemm(1.0, X[:, :3], S3, 0.0, X[:, 1:4])
+    np.testing.assert_allclose(X[:, 1:4], want, rtol=1e-13, atol=1e-13)
+    P = np.zeros((6, 4), order="F")
+    with pytest.raises(ValueError):
+        sb._gemm(1.0, np.ones((5, 2)), np.ones((2, 2)), 0.0, P[:3, :2])
+    assert not P[3:].any()
