@@ -128,7 +128,8 @@ def attenuation_points(depth, labels, visible, k: int) -> tuple[np.ndarray, np.n
     d = depth[idx]
     d = np.where(np.isnan(d), np.inf, d)  # NaN last, as a sort would put it
     # Each cluster's smallest depth, then its first vertex at that depth (idx
-    # ascends): 3 ms where a three-key lexsort took 32 ms at 556k vertices.
+    # ascends): 2.5 ms where a three-key lexsort took 37 ms (556k vertices,
+    # 40% visible, 64 clusters).
     lo = int(lab.min())
     slot = lab - lo  # any integer labels, negative ones too
     dmin = np.full(int(slot.max()) + 1, np.inf)

@@ -35,8 +35,8 @@ right-hand sides per solve, all orthogonalisation as matrix-matrix products,
 Rayleigh-Ritz on the Lanczos matrix and residuals estimated from the Lanczos
 relation (checked explicitly at the end), polished by a shift-invert LOBPCG
 when its basis hits the memory cap; faster for many pairs and on large meshes
-(556k-vertex bunny: k = 50 in 22.3 s, k = 200 in 84.9 s, against 30.3-30.9 s
-for ARPACK with the same CHOLMOD factor at k = 50; docs/benchmarks/eigen.md).  ``"dense"``:
+(556k-vertex bunny: k = 50 in 17.1 s, k = 200 in 57.1 s in docs/benchmarks/eigen.md;
+ARPACK with the same CHOLMOD factor took 30.3-30.9 s at k = 50 in an earlier run).  ``"dense"``:
 LAPACK on the full matrices, for small meshes (and the only way to get all
 ``n`` pairs).  ``"auto"`` picks dense for ``n <= 1500`` or ``k >= n - 1``,
 block for ``k >= 100`` or ``n >= 100,000`` (with a lumped mass), else arpack.

@@ -279,7 +279,7 @@ def _gemm(alpha: float, A: np.ndarray, B: np.ndarray, beta: float, C: np.ndarray
     # there), a writeable output that shares no memory with the inputs.
     ok = (f is not None and C.flags.writeable and A.ndim == B.ndim == C.ndim == 2
           and A.shape[1] == B.shape[0] and C.shape == (A.shape[0], B.shape[1])
-          and not np.shares_memory(C, A) and not np.shares_memory(C, B))
+          and not np.may_share_memory(C, A) and not np.may_share_memory(C, B))
     da, db, dc = (_blas_view(X) for X in (A, B, C)) if ok else (None, None, None)
     if da is None or db is None or dc is None:
         P = A @ B
@@ -700,9 +700,9 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
             del X
         # Next check after another tenth of the basis (at least one block),
         # or sooner: when the largest estimate has been falling, at the block
-        # where its rate since the last check says it reaches tol.  k = 50
-        # stopped at a basis of 192 instead of 200 at 556k vertices (196 at
-        # 139k); checking after every block would cost 35 checks, not 18.
+        # where its rate since the last check says it reaches tol (with
+        # blocks of 4, k = 50 stopped at a basis of 192 instead of 200 at 556k
+        # vertices).
         steps = max(1, int(0.1 * m) // b)
         worst = float(est.max())
         if last is not None and 0.0 < worst < last[1] and m > last[0]:
