@@ -27,7 +27,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.sparse as sp
 
-from .errors import ParameterError, SolverError
+from .errors import MeshError, ParameterError, SolverError
+
+# Below this share of the outline's size a view shows no depth to carve
+# (the high relief's rule, spectral_relief.relief.scene.FLAT_TOL).
+FLAT_TOL = 1e-6
 
 __all__ = [
     "BasReliefParams",
@@ -71,10 +75,13 @@ class BasReliefParams:
         Relief height (highest point above the lowest), in output units
         (mm for a carving), > 0.
     width : float or None, default 100.0
-        Physical width of the image's long side in output units; sets the
+        Physical size in output units of the longer side of the object's
+        outline as seen from the viewer (the high relief's rule); sets the
         output pixel size.  None keeps the model's pixel size (model units).
-    view : str, default "front"
-        Viewing direction (see :func:`spectral_relief.raycast.view_direction`).
+    view : str or (3,) floats, default "auto"
+        The side the viewer stands on (:mod:`spectral_relief.camera`: a view
+        vector points from the object toward the eye, in every command);
+        ``auto``: the axis of least extent, the side showing more surface.
     up : (3,) tuple or None, default None
         World direction shown upward in the image (None: +y, or -z/+z when
         looking along y).
@@ -100,7 +107,7 @@ class BasReliefParams:
     detail_radius: float = 4.0
     height: float = 5.0
     width: float | None = 100.0
-    view: str = "front"
+    view: str | tuple = "auto"
     up: tuple | None = None
     resolution: int = 512
     projection: str = "orthographic"
@@ -724,6 +731,14 @@ def bas_relief_from_depth(depth, mask=None, *, params: BasReliefParams | None = 
         raise ParameterError(f"pixel_size must be > 0, got {pixel_size}")
 
     h_in = np.where(mask, -depth, 0.0)
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    outline_pixels = float(max(rows[-1] - rows[0], cols[-1] - cols[0]) + 1)
+    seen_range = float(h_in[mask].max() - h_in[mask].min())
+    if seen_range <= FLAT_TOL * outline_pixels * pixel_size:
+        raise MeshError(
+            f"the scene is flat seen from this view: its depth range is {seen_range:.3g}, below "
+            f"{FLAT_TOL:g} of its size ({outline_pixels * pixel_size:.6g}); a bas relief would "
+            "only magnify rounding: choose a view from the side (--view)")
     gx, gy, vx, vy = edge_gradients(h_in, mask, pixel_size=pixel_size)
     # Silhouettes: edges steeper than the threshold become flat steps.
     cx = vx & (np.abs(gx) > params.silhouette)
@@ -751,7 +766,7 @@ def bas_relief_from_depth(depth, mask=None, *, params: BasReliefParams | None = 
         h = h - h.min()
     lo = min(0.0, float(h[mask].min()))
     span = float(h[mask].max()) - lo
-    out_pixel = params.width / max(mask.shape) if params.width is not None else pixel_size
+    out_pixel = params.width / outline_pixels if params.width is not None else pixel_size
     if span > 0:
         scale = params.height / span
     else:
@@ -826,10 +841,17 @@ def bas_relief(V, F, *, params: BasReliefParams | None = None) -> BasReliefResul
 
     params = params or BasReliefParams()
     t0 = time.perf_counter()
-    dm = depth_map(V, F, view=params.view, up=params.up, resolution=params.resolution,
+    view = params.view
+    if isinstance(view, str) and view.strip().lower() == "auto":
+        from ._validate import check_mesh_arrays
+        from .relief.scene import auto_view
+
+        view, _ = auto_view(*check_mesh_arrays(V, F))
+    dm = depth_map(V, F, view=view, up=params.up, resolution=params.resolution,
                    projection=params.projection, fov=params.fov, margin=params.margin)
     t_dm = time.perf_counter() - t0
     res = bas_relief_from_depth(dm.depth, dm.mask, params=params, pixel_size=dm.pixel_size)
     res.metrics["depth_map_time_s"] = t_dm
     res.metrics["model_pixel_size"] = dm.pixel_size
+    res.metrics["view"] = view if isinstance(view, str) else [float(x) for x in view]
     return replace(res, depth_map=dm)

@@ -220,7 +220,7 @@ def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices:
     Subspace
         ``Phi = P W``; ``info`` records the proxy size, nnz and the time of each step.
     """
-    from .reduced import Subspace
+    from .subspace import Subspace
     from .spectral import eigenpairs
 
     V, F = check_mesh_arrays(V, F)

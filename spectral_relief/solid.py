@@ -20,7 +20,7 @@ import numpy as np
 from ._validate import check_mesh_arrays
 from .errors import MeshError, ParameterError
 
-__all__ = ["clip_at_plane", "ClipResult", "relief_solid", "is_watertight"]
+__all__ = ["clip_at_plane", "ClipResult", "relief_solid", "front_height_grid", "is_watertight"]
 
 
 @dataclass(frozen=True)
@@ -146,7 +146,7 @@ def clip_at_plane(V, F, *, check: bool = True) -> ClipResult:
                       vertex_map=remap[:n], cut_vertices=int(used[n:].sum()))
 
 
-def relief_solid(V, F, *, base: float, resolution: int = 512) -> tuple[np.ndarray, np.ndarray]:
+def relief_solid(V, F, *, base: float, resolution: int = 512, grid=None) -> tuple[np.ndarray, np.ndarray]:
     """Close a relief (in front of ``z = 0``) into a watertight solid with a backing plate.
 
     Parameters
@@ -158,6 +158,8 @@ def relief_solid(V, F, *, base: float, resolution: int = 512) -> tuple[np.ndarra
         Plate thickness (> 0), below ``z = 0``.
     resolution : int, default 512
         Grid points on the long side of the relief's footprint (>= 8).
+    grid : tuple, optional
+        ``front_height_grid(V, F, resolution)`` when already computed.
 
     Returns
     -------
@@ -180,7 +182,6 @@ def relief_solid(V, F, *, base: float, resolution: int = 512) -> tuple[np.ndarra
     other output.
     """
     from .heightfield import heightfield_mesh
-    from .raycast import RayCaster
 
     V, F = check_mesh_arrays(V, F)
     if F.shape[0] == 0:
@@ -190,18 +191,7 @@ def relief_solid(V, F, *, base: float, resolution: int = 512) -> tuple[np.ndarra
     resolution = int(resolution)
     if resolution < 8:
         raise ParameterError(f"resolution must be >= 8, got {resolution}")
-    lo, hi = V.min(axis=0), V.max(axis=0)
-    ext = np.maximum(hi[:2] - lo[:2], 1e-12)
-    pixel = float(ext.max() / (resolution - 1))
-    W = int(np.ceil(ext[0] / pixel)) + 1
-    H = int(np.ceil(ext[1] / pixel)) + 1
-    xs = lo[0] + pixel * np.arange(W)
-    ys = lo[1] + pixel * (H - 1 - np.arange(H))   # row 0 is the top (largest y)
-    gx, gy = np.meshgrid(xs, ys)
-    top = float(hi[2]) + 1.0 + float(np.linalg.norm(hi - lo))
-    origins = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, top)], axis=1)
-    t, _ = RayCaster(V, F).cast(origins, np.array([0.0, 0.0, -1.0]))
-    height = np.where(np.isfinite(t), top - t, 0.0).reshape(H, W)
+    height, _, pixel, lo = front_height_grid(V, F, resolution) if grid is None else grid
     height = np.maximum(height, 0.0)
     Vs, Fs = heightfield_mesh(height, pixel_size=pixel, base=float(base))
     # heightfield_mesh puts the plate below min(height); the plate top is z = 0.
@@ -211,6 +201,64 @@ def relief_solid(V, F, *, base: float, resolution: int = 512) -> tuple[np.ndarra
     Vs[:, 0] += lo[0]
     Vs[:, 1] += lo[1]  # heightfield_mesh's row i sits at y = (H - 1 - i) * pixel
     return Vs, Fs
+
+
+def front_height_grid(V, F, resolution: int = 512) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """The front envelope of a mesh seen along -z, on a regular x-y grid.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    resolution : int
+        Grid points on the long side of the x-y bounding box.
+
+    Returns
+    -------
+    height : (H, W) float array
+        Height of the first hit from above (0 where no ray hits), row 0 at
+        the largest y.
+    mask : (H, W) bool array
+        Where a ray hit the mesh.
+    pixel : float
+        Grid spacing.
+    lo : (3,) float array
+        Bounding-box minimum (the grid's column 0 is at ``x = lo[0]``, its
+        last row at ``y = lo[1]``).
+    """
+    from .raycast import RayCaster
+
+    lo, hi = V.min(axis=0), V.max(axis=0)
+    ext = np.maximum(hi[:2] - lo[:2], 1e-12)
+    pixel = float(ext.max() / (resolution - 1))
+    W = int(np.ceil(ext[0] / pixel)) + 1
+    H = int(np.ceil(ext[1] / pixel)) + 1
+    xs = lo[0] + pixel * np.arange(W)
+    ys = lo[1] + pixel * (H - 1 - np.arange(H))   # row 0 is the top (largest y)
+    gx, gy = np.meshgrid(xs, ys)
+    top = float(hi[2]) + 1.0 + float(np.linalg.norm(hi - lo))
+    caster = RayCaster(V, F)
+    down = np.array([0.0, 0.0, -1.0])
+    # Each grid point is the median of a 3 x 3 pattern of rays over its cell:
+    # a wall or rim thinner than a cell (the open rim of a scan, a fold at a
+    # silhouette) is hit by a single ray of a plain grid and stood out of the
+    # solid as a one-point needle; the median keeps every feature that covers
+    # at least half of a cell and drops what is thinner than the grid can hold.
+    offsets = (np.arange(3) - 1.0) * (pixel / 3.0)
+    samples = []
+    for dy in offsets:
+        for dx in offsets:
+            origins = np.stack([gx.ravel() + dx, gy.ravel() + dy, np.full(gx.size, top)], axis=1)
+            t, _ = caster.cast(origins, down)
+            samples.append(np.where(np.isfinite(t), top - t, -np.inf))
+    S = np.stack(samples)
+    hits = np.isfinite(S).sum(axis=0)
+    mask = (hits >= 5).reshape(H, W)
+    S.sort(axis=0)  # misses (-inf) first; the median of the hits among the 9
+    idx = 9 - hits + (hits - 1) // 2
+    height = S[np.clip(idx, 0, 8), np.arange(S.shape[1])].reshape(H, W)
+    height = np.where(mask, height, 0.0)
+    return height, mask, pixel, lo
 
 
 def is_watertight(V, F) -> bool:

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from spectral_relief import ParameterError
-from spectral_relief.attenuation import (attenuation_points, cluster_xy, migrate,
+from spectral_relief.relief.attenuation import (attenuation_points, cluster_xy, migrate,
                                          migration_factors, visible_vertices)
 from conftest import grid
 

@@ -102,7 +102,7 @@ def test_random_bytes_never_traceback_never_partial_output(tmp_path_factory, dat
 
 def test_import_is_light():
     code = ("import sys, spectral_relief, spectral_relief.laplacian, spectral_relief.solve, "
-            "spectral_relief.perspective, spectral_relief.cli; "
+            "spectral_relief.relief, spectral_relief.cli; "
             "heavy = [m for m in ('pymeshlab', 'open3d', 'sklearn', 'dask') if m in sys.modules]; "
             "print(heavy); sys.exit(1 if heavy else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)

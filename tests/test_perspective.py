@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from spectral_relief import ParameterError
-from spectral_relief.perspective import forced_perspective, vanishing_point_for_strength
+from spectral_relief.relief.perspective import forced_perspective, vanishing_point_for_strength
 
 
 def test_hand_cases():

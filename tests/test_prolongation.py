@@ -4,7 +4,7 @@ import pytest
 from spectral_relief.laplacian import cotangent_laplacian, mass_matrix, uniform_laplacian
 from spectral_relief.prolongation import (build_proxy, closest_barycentric, lifted_subspace,
                                           prolongation_matrix, smooth_prolongation)
-from spectral_relief.reduced import ritz
+from spectral_relief.subspace import ritz
 from conftest import grid, icosphere
 
 

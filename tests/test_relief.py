@@ -7,7 +7,7 @@ import spectral_relief as sr
 from spectral_relief import MeshError, ParameterError, metrics as M
 from spectral_relief.cleanup import describe, repair
 from spectral_relief.laplacian import uniform_laplacian
-from spectral_relief.parts import nearest_component_pairs
+from spectral_relief.relief.parts import nearest_component_pairs
 from spectral_relief.relief import ReliefParams, high_relief, relief_frame
 from spectral_relief.solid import is_watertight
 from spectral_relief.solve import ConstrainedSolver
@@ -167,7 +167,7 @@ def test_scans_ten_percent_depth(name):
     V, F = mesh
     z = (V @ relief_frame("front").T)[:, 2]
     depth = 0.1 * float(np.ptp(z))
-    res = high_relief(V, F, params=ReliefParams(depth=depth, base=0.05 * depth * 10,
+    res = high_relief(V, F, params=ReliefParams(depth=depth, base=0.05 * depth * 10, view="front",
                                                  perspective=False, solid_resolution=256))
     S = res.surface.vertices
     m = res.metrics
@@ -203,9 +203,16 @@ def test_teapot_every_visible_part_present(connect):
 @pytest.mark.meshes
 def test_bunny_depth_shrinks_as_k_grows():
     V, F = _scan("stanford-bunny.obj")
-    ranges = []
-    for k in (1, 4, 16, 64, 256):
-        res = high_relief(V, F, params=ReliefParams(k=k, perspective=False))
-        ranges.append(res.metrics["output_depth_range"])
-    assert ranges[-1] < 0.5 * ranges[0]
-    assert all(b <= a * 1.05 for a, b in zip(ranges, ranges[1:])), ranges
+    from spectral_relief.relief import ReliefSession
+
+    for constraints in ("hard", "soft"):
+        s = ReliefSession(V, F, params=ReliefParams(perspective=False, view="front",
+                                                    constraints=constraints))
+        ranges = [s.solve(k=k, metrics=False).metrics["output_depth_range"]
+                  for k in (1, 4, 16, 64, 256)]
+        assert ranges[-1] < 0.5 * ranges[0], (constraints, ranges)
+        if constraints == "hard":
+            # Pinned points: each added point only pulls more (measured within 5 %).
+            # Soft points share the pull with the smoothness term, so the range is
+            # not monotone in k there (bunny: 0.024 at k = 64, 0.029 at k = 256).
+            assert all(b <= a * 1.05 for a, b in zip(ranges, ranges[1:])), ranges

@@ -58,6 +58,12 @@ def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
     return depth, mask, float(size)
 
 
+def _view(ctx, param, value):
+    if value is None or "," not in value:
+        return value
+    return parse_vector(ctx, param, value)
+
+
 @click.command("basrelief")
 @click.argument("mesh", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
@@ -70,8 +76,10 @@ def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
 @click.option("--pixel-size", type=click.FloatRange(min=0, min_open=True), default=None,
               help="--from-depth: pixel size in depth units (default: from the PNG's metadata, "
                    "1 for .npy, else 1 / long side).")
-@click.option("--view", default="front", show_default=True,
-              help="View direction: front/back/left/right/top/bottom or x,y,z.")
+@click.option("--view", default="auto", show_default=True, callback=_view,
+              help="The side the viewer stands on: auto (the axis of least extent, the side "
+                   "showing more surface), front|back|left|right|top|bottom, or X,Y,Z pointing "
+                   "from the object toward the eye (as in relief and render).")
 @click.option("--up", callback=parse_vector, default=None, help="Image up direction x,y,z.")
 @click.option("--resolution", type=click.IntRange(8, 16384), default=512, show_default=True,
               help="Pixels on the long side of the depth map.")
@@ -84,7 +92,9 @@ def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
 @click.option("--height", type=click.FloatRange(min=0, min_open=True), default=5.0,
               show_default=True, help="Relief height in output units (mm).")
 @click.option("--width", type=click.FloatRange(min=0, min_open=True), default=100.0,
-              show_default=True, help="Width of the image's long side in output units (mm).")
+              show_default=True,
+              help="Size in output units (mm) of the longer side of the object's outline as "
+                   "seen from the viewer (the same rule as relief --width).")
 @click.option("--base", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Mesh output: backing plate thickness (makes a watertight solid).")
 @click.option("--orthographic", "projection", flag_value="orthographic", default=True,

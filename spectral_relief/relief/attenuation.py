@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import check_mesh_arrays
-from .errors import ParameterError
+from .._validate import check_mesh_arrays
+from ..errors import ParameterError
 
 __all__ = ["visible_vertices", "cluster_xy", "attenuation_points", "migration_factors",
            "migrate", "Attenuation"]
@@ -46,7 +46,7 @@ def visible_vertices(V, F, viewpoint, *, tol: float = 1e-4, caster=None) -> np.n
     (n,) bool array
         Unreferenced vertices are never visible.
     """
-    from .raycast import RayCaster
+    from ..raycast import RayCaster
 
     V, F = check_mesh_arrays(V, F)
     u = np.asarray(viewpoint, dtype=np.float64).reshape(3)

@@ -6,8 +6,9 @@ import pytest
 import spectral_relief as sr
 from spectral_relief import ParameterError
 from spectral_relief.laplacian import cotangent_laplacian, mass_matrix
-from spectral_relief.reduced import ReliefSession, Subspace, _compress, ritz
-from spectral_relief.relief import ReliefParams, high_relief
+from spectral_relief.relief import ReliefParams, ReliefSession, high_relief
+from spectral_relief.relief.depth_budget import fit_base_to_budget
+from spectral_relief.subspace import Subspace, ritz
 from spectral_relief.spectral import compute_basis
 from conftest import grid, icosphere, shared_mesh
 
@@ -30,7 +31,7 @@ def scene():
 @pytest.fixture(scope="module")
 def session(scene):
     V, F = scene
-    return ReliefSession(V, F, params=ReliefParams(k=12, solver="reduced", basis_size=120))
+    return ReliefSession(V, F, params=ReliefParams(k=12, solver="spectral", basis_size=120))
 
 
 def _by_input_vertex(res, n):
@@ -48,14 +49,14 @@ def test_full_basis_without_compression_equals_full_soft_solve(scene, laplacian)
     n = len(V)
     full = high_relief(V, F, params=ReliefParams(k=12, constraints="soft", weight=10.0,
                                                   laplacian=laplacian))
-    red = high_relief(V, F, params=ReliefParams(k=12, solver="reduced", basis_size=n,
+    red = high_relief(V, F, params=ReliefParams(k=12, solver="spectral", basis_size=n,
                                                  weight=10.0, laplacian=laplacian))
     a, b = _by_input_vertex(full, n), _by_input_vertex(red, n)
     assert np.array_equal(np.isnan(a), np.isnan(b))
     ok = ~np.isnan(a[:, 0])
     assert np.abs(a[ok] - b[ok]).max() < 1e-6 * np.ptp(a[ok, 2])
     assert red.metrics["reduced"]["basis_size"] == n
-    assert red.metrics["solver"] == "reduced"
+    assert red.metrics["solver"] == "spectral"
 
 
 def test_session_resolve_matches_a_fresh_session(scene, session):
@@ -65,11 +66,11 @@ def test_session_resolve_matches_a_fresh_session(scene, session):
     np.testing.assert_array_equal(light.surface.vertices, r1.surface.vertices)
     assert light.metrics["normal_deviation"] is None
     fresh = ReliefSession(V, F, params=ReliefParams(k=8, beta=0.2, plane_offset=0.1,
-                                                    solver="reduced", basis_size=120))
+                                                    solver="spectral", basis_size=120))
     r2 = fresh.solve()
     np.testing.assert_allclose(r1.surface.vertices, r2.surface.vertices, atol=1e-9)
-    # The re-solve reuses the scene and basis: no basis time in it.
-    assert r1.metrics["reduced"]["resolve_seconds"] < fresh.timings["basis"] + fresh.timings["galerkin"]
+    # The re-solve reuses the scene and basis: its solve costs less than building them.
+    assert r1.metrics["reduced"]["solve_seconds"] < fresh.timings["solver_setup"]
 
 
 def test_depth_budget_and_spectral_compression(session):
@@ -94,12 +95,11 @@ def test_compress_keeps_detail_and_meets_budget():
     # Bumps keep their depth over the scaled base; hollows fall back to the
     # linear map (the same rule as depth_budget.compress_depth), so nothing in front
     # of the plane goes behind it.
-    out, info = _compress(z, base, detail, 0.5, None)
+    out, _, _ = fit_base_to_budget(z, base, detail, None, s_max=0.5)
     np.testing.assert_allclose(out, np.maximum(0.5 * base + detail, 0.5 * z))
     bumps = detail > 0
     np.testing.assert_allclose((out - 0.5 * base)[bumps], detail[bumps])
-    out, info = _compress(z, base, detail, 0.5, 0.6)
-    s = info["base_scale"]
+    out, s, _ = fit_base_to_budget(z, base, detail, 0.6, s_max=0.5)
     assert out.max() <= 0.6 + 1e-12 and s <= 0.5
     np.testing.assert_allclose(out, np.minimum(np.maximum(s * base + detail, s * z), 0.6))
 
@@ -125,7 +125,7 @@ def test_refinement_brings_a_small_basis_closer_to_the_full_solve(scene):
     V, F = scene
     common = dict(k=12, weight=10.0, perspective=False)
     full = _by_input_vertex(high_relief(V, F, params=ReliefParams(constraints="soft", **common)), len(V))
-    s = ReliefSession(V, F, params=ReliefParams(solver="reduced", basis="exact", basis_size=30, **common))
+    s = ReliefSession(V, F, params=ReliefParams(solver="spectral", basis="exact", basis_size=30, **common))
     assert s.solve().metrics["reduced"]["refine"] == 2  # the default with an exact basis
     errs = []
     for cycles in (0, 1, 3):
@@ -139,17 +139,17 @@ def test_refinement_brings_a_small_basis_closer_to_the_full_solve(scene):
 
 
 @pytest.mark.parametrize("params,msg", [
-    (dict(solver="reduced", spectral_compression=1.5), "spectral_compression"),
-    (dict(spectral_compression=0.5), "needs solver='reduced'"),
-    (dict(solver="reduced", basis_size=0), "basis_size"),
-    (dict(solver="fast"), "solver"), (dict(solver="reduced", basis="svd"), "basis"),
-    (dict(solver="reduced", proxy_vertices=10), "proxy_vertices"),
-    (dict(solver="reduced", refine=-1), "refine"),
-    (dict(solver="reduced", refine_patch=0.0), "refine_patch"),
+    (dict(solver="spectral", spectral_compression=1.5), "spectral_compression"),
+    (dict(solver="exact", spectral_compression=0.5), "needs solver='spectral'"),
+    (dict(solver="spectral", basis_size=0), "basis_size"),
+    (dict(solver="fast"), "solver"), (dict(solver="spectral", basis="svd"), "basis"),
+    (dict(solver="spectral", proxy_vertices=10), "proxy_vertices"),
+    (dict(solver="spectral", refine=-1), "refine"),
+    (dict(solver="spectral", refine_patch=0.0), "refine_patch"),
 ])
-def test_bad_reduced_parameters(params, msg):
+def test_bad_spectral_parameters(params, msg):
     with pytest.raises(ParameterError, match=msg):
-        ReliefParams(**params).validate()
+        ReliefParams(**params)
 
 
 def test_session_refuses_what_it_cannot_reuse(session):
@@ -161,7 +161,7 @@ def test_session_refuses_what_it_cannot_reuse(session):
     assert smaller.metrics["reduced"]["basis_size"] == 60
 
 
-def test_cli_reduced_relief_and_tune(tmp_path, scene, capsys, monkeypatch):
+def test_cli_spectral_relief_and_tune(tmp_path, scene, capsys, monkeypatch):
     import io
 
     from spectral_relief.cli import main
@@ -169,7 +169,7 @@ def test_cli_reduced_relief_and_tune(tmp_path, scene, capsys, monkeypatch):
     V, F = scene
     src = sr.save(sr.Mesh(V, F), tmp_path / "scene.ply")
     out = tmp_path / "r.ply"
-    assert main(["relief", str(src), "-o", str(out), "--k", "8", "--solver", "reduced",
+    assert main(["relief", str(src), "-o", str(out), "--k", "8", "--solver", "spectral",
                  "--basis-size", "80", "--spectral-compression", "0.3", "--depth", "0.5",
                  "--refine", "1", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
@@ -179,7 +179,8 @@ def test_cli_reduced_relief_and_tune(tmp_path, scene, capsys, monkeypatch):
              "k=0\n")
     monkeypatch.setattr("sys.stdin", io.StringIO(lines))
     pattern = str(tmp_path / "t{i}.ply")
-    assert main(["tune", str(src), "-o", pattern, "--k", "8", "--basis-size", "80"]) == 1
+    assert main(["tune", str(src), "-o", pattern, "--k", "8", "--solver", "spectral",
+                 "--basis-size", "80"]) == 1
     recs = [json.loads(x) for x in capsys.readouterr().out.strip().splitlines()]
     assert len(recs) == 3
     assert recs[0]["output_depth_range"] <= 0.4 + 1e-9 and recs[0]["solve_seconds"] > 0
@@ -193,7 +194,7 @@ def test_cli_reduced_relief_and_tune(tmp_path, scene, capsys, monkeypatch):
 @pytest.mark.meshes
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["stanford-bunny.obj", "horse.ply"])
-def test_scans_reduced_close_to_full_soft_and_improving(name):
+def test_scans_spectral_close_to_full_soft_and_improving(name):
     from spectral_relief.cleanup import repair
 
     mesh, _ = repair(sr.load(shared_mesh(name)))
@@ -201,7 +202,7 @@ def test_scans_reduced_close_to_full_soft_and_improving(name):
     common = dict(perspective=False, weight=10.0)
     full = high_relief(V, F, params=ReliefParams(constraints="soft", **common))
     a = _by_input_vertex(full, len(V))
-    session = ReliefSession(V, F, params=ReliefParams(solver="reduced", basis="exact",
+    session = ReliefSession(V, F, params=ReliefParams(solver="spectral", basis="exact",
                                                       basis_size=300, **common))
     errs = []
     for m in (100, 200, 300):
@@ -219,9 +220,10 @@ def test_scans_reduced_close_to_full_soft_and_improving(name):
 def test_session_with_a_proxy_basis(scene):
     # The lifted basis path end to end on a small mesh (a 300-vertex proxy).
     V, F = scene
-    s = ReliefSession(V, F, params=ReliefParams(k=12, solver="reduced", basis="proxy",
+    s = ReliefSession(V, F, params=ReliefParams(k=12, solver="spectral", basis="proxy",
                                                 proxy_vertices=300, basis_size=40, depth=0.4))
-    assert s.space.info["kind"] == "lifted" and s.space.P.shape[0] == len(V)
+    sp_ = s.solver.space
+    assert sp_.info["kind"] == "lifted" and sp_.P.shape[0] == len(V)
     res = s.solve()
     z = res.surface.vertices[:, 2]
     assert np.isfinite(z).all() and z.min() >= 0 and z.max() <= 0.4 + 1e-12

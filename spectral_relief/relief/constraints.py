@@ -1,0 +1,236 @@
+"""Stages 4, 5 and 7 of the high relief: attenuation points, their migration,
+one constraint per part, and the pseudo-edges between parts.
+
+Every function takes the arrays and the few numbers it uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .attenuation import Attenuation, cluster_xy, migrate
+from .parts import nearest_component_pairs
+
+__all__ = ["Constraints", "PseudoEdges", "attenuation_constraints", "anchor_lost_parts",
+           "nearest_pseudo_edges", "order_pseudo_edges"]
+
+
+@dataclass(frozen=True, eq=False)
+class Constraints:
+    """Constrained vertices and their target depths.
+
+    Attributes
+    ----------
+    attenuation : Attenuation
+        Indices into the kept vertices.
+    vertices : (c,) int array
+        Attenuation points plus one vertex per part that had none (and
+        anchors of parts the solve lost).
+    depth : (c,) float array
+        Their target depths.
+    extra : (e,) int array
+        The per-part extra vertices.
+    """
+
+    attenuation: Attenuation
+    vertices: np.ndarray
+    depth: np.ndarray
+    extra: np.ndarray
+
+    def targets(self, Vs: np.ndarray) -> np.ndarray:
+        """(c, 3) target positions: x and y stay, depth migrated."""
+        return np.column_stack([Vs[self.vertices, 0], Vs[self.vertices, 1], self.depth])
+
+
+@dataclass(frozen=True, eq=False)
+class PseudoEdges:
+    """Weak springs between vertex pairs and the depth offsets they keep.
+
+    Attributes
+    ----------
+    pairs : (p, 2) int array
+    offsets : (p, 3) float array
+        ``x_i - x_j`` to keep (x and y as in the scene, depth as planned).
+    weight : float
+    kind : str
+    ordering : int
+        How many of the pairs are ordering springs between overlapping parts.
+    """
+
+    pairs: np.ndarray
+    offsets: np.ndarray
+    weight: float
+    kind: str
+    ordering: int = 0
+
+    def __len__(self) -> int:
+        return int(self.pairs.shape[0])
+
+
+def attenuation_constraints(Vs: np.ndarray, vis: np.ndarray, part: np.ndarray, nparts: int, *,
+                            k: int, beta, seed: int = 0, labels: np.ndarray | None = None
+                            ) -> tuple[Constraints, np.ndarray]:
+    """k-means clusters (unless ``labels`` is given), attenuation points,
+    migration, and a constraint for every part that got none.
+
+    Parameters
+    ----------
+    Vs : (s, 3) float array
+        The deformed scene in the relief frame.
+    vis, part : (s,) arrays
+        Visibility and part label of each vertex.
+    nparts : int
+    k, beta, seed :
+        See :class:`~spectral_relief.relief.params.ReliefParams`.
+    labels : (s,) int array, optional
+        Cluster labels from an earlier call with the same ``k`` and ``seed``.
+
+    Returns
+    -------
+    Constraints, labels
+    """
+    zs = Vs[:, 2]
+    if labels is None:
+        labels = cluster_xy(Vs[:, :2], k, seed=seed)
+    att = migrate(np.maximum(zs, 0.0), labels, vis, k, beta=beta)
+    C, C_depth = att.vertices, att.new_depth
+    # Every part gets at least one constraint: its visible vertex closest to
+    # the plane, migrated with its cluster's factor.
+    has = np.zeros(nparts, bool)
+    has[part[C]] = True
+    extra_v = np.zeros(0, np.int64)
+    if not has.all():
+        vi = np.flatnonzero(vis & ~has[part])
+        o = np.lexsort((vi, zs[vi], part[vi]))
+        cs = part[vi][o]
+        extra_v = vi[o][np.r_[True, cs[1:] != cs[:-1]]]
+        cl_f = np.zeros(k)
+        cl_f[att.clusters] = att.f
+        beta_k = np.broadcast_to(np.asarray(beta, float), (k,))
+        lab = labels[extra_v]
+        extra_depth = (1.0 - cl_f[lab]) * beta_k[lab] * np.maximum(zs[extra_v], 0.0)
+        C = np.concatenate([C, extra_v])
+        C_depth = np.concatenate([C_depth, extra_depth])
+    return Constraints(attenuation=att, vertices=C, depth=C_depth, extra=extra_v), labels
+
+
+def _depth_ratio(Vs: np.ndarray, cons: Constraints, diag: float) -> float:
+    """The migration's typical depth scale: median target over original depth, in [0, 1]."""
+    zs = Vs[cons.vertices, 2]
+    r = float(np.median(cons.depth / np.maximum(zs, 1e-12 * diag)))
+    return min(max(r, 0.0), 1.0)
+
+
+def nearest_pseudo_edges(Vs: np.ndarray, part: np.ndarray, cons: Constraints, *, diag: float,
+                         weight: float, pairs: np.ndarray | None = None) -> PseudoEdges:
+    """Springs tying each part to its nearest parts, keeping their offsets with
+    the depth scaled as the migration scales it (``pairs``: reuse earlier ones)."""
+    if pairs is None:
+        pairs = nearest_component_pairs(Vs, part)
+    offsets = Vs[pairs[:, 0]] - Vs[pairs[:, 1]]
+    offsets[:, 2] *= _depth_ratio(Vs, cons, diag)
+    return PseudoEdges(pairs=pairs, offsets=offsets, weight=float(weight), kind="nearest")
+
+
+def overlap_pairs(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np.ndarray,
+                  viewpoint: np.ndarray, *, diag: float, per_pair: int = 16,
+                  samples: int = 40000, seed: int = 0) -> np.ndarray:
+    """Vertex pairs ``(front, behind)`` of different parts that overlap in the view.
+
+    A ray from the viewer through a visible vertex is continued past it; when
+    the next surface it meets belongs to another part, the visible vertex and
+    the nearest corner of the triangle hit form a pair.  Visible vertices are
+    sampled (at most ``samples``), and each ordered part pair keeps at most
+    ``per_pair`` of its pairs, spread over the overlap (the closest gaps first).
+    """
+    from ..raycast import RayCaster
+
+    vi = np.flatnonzero(vis)
+    if vi.size > samples:
+        vi = np.sort(np.random.default_rng(seed).choice(vi, samples, replace=False))
+    if not vi.size:
+        return np.zeros((0, 2), np.int64)
+    D = Vs[vi] - viewpoint
+    dist = np.linalg.norm(D, axis=1)
+    D = D / dist[:, None]
+    start = Vs[vi] + D * (1e-4 * diag)
+    t, tri = RayCaster(Vs, Fs).cast(start, D)
+    hit = np.isfinite(t) & (tri >= 0)
+    if not hit.any():
+        return np.zeros((0, 2), np.int64)
+    vi, t, tri, start, D = vi[hit], t[hit], tri[hit], start[hit], D[hit]
+    corners = Fs[tri]
+    p = start + t[:, None] * D
+    dc = np.linalg.norm(Vs[corners] - p[:, None, :], axis=2)
+    j = corners[np.arange(corners.shape[0]), dc.argmin(1)]
+    other = part[j] != part[vi]
+    vi, j = vi[other], j[other]
+    if not vi.size:
+        return np.zeros((0, 2), np.int64)
+    gap = Vs[vi, 2] - Vs[j, 2]
+    key = part[vi].astype(np.int64) * (int(part.max()) + 1) + part[j]
+    o = np.lexsort((gap, key))
+    key_s = key[o]
+    starts = np.flatnonzero(np.r_[True, key_s[1:] != key_s[:-1]])
+    counts = np.diff(np.r_[starts, key_s.size])
+    # Up to per_pair evenly spread picks per part pair (smallest gap first).
+    take = []
+    for s0, c in zip(starts, counts):  # a loop over part pairs, not vertices
+        m = min(c, per_pair)
+        take.append(o[s0 + np.unique(np.linspace(0, c - 1, m).round().astype(np.int64))])
+    sel = np.concatenate(take)
+    return np.stack([vi[sel], j[sel]], axis=1).astype(np.int64)
+
+
+def order_pseudo_edges(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np.ndarray,
+                       viewpoint: np.ndarray, cons: Constraints, *, diag: float, weight: float,
+                       clearance: float, nearest: np.ndarray | None = None,
+                       overlap: np.ndarray | None = None) -> PseudoEdges:
+    """Springs that keep overlapping parts in their front-to-back order.
+
+    Each overlap pair (:func:`overlap_pairs`) keeps a depth offset of its
+    original gap scaled as the migration scales depth, and at least
+    ``clearance`` times the visible depth range scaled the same way, so the
+    part in front stays in front with a visible gap.  The nearest-part
+    springs (:func:`nearest_pseudo_edges`) are included, so every part stays
+    tied to the scene.
+    """
+    near = nearest_pseudo_edges(Vs, part, cons, diag=diag, weight=weight, pairs=nearest)
+    if overlap is None:
+        overlap = overlap_pairs(Vs, Fs, vis, part, viewpoint, diag=diag)
+    if not len(overlap):
+        return near
+    ratio = _depth_ratio(Vs, cons, diag)
+    zvis = Vs[vis, 2]
+    min_gap = clearance * float(zvis.max() - zvis.min()) * ratio
+    off = Vs[overlap[:, 0]] - Vs[overlap[:, 1]]
+    off[:, 2] = np.maximum(off[:, 2] * ratio, min_gap)
+    return PseudoEdges(pairs=np.concatenate([near.pairs, overlap]),
+                       offsets=np.concatenate([near.offsets, off]), weight=float(weight),
+                       kind="order", ordering=int(overlap.shape[0]))
+
+
+def anchor_lost_parts(X: np.ndarray, Vs: np.ndarray, vis: np.ndarray, part: np.ndarray,
+                      nparts: int, cons: Constraints, labels: np.ndarray, *, k: int, beta
+                      ) -> Constraints | None:
+    """A visible part that the solve left wholly behind the plane would vanish:
+    the constraints with it anchored by its visible vertex nearest the viewer
+    at beta times its depth, or None when no part is lost."""
+    C = cons.vertices
+    zs = Vs[:, 2]
+    part_front = np.full(nparts, -np.inf)
+    np.maximum.at(part_front, part, X[:, 2])
+    lost = np.flatnonzero(part_front <= 0)
+    if not lost.size:
+        return None
+    vi = np.flatnonzero(vis & np.isin(part, lost) & ~np.isin(np.arange(Vs.shape[0]), C))
+    o = np.lexsort((vi, -zs[vi], part[vi]))
+    cs = part[vi][o]
+    anchors = vi[o][np.r_[True, cs[1:] != cs[:-1]]] if vi.size else vi
+    if not anchors.size:
+        return None
+    beta_k = np.broadcast_to(np.asarray(beta, float), (k,))
+    return replace(cons, vertices=np.concatenate([C, anchors]),
+                   depth=np.concatenate([cons.depth, beta_k[labels[anchors]] * np.maximum(zs[anchors], 0)]))

@@ -1,0 +1,123 @@
+"""Stages 8-10 of the high relief and its result: re-seat, physical size, depth
+budget, the cut at the plane, the printable solid."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import MeshError
+from ..mesh import Mesh
+from .attenuation import Attenuation
+from .depth_budget import compress_depth
+
+__all__ = ["ReliefResult", "reseat", "physical_scale", "cut_and_close"]
+
+
+@dataclass(frozen=True)
+class ReliefResult:
+    """What :func:`~spectral_relief.relief.high_relief` and a session's solve return.
+
+    Attributes
+    ----------
+    surface : Mesh
+        The relief surface, clipped at the plane, within the depth budget, in
+        the relief frame and the output's units (mm when ``width`` is given).
+    solid : Mesh or None
+        The printable solid (when ``base`` is given).
+    rotation : (3, 3) float array
+    translation : (3,) float array
+        The rigid map into the relief frame: ``frame = rotation @ (v - translation)``.
+    scale : float
+        Model units to output units (1 without ``width``).
+    visible : (n,) bool array
+        Visibility of each input vertex from the viewpoint.
+    attenuation : Attenuation
+        The attenuation points (indices into the input's vertices).
+    constrained : (c,) int array
+        Every constrained vertex (attenuation points plus one per part that
+        had none).
+    vertex_map : (n,) int array
+        Index in ``surface`` of each input vertex, -1 where removed.
+    metrics : dict
+        DESIGN.md section 9 and the quality figures (docs/quality.md).
+    params : ReliefParams
+    """
+
+    surface: Mesh
+    solid: Mesh | None
+    rotation: np.ndarray
+    translation: np.ndarray
+    scale: float
+    visible: np.ndarray
+    attenuation: Attenuation
+    constrained: np.ndarray
+    vertex_map: np.ndarray
+    metrics: dict
+    params: object
+
+
+def reseat(X: np.ndarray, vis: np.ndarray) -> tuple[np.ndarray, float]:
+    """Move the relief forward so that its deepest visible vertex is on the plane
+    again (only when the reconstruction sank it behind); returns ``(X, lift)``."""
+    zmin = float(X[vis, 2].min()) if vis.any() else 0.0
+    if zmin >= 0:
+        return X, 0.0
+    X = X.copy()
+    X[:, 2] -= zmin
+    return X, -zmin
+
+
+def physical_scale(X: np.ndarray, width: float | None) -> float:
+    """Model to output units: the longer side of the outline in front of the
+    plane, as the viewer sees it (x-y extent), becomes ``width``."""
+    if width is None:
+        return 1.0
+    front = X[:, 2] >= 0
+    P = X[front, :2] if front.any() else X[:, :2]
+    ext = float((P.max(0) - P.min(0)).max())
+    if ext <= 0:
+        raise MeshError("the relief has no width to scale")
+    return float(width) / ext
+
+
+def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float | None,
+                  detail_scale: float, detail: float, base: float | None, solid_resolution: int,
+                  split=None, s_max: float = 1.0, timings: dict, say) -> tuple:
+    """Depth budget, clip at the plane, optional solid.
+
+    Returns ``(Xc, clip, surface, solid, grid, budget_info)``: the
+    compressed relief on the scene's vertices, the clip, the surface and
+    solid in output units, the solid's height grid
+    (:func:`~spectral_relief.solid.front_height_grid`, None without a solid)
+    and what the budget did.
+    """
+    from ..solid import clip_at_plane, front_height_grid, relief_solid
+
+    clock = time.perf_counter
+    t0 = clock()
+    say("depth budget")
+    Xc, info = compress_depth(X, Fs, None if depth is None else depth / scale,
+                              detail_scale=detail_scale, detail=detail, s_max=s_max, split=split)
+    timings["depth_budget"] = clock() - t0
+    t0 = clock()
+    say("clip")
+    # The scene's faces were validated once; the coordinates come from the
+    # solver, and the Mesh made from the result below checks them.
+    clip = clip_at_plane(Xc, Fs, check=False)
+    if clip.faces.shape[0] == 0:
+        raise MeshError("nothing of the relief is left in front of the plane")
+    surface = Mesh(clip.vertices * scale, clip.faces)
+    timings["clip"] = clock() - t0
+    solid = grid = None
+    if base is not None:
+        t0 = clock()
+        say("solid")
+        grid = front_height_grid(surface.vertices, surface.faces, solid_resolution)
+        Vsol, Fsol = relief_solid(surface.vertices, surface.faces, base=base,
+                                  resolution=solid_resolution, grid=grid)
+        solid = Mesh(Vsol, Fsol)
+        timings["solid"] = clock() - t0
+    return Xc, clip, surface, solid, grid, info

@@ -1,0 +1,256 @@
+"""Parameters of the high-relief pipeline, validated once where they enter."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import ParameterError
+
+__all__ = ["ReliefParams", "SESSION_FIELDS", "SPECTRAL_FIELDS"]
+
+# Fields a session can change without preparing the scene again.
+SESSION_FIELDS = frozenset({
+    "k", "beta", "depth", "plane_offset", "weight", "seed", "width", "base",
+    "solid_resolution", "detail_scale", "detail", "denoise", "connect", "pseudo_weight",
+    "clearance", "constraints", "reseat", "backend",
+    "basis_size", "spectral_compression", "refine", "refine_patch"})
+# The spectral solver's knobs (documented in one place: docs/solvers.md).
+SPECTRAL_FIELDS = ("basis_size", "spectral_compression", "basis", "proxy_vertices",
+                   "proxy_method", "refine", "refine_patch")
+
+_CHOICES = {
+    "laplacian": ("uniform", "cotan"),
+    "constraints": ("hard", "soft"),
+    "connect": ("none", "nearest", "order"),
+    "backend": ("auto", "cholmod", "superlu"),
+    "solver": ("auto", "direct", "exact", "spectral"),
+    "basis": ("auto", "exact", "proxy"),
+    "proxy_method": ("clustering", "clustering+quadric", "quadric"),
+}
+_RENAMED = {"full": "direct", "reduced": "spectral"}
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) \
+        and bool(np.isfinite(v))
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+@dataclass(frozen=True)
+class ReliefParams:
+    """Parameters of the high-relief pipeline; the CLI options map one to one.
+
+    Every instance is valid: the constructor (and so ``dataclasses.replace``)
+    checks each field and raises :class:`ParameterError` naming the first bad one.
+
+    Attributes
+    ----------
+    k : int, default 64
+        Number of k-means clusters, hence of attenuation points (>= 1, at
+        most the number of visible vertices).  Each point is pulled to
+        ``beta`` of its depth (less for flat clusters); the reconstruction
+        spreads the pull, so more points pull more of the surface toward the
+        plane.  Without ``depth`` the relief can still be as deep as the input
+        where few points fall (see ``depth``).
+    beta : float or sequence of k floats, default 0.1
+        Depth scale of the attenuation points (> 0), per cluster when a
+        sequence (seed: ``s_i = [1, 1, beta_i]``).
+    view : str or (3,) floats, default "auto"
+        The side the viewer stands on, in the input's coordinates
+        (:mod:`spectral_relief.camera`: a view vector points from the object
+        toward the eye, in every command): ``auto`` (the axis of least extent,
+        facing the side that shows more area), a named view (``front`` = the
+        eye on +z looking along -z, ``back``, ``left``, ``right``, ``top``,
+        ``bottom``), ``"x,y,z"`` or a vector.
+    viewpoint : (3,) floats, optional
+        The viewer's position, in the input's coordinates.  Default: on the
+        view axis through the scene's centre, 2.5 bounding-box diagonals in
+        front of the scene.  It must be in front of every vertex.
+    perspective : bool, default True
+        Apply the forced perspective.
+    vanishing : (3,) floats, optional
+        The vanishing point, in the input's coordinates.  Default: on the
+        view axis, placed so that the back of the scene's bounding box
+        shrinks by ``perspective_strength`` toward it.
+    perspective_strength : float, default 0.2
+        In (0, 1); used when ``vanishing`` is not given.
+    plane_offset : float, default 0.0
+        Where the relief plane cuts the scene, as a fraction of the visible
+        depth range: 0 puts it behind the deepest visible point, 0.5 halfway
+        into the scene (what lies behind it is removed and counted).  In [0, 1).
+    depth : float, optional
+        Depth budget (> 0): the relief's maximum depth, in model units, or in
+        millimetres when ``width`` is given.  Deeper results are compressed
+        by a detail-keeping range compression.  None: no budget.
+    width : float, optional
+        Physical size of the result in mm (> 0): the result is scaled so that
+        the longer side of its outline, as seen from the viewer, is ``width``
+        (the same rule as the bas relief's ``width``).
+    base : float, optional
+        Thickness of the backing plate of the printable solid (> 0), in the
+        output's units.  None: no solid.
+    laplacian : {"uniform", "cotan"}, default "uniform"
+        Operator of the differential coordinates (the seed uses uniform).
+    constraints : {"soft", "hard"}, default "soft"
+        ``soft``: the seed's energy (eq. 12), the attenuation points pulled
+        with weight ``weight``; ``hard``: pinned exactly (the seed's literal
+        option, which leaves pinhole dimples around each point).
+    weight : float, default 1.0
+        Weight ``w`` of soft constraints (> 0).  Lower keeps more of the
+        scene's shape (measured on the shared scans: mean normal deviation
+        31.0 / 32.8 / 34.4 degrees on homer at w = 0.3 / 1 / 10, the depth
+        budget doing the rest); higher pulls the points closer to their
+        targets, toward the hard solve.
+    connect : {"none", "nearest", "order"}, default "none"
+        Scenes of several parts.  ``nearest`` ties each part to its nearest
+        parts with weak pseudo-edges; ``order`` adds pseudo-edges between
+        parts that overlap in the view, keeping the nearer one in front with
+        a gap of at least ``clearance`` (see docs/quality.md for what it does
+        and does not yet achieve); ``none``: parts are solved on their own.
+    pseudo_weight : float, default 1.0
+        Weight of the pseudo-edges (> 0).
+    clearance : float, default 0.02
+        With ``connect="order"``: least gap between overlapping parts, as a
+        fraction of the relief's depth (>= 0).
+    detail : float, default 1.0
+        Scale of the detail layer kept by the depth budget (> 0; 1 = the
+        seed: the detail keeps its full depth).
+    denoise : float, default 1.0
+        Spectral denoising of the differential coordinates before the
+        reconstruction, as a smoothing length in median edge lengths
+        (>= 0; 0 = none): a heat filter ``exp(-t L)`` on the detail band, so
+        that scan noise is not carried into the relief.
+    seed : int, default 0
+        Seed of k-means.
+    visibility_tol : float, default 1e-4
+        Visibility tolerance, a fraction of the bounding-box diagonal.
+    detail_scale : float, default 0.02
+        Depth compression: features smaller than this fraction of the
+        bounding-box diagonal count as detail.
+    solid_resolution : int, default 512
+        Grid points on the long side of the solid's relief surface (>= 8).
+    reseat : bool, default True
+        With ``plane_offset`` 0, translate the reconstructed relief along z so
+        that its deepest visible vertex lies on the plane again (the
+        reconstruction can sink hollows behind the plane, which the clip would
+        cut out as holes).  False: clip as reconstructed (the seed's reading).
+    backend : {"auto", "cholmod", "superlu"}, default "auto"
+        Sparse direct solver.
+    solver : {"auto", "exact", "direct", "spectral"}, default "auto"
+        The reconstruction (:mod:`spectral_relief.relief.solvers`): ``exact``
+        (one factorisation of the grounded operator, hard and soft
+        constraints through the constrained vertices' Green's functions),
+        ``direct`` (a factorisation of the constrained system per solve),
+        ``spectral`` (a truncated spectral basis; the knobs below).  ``auto``:
+        ``exact`` when its factorisation fits in memory, else ``spectral``.
+    basis_size, spectral_compression, basis, proxy_vertices, proxy_method, refine, refine_patch
+        Spectral solver only; see docs/solvers.md.  ``basis_size`` (default
+        300) basis vectors; ``spectral_compression`` in [0, 1] flattens the
+        low frequencies of the depth; ``basis`` ``auto|exact|proxy`` (auto:
+        exact up to 60,000 vertices); ``proxy_vertices`` (>= 100) and
+        ``proxy_method`` of the proxy; ``refine`` cycles of exact patch solves
+        (None: 2 with an exact basis, 0 with a proxy); ``refine_patch``
+        vertices per patch in multiples of n / basis_size.
+    """
+
+    k: int = 64
+    beta: float | Sequence[float] = 0.1
+    view: str | Sequence[float] = "auto"
+    viewpoint: Sequence[float] | None = None
+    perspective: bool = True
+    vanishing: Sequence[float] | None = None
+    perspective_strength: float = 0.2
+    plane_offset: float = 0.0
+    depth: float | None = None
+    width: float | None = None
+    base: float | None = None
+    laplacian: str = "uniform"
+    constraints: str = "soft"
+    weight: float = 1.0
+    connect: str = "none"
+    pseudo_weight: float = 1.0
+    clearance: float = 0.02
+    detail: float = 1.0
+    denoise: float = 1.0
+    seed: int = 0
+    visibility_tol: float = 1e-4
+    detail_scale: float = 0.02
+    reseat: bool = True
+    solid_resolution: int = 512
+    backend: str = "auto"
+    solver: str = "auto"
+    basis_size: int = 300
+    spectral_compression: float = 0.0
+    basis: str = "auto"
+    proxy_vertices: int = 20000
+    proxy_method: str = "clustering"
+    refine: int | None = None
+    refine_patch: float = 2.0
+
+    def __post_init__(self):
+        def positive(name, allow_none=False):
+            v = getattr(self, name)
+            if v is None and allow_none:
+                return
+            if not (_is_number(v) and v > 0):
+                raise ParameterError(f"{name} must be > 0, got {v!r}")
+
+        if not _is_int(self.k) or self.k < 1:
+            raise ParameterError(f"k must be an integer >= 1, got {self.k!r}")
+        try:
+            b = np.asarray(self.beta, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ParameterError(f"beta must be a number or k numbers, got {self.beta!r}") from None
+        if b.ndim > 1 or (b.ndim == 1 and b.size != self.k):
+            raise ParameterError(f"beta must be one number or k = {self.k} numbers, got {b.size}")
+        if not np.all(np.isfinite(b)) or np.any(b <= 0):
+            raise ParameterError(f"beta must be > 0, got {self.beta!r}")
+        for name in ("depth", "width", "base"):
+            positive(name, allow_none=True)
+        for name in ("weight", "pseudo_weight", "visibility_tol", "detail_scale", "detail",
+                     "refine_patch"):
+            positive(name)
+        for name in ("clearance", "denoise"):
+            v = getattr(self, name)
+            if not (_is_number(v) and v >= 0):
+                raise ParameterError(f"{name} must be >= 0, got {v!r}")
+        if not (_is_number(self.perspective_strength) and 0.0 < self.perspective_strength < 1.0):
+            raise ParameterError(f"perspective_strength must be in (0, 1), got {self.perspective_strength!r}")
+        if not (_is_number(self.plane_offset) and 0.0 <= self.plane_offset < 1.0):
+            raise ParameterError(f"plane_offset must be in [0, 1), got {self.plane_offset!r}")
+        if self.solver in _RENAMED:
+            raise ParameterError(f"solver {self.solver!r} is now called {_RENAMED[self.solver]!r}")
+        for name, allowed in _CHOICES.items():
+            if getattr(self, name) not in allowed:
+                raise ParameterError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if not _is_int(self.basis_size) or self.basis_size < 1:
+            raise ParameterError(f"basis_size must be an integer >= 1, got {self.basis_size!r}")
+        if self.refine is not None and (not _is_int(self.refine) or self.refine < 0):
+            raise ParameterError(f"refine must be an integer >= 0, got {self.refine!r}")
+        if not _is_int(self.proxy_vertices) or self.proxy_vertices < 100:
+            raise ParameterError(f"proxy_vertices must be an integer >= 100, got {self.proxy_vertices!r}")
+        if not _is_int(self.seed):
+            raise ParameterError(f"seed must be an integer, got {self.seed!r}")
+        s = self.spectral_compression
+        if not (_is_number(s) and 0.0 <= s <= 1.0):
+            raise ParameterError(f"spectral_compression must be in [0, 1], got {s!r}")
+        if s > 0 and self.solver not in ("spectral", "auto"):
+            raise ParameterError("spectral_compression needs solver='spectral' (the other solvers "
+                                 "have no spectral basis)")
+        if not _is_int(self.solid_resolution) or self.solid_resolution < 8:
+            raise ParameterError(f"solid_resolution must be an integer >= 8, got {self.solid_resolution!r}")
+
+    @property
+    def wants_spectral(self) -> bool:
+        """Whether a spectral-only option asks for the spectral solver under ``auto``."""
+        return self.solver == "spectral" or (self.solver == "auto" and self.spectral_compression > 0)
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))

@@ -1,0 +1,108 @@
+"""The metrics every relief result carries (DESIGN.md 9, docs/quality.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import metrics as _m
+from .quality import dimple_depths, height_grid_figures, still_visible
+
+__all__ = ["relief_metrics"]
+
+
+def relief_metrics(sc, p, *, Xc, Vin, shift, scale, clip, surface, solid, grid, L, delta, cons, pseudo,
+                   budget, lift, anchored, solve_info, solver_choice, recon_residual,
+                   light: bool, cache: dict) -> dict:
+    """Gather the figures of one solve.
+
+    ``cache`` keeps what depends on the geometry only (edges, input normals,
+    the input's dimple figures) across the solves of a session; ``light``
+    reports the costly figures as None.
+    """
+    from ..topology import unique_edges
+
+    Fs = sc.faces
+    kept = clip.kept
+    vis_s = sc.vis
+    nvis = sc.nvis
+    z_in = Vin[:, 2]
+    in_front = z_in >= 0
+    diff_res = normal_dev = order = still = dimples = None
+    figures = None
+    if not light:
+        if "edges" not in cache:
+            cache["edges"] = unique_edges(Fs)
+            cache["normals_in"] = _m.vertex_normals(Vin, Fs)  # translation-invariant
+        E, N_in = cache["edges"], cache["normals_in"]
+        N_out = _m.vertex_normals(Xc, Fs)
+        diff_res = _m.differential_residual(L, Xc, delta, kept)
+        normal_dev = _m.normal_deviation(N_in, N_out, kept & vis_s)
+        order = _m.depth_order_preserved(E, z_in, Xc[:, 2], kept)
+        # Still visible: the input's visible vertices that the viewer sees on the relief.
+        seen = still_visible(clip.vertices, clip.faces, sc.viewpoint - shift)
+        idx = clip.vertex_map[vis_s & kept]
+        still = float(np.count_nonzero(seen[idx[idx >= 0]])) / nvis
+        att = cons.attenuation.vertices
+        h = sc.edge_length
+        d_in = dimple_depths(z_in, Fs, att, h)
+        d_out = dimple_depths(Xc[:, 2], Fs, att, h)
+        sink = d_in - d_out
+        dimples = {"worst_sink_edges": float(sink.max()) if sink.size else 0.0,
+                   "median_sink_edges": float(np.median(sink)) if sink.size else 0.0}
+        figures = height_grid_figures(surface.vertices, surface.faces, Vin, Fs,
+                                   resolution=p.solid_resolution, relief_grid=grid)
+    vis_kept = int(np.count_nonzero(vis_s & kept))
+    in_range = _m.depth_range(np.maximum(z_in, 0.0), in_front)
+    out_range = float(surface.vertices[:, 2].max() - surface.vertices[:, 2].min())
+    a = sc.vanishing
+    met = {
+        "vertices_in": sc.n, "faces_in": sc.n_faces,
+        "vertices_out": surface.n_vertices, "faces_out": surface.n_faces,
+        "view": sc.view if isinstance(sc.view, str) else list(map(float, sc.view)),
+        "input_depth_range": in_range * scale,
+        "output_depth_range": out_range,
+        "depth_ratio": out_range / (in_range * scale) if in_range > 0 else float("nan"),
+        "visible_vertices": nvis,
+        "visible_kept": vis_kept,
+        "visible_clipped": nvis - vis_kept - int(np.count_nonzero(sc.visible & ~sc.keep_v)),
+        "visible_kept_fraction": vis_kept / nvis,
+        "visible_still_visible": still,
+        "reconstruction_residual": recon_residual,
+        "differential_residual": diff_res,
+        "normal_deviation": normal_dev,
+        "depth_order_preserved": order,
+        "dimples": dimples,
+        "attenuation_points": int(cons.attenuation.vertices.size),
+        "extra_part_constraints": int(cons.extra.size),
+        "parts": sc.nparts_all,
+        "parts_anchored": int(anchored),
+        "parts_dropped_hidden": sc.dropped_parts,
+        "pseudo_edges": 0 if pseudo is None else len(pseudo),
+        "ordering_edges": 0 if pseudo is None else int(pseudo.ordering),
+        "cut_vertices": clip.cut_vertices,
+        "reseat_lift": lift * scale,
+        "depth_budget": p.depth,
+        "depth_compression": budget,
+        "scale": scale,
+        "units": "mm" if p.width is not None else "model",
+        "solver": solve_info.get("solver"),
+        "solver_choice": solver_choice,
+        "constraints": p.constraints,
+        "backend": solve_info.get("backend"),
+        "vanishing_point_frame": None if a is None else (a - shift).tolist(),
+        "viewpoint_frame": (sc.viewpoint - shift).tolist(),
+    }
+    if sc.view_info:
+        met["view_auto"] = sc.view_info
+    if figures is not None:
+        met.update(roughness_gain=figures["roughness_gain"], roughness_in=figures["roughness_in"],
+                   roughness_out=figures["roughness_out"], needles=figures["needles"])
+    if "reduced" in solve_info:
+        met["reduced"] = solve_info["reduced"]
+    if "new_columns" in solve_info:
+        met["exact"] = {k: solve_info[k] for k in ("rows", "new_columns", "factor_seconds",
+                                                   "solve_seconds")}
+    if solid is not None:
+        met["solid_vertices"] = solid.n_vertices
+        met["solid_faces"] = solid.n_faces
+    return met

@@ -1,0 +1,285 @@
+"""Stage 6 of the high relief: the reconstruction from differential coordinates.
+
+Solvers share one small interface: ``solver.solve(Vs, cons, pseudo, mode=,
+weight=)`` returns the relief ``X`` (the scene ``Vs`` with the depth changed)
+and a dict of what it did.  ``Vs`` is the deformed scene, whose differential
+coordinates ``delta = L Vs`` are kept; the constraints keep the x and y of
+their vertices, so every solver changes depth only.
+
+- :class:`ExactSolver` (DESIGN.md 4.6): one factorisation of the grounded
+  operator per mesh, hard and soft constraints solved exactly through the
+  Green's functions of the constrained vertices.
+- :class:`DirectSolver`: a factorisation of the constrained system for each
+  set of constrained vertices (:class:`~spectral_relief.solve.ConstrainedSolver`),
+  the reference the exact solver is tested against.
+- :class:`~spectral_relief.relief.spectral_solver.SpectralSolver`: a truncated
+  spectral basis.
+
+The exact solver
+----------------
+With ``y = X_z - Vs_z`` the change of depth, constraint rows ``A`` (a unit row
+per constrained vertex, ``e_i - e_j`` per pseudo-edge), their targets ``t``
+and weights, the soft energy is ``|L y|^2 + sum_rows w^2 (A y - t)^2`` and its
+minimiser is
+
+    y = (L^+)^2 A^T lam + E a,
+    [A (L^+)^2 A^T + W^-2   A E] [lam]   [t]
+    [(A E)^T                 0 ] [ a ] = [0],
+
+with ``E`` the indicator columns of L's connected components (its null
+space).  The hard system (constrained rows pinned, pseudo-edges as springs)
+is the same with ``L^+`` once and ``W^-2`` zero on the pinned rows.
+``L^+ e_v`` (the Green's function of vertex v) comes from one factorisation
+of the grounded operator (one vertex per component replaced by an identity
+row), applied to ``e_v`` minus its component mean, then centred.  So a set
+of r constrained vertices costs r triangular solves (cached per vertex: a
+new k reuses the vertices it shares), an (r + c) x (r + c) dense system and
+an n x r product (soft: one more solve, or a second block of r solves kept
+for re-solves).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from ..errors import ParameterError, SolverError
+from ..solve import ConstrainedSolver, factorize
+from .constraints import Constraints, PseudoEdges
+
+__all__ = ["DirectSolver", "ExactSolver", "exact_fits_in_memory", "operator_components"]
+
+
+def operator_components(L: sp.csr_matrix) -> tuple[int, np.ndarray]:
+    """Connected components of the pattern of ``L``'s non-zero off-diagonal entries."""
+    L = sp.csr_matrix(L)
+    G = sp.csr_matrix(((L.data != 0).astype(np.int8), L.indices, L.indptr), shape=L.shape)
+    G.eliminate_zeros()
+    return connected_components(G, directed=False)
+
+
+def exact_fits_in_memory(n: int, nnz: int, columns: int = 128) -> tuple[bool, float]:
+    """Whether the exact solver's factor and Green's functions fit in memory.
+
+    The estimate: about 40 factor entries per operator entry (measured 138M
+    for a 2.2M-vertex uniform Laplacian with 15M entries: 9x; 40x leaves
+    room for worse orderings), 12 bytes each, plus ``2 columns`` dense
+    columns.  Returns ``(fits, estimate in bytes)``.
+    """
+    import psutil
+
+    est = 12.0 * 40.0 * nnz / 4.0 + 8.0 * n * 2 * columns
+    return est < 0.7 * psutil.virtual_memory().available, est
+
+
+class DirectSolver:
+    """The constrained system factored for each set of constrained vertices.
+
+    Parameters
+    ----------
+    L : (s, s) sparse matrix
+    backend : str
+    """
+
+    name = "direct"
+
+    def __init__(self, L, *, backend: str = "auto"):
+        self.L = sp.csr_matrix(L)
+        self.backend = backend
+        self._last = None  # (key, ConstrainedSolver)
+
+    def solve(self, Vs: np.ndarray, cons: Constraints, pseudo: PseudoEdges | None, *,
+              mode: str, weight: float) -> tuple[np.ndarray, dict]:
+        pairs = None if pseudo is None or not len(pseudo) else pseudo.pairs
+        key = (cons.vertices.tobytes(), mode, float(weight),
+               None if pairs is None else (pairs.tobytes(), pseudo.weight))
+        if self._last is None or self._last[0] != key:
+            solver = ConstrainedSolver(self.L, cons.vertices, mode=mode, weight=weight,
+                                       backend=self.backend, pseudo_edges=pairs,
+                                       pseudo_weight=1.0 if pairs is None else pseudo.weight)
+            self._last = (key, solver)
+        solver = self._last[1]
+        X = solver.solve(self.L @ Vs, cons.targets(Vs),
+                         pseudo_offsets=None if pairs is None else pseudo.offsets)
+        return X, {"solver": self.name, "backend": solver.backend}
+
+
+class ExactSolver:
+    """Hard and soft constraints from one factorisation of the grounded operator.
+
+    Parameters
+    ----------
+    L : (s, s) sparse matrix
+        The relief operator (PSD; its null space one constant per component).
+    backend : str
+        Sparse direct backend (:func:`~spectral_relief.solve.factorize`).
+    resolve : bool, default False
+        Keep, for each set of rows, what a re-solve with new targets or
+        weights needs (for soft constraints a second block of solves,
+        ``(L^+)^2 A^T``), so that it costs a small dense solve and one n x r
+        product.  Sessions turn it on; a single solve does not need it.
+
+    Notes
+    -----
+    Caches the factor, the Green's function of every vertex it was asked for
+    (least recently used first out beyond ``max_columns``), and, with
+    ``resolve``, the matrices of the last two row sets.
+    """
+
+    name = "exact"
+
+    def __init__(self, L, *, backend: str = "auto", resolve: bool = False,
+                 max_columns: int = 512):
+        t0 = time.perf_counter()
+        L = sp.csr_matrix(L, dtype=np.float64)
+        n = L.shape[0]
+        self.n = n
+        ncomp, comp = operator_components(L)
+        self.ncomp, self.comp = int(ncomp), comp.astype(np.int64)
+        self.count = np.bincount(self.comp, minlength=self.ncomp).astype(np.float64)
+        self.ground = np.unique(self.comp, return_index=True)[1]
+        self._E = sp.csr_matrix((np.ones(n), (np.arange(n), self.comp)), shape=(n, self.ncomp))
+        # The grounded operator: the ground vertices' rows and columns replaced by identity.
+        is_g = np.zeros(n, bool)
+        is_g[self.ground] = True
+        Lc = L.tocoo()
+        keep = ~(is_g[Lc.row] | is_g[Lc.col])
+        K = sp.coo_matrix((np.r_[Lc.data[keep], np.ones(self.ground.size)],
+                           (np.r_[Lc.row[keep], self.ground], np.r_[Lc.col[keep], self.ground])),
+                          shape=(n, n)).tocsc()
+        self.factor = factorize(K, backend=backend)
+        self.backend = self.factor.backend
+        self.resolve = bool(resolve)
+        self.max_columns = int(max_columns)
+        self._green: OrderedDict = OrderedDict()  # vertex -> (n,) view of L^+ e_v
+        self._sets: OrderedDict = OrderedDict()   # row-set key -> cached matrices
+        self.factor_seconds = time.perf_counter() - t0
+        self.solves = 0  # columns solved so far
+
+    # -- L^+ -----------------------------------------------------------------
+    def _centre(self, B: np.ndarray) -> np.ndarray:
+        """``B`` minus its mean over each component (in place; (n, c))."""
+        if self.ncomp == 1:
+            B -= B.mean(axis=0)
+        else:
+            means = (self._E.T @ B) / self.count[:, None]
+            B -= self._E @ means
+        return B
+
+    def pinv(self, B: np.ndarray) -> np.ndarray:
+        """``L^+ B`` for an (n, c) block (one block solve of the grounded factor)."""
+        B = np.array(B, dtype=np.float64, order="F").reshape(self.n, -1)
+        self._centre(B)
+        B[self.ground] = 0.0
+        X = np.asfortranarray(self.factor.solve(B))
+        self.solves += X.shape[1]
+        return self._centre(X)
+
+    def green(self, U: np.ndarray) -> np.ndarray:
+        """Green's functions ``L^+ e_v`` of the vertices ``U`` as an (n, u) array."""
+        U = np.asarray(U, dtype=np.int64)
+        missing = np.array([v for v in U.tolist() if v not in self._green], dtype=np.int64)
+        if missing.size:
+            B = np.zeros((self.n, missing.size), order="F")
+            B[missing, np.arange(missing.size)] = 1.0
+            G_new = self.pinv(B)
+            for j, v in enumerate(missing.tolist()):
+                self._green[v] = G_new[:, j]
+            if missing.size == U.size and np.array_equal(missing, U):
+                self._trim(U)
+                return G_new
+        for v in U.tolist():
+            self._green.move_to_end(v)
+        self._trim(U)
+        return np.column_stack([self._green[v] for v in U.tolist()])
+
+    def _trim(self, keep: np.ndarray) -> None:
+        extra = len(self._green) - max(self.max_columns, keep.size)
+        if extra > 0:
+            for v in list(self._green)[:extra]:
+                del self._green[v]
+
+    # -- solve ---------------------------------------------------------------
+    def solve(self, Vs: np.ndarray, cons: Constraints, pseudo: PseudoEdges | None, *,
+              mode: str, weight: float) -> tuple[np.ndarray, dict]:
+        t0 = time.perf_counter()
+        solves0 = self.solves
+        z = Vs[:, 2]
+        C = np.asarray(cons.vertices, dtype=np.int64)
+        rows_v = [C]
+        t_parts = [cons.depth - z[C]]
+        winv2 = [np.full(C.size, 0.0 if mode == "hard" else 1.0 / float(weight) ** 2)]
+        if pseudo is not None and len(pseudo):
+            i, j = pseudo.pairs[:, 0], pseudo.pairs[:, 1]
+            rows_v.append(pseudo.pairs.reshape(-1))
+            t_parts.append(pseudo.offsets[:, 2] - (z[i] - z[j]))
+            winv2.append(np.full(i.size, 1.0 / float(pseudo.weight) ** 2))
+        U, inv = np.unique(np.concatenate(rows_v), return_inverse=True)
+        r, p = C.size, 0 if len(rows_v) == 1 else pseudo.pairs.shape[0]
+        # A_U: rows x u, a +1 per constrained row, +1/-1 per pseudo-edge.
+        ri = np.r_[np.arange(r), np.repeat(r + np.arange(p), 2)]
+        vals = np.r_[np.ones(r), np.tile([1.0, -1.0], p)]
+        A = sp.csr_matrix((vals, (ri, inv)), shape=(r + p, U.size))
+        key = (U.tobytes(), A.indices.tobytes(), mode)
+        cached = self._sets.get(key)
+        if cached is None:
+            G = self.green(U)
+            H = None
+            if mode == "soft":
+                M = G.T @ G
+                if self.resolve:
+                    H = self.pinv(G)
+            else:
+                M = G[U]
+            cached = {"G": G, "H": H, "M": 0.5 * (M + M.T)}
+            if self.resolve:
+                self._sets[key] = cached
+                while len(self._sets) > 2:
+                    self._sets.popitem(last=False)
+        else:
+            self._sets.move_to_end(key)
+        G, H, M = cached["G"], cached["H"], cached["M"]
+        AE = np.asarray((A @ self._E[U]).todense())
+        present = np.flatnonzero(np.abs(AE).sum(0) > 0)
+        if present.size < self.ncomp:
+            sizes = np.sort(self.count[np.setdiff1d(np.arange(self.ncomp), present)])[::-1]
+            raise ParameterError(
+                f"{self.ncomp - present.size} of {self.ncomp} connected components have no "
+                f"constrained vertex (sizes in vertices: {', '.join(str(int(s)) for s in sizes[:10])}); "
+                "constrain at least one vertex in each, or join them with pseudo-edges")
+        K = A @ np.asarray(A @ M).T  # A M A^T (M symmetric)
+        K = 0.5 * (K + K.T) + np.diag(np.concatenate(winv2))
+        m = r + p
+        S = np.zeros((m + self.ncomp, m + self.ncomp))
+        S[:m, :m] = K
+        S[:m, m:] = AE
+        S[m:, :m] = AE.T
+        rhs = np.r_[np.concatenate(t_parts), np.zeros(self.ncomp)]
+        try:
+            sol = scipy.linalg.solve(S, rhs, assume_a="sym", check_finite=False)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise SolverError(f"the exact relief system ({m + self.ncomp} x {m + self.ncomp}) is "
+                              f"singular: {exc}") from exc
+        lam, a = sol[:m], sol[m:]
+        coef = A.T @ lam  # (u,)
+        if mode == "hard":
+            y = G @ coef
+        elif H is not None:
+            y = H @ coef
+        else:
+            y = self.pinv(G @ coef)[:, 0]
+        y += a[self.comp]
+        if not np.all(np.isfinite(y)):
+            raise SolverError("the exact reconstruction is not finite: the operator is too "
+                              "ill-conditioned for this backend")
+        X = Vs.copy()
+        X[:, 2] += y
+        return X, {"solver": self.name, "backend": self.backend, "rows": int(m),
+                   "new_columns": int(self.solves - solves0),
+                   "factor_seconds": self.factor_seconds,
+                   "solve_seconds": time.perf_counter() - t0}
