@@ -20,12 +20,13 @@ memory is about ``3 p n`` floats for a block of ``p`` columns.
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
+
+from ._blas import SPLIT_ROWS, Prefault, basis_buffer, row_blocks, spmm_rows, t_dot, t_mul, t_sub
 
 __all__ = ["krylov_eigsh", "block_eigsh"]
 
@@ -212,262 +213,6 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
     return theta[:k].copy(), X, info
 
 
-_SPLIT_ROWS = 100_000  # below this, one BLAS call; above, row halves on two threads
-
-
-def _row_slices(n: int):
-    workers = min(2, os.cpu_count() or 1)
-    if workers == 1 or n < _SPLIT_ROWS:
-        return [slice(0, n)]
-    step = -(-n // workers)
-    return [slice(r, min(n, r + step)) for r in range(0, n, step)]
-
-
-_POOL = None  # two threads for the row halves, made on first use
-
-# numpy's own OpenBLAS, called through ctypes (which releases the GIL).
-# numpy 2.4's matmul held the GIL for the tall-skinny products of this
-# module below about 130 basis columns: the two row-half threads ran one after
-# the other, and Q^T W read the basis at 6 GB/s; the same call through
-# ctypes ran both halves at once, 14-17 GB/s (556k x 8..192 times 556k x 4, on
-# this project's 2-core machine).  None when the library or symbol is not
-# found: the numpy products are used then.
-_DGEMM = None
-_DGEMM_LOADED = False
-
-
-def _dgemm():
-    global _DGEMM, _DGEMM_LOADED
-    if not _DGEMM_LOADED:
-        try:
-            import ctypes
-            import glob
-
-            libs = sorted(glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir,
-                                                 "numpy.libs", "libscipy_openblas64_*.so*")))
-            f = getattr(ctypes.CDLL(libs[0]), "scipy_cblas_dgemm64_")
-            i64, vp = ctypes.c_int64, ctypes.c_void_p
-            f.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, i64, i64, i64, ctypes.c_double,
-                          vp, i64, vp, i64, ctypes.c_double, vp, i64]
-            f.restype = None
-            _DGEMM = f
-        except (IndexError, OSError, AttributeError):
-            _DGEMM = None
-        _DGEMM_LOADED = True  # after _DGEMM: a concurrent first call sees one or the other
-    return _DGEMM
-
-
-def _blas_view(A: np.ndarray):
-    """``(pointer, leading dimension, transposed)`` of a 2-D float64 array that
-    BLAS reads in place (column-major, or row-major as a transposed
-    column-major), else None."""
-    if A.dtype != np.float64 or A.ndim != 2 or min(A.shape) < 1:
-        return None
-    (s0, s1), (r, c) = A.strides, A.shape
-    if s0 == 8 and s1 % 8 == 0 and s1 >= 8 * r:
-        return A.ctypes.data, s1 // 8, False
-    if s1 == 8 and s0 % 8 == 0 and s0 >= 8 * c:
-        return A.ctypes.data, s0 // 8, True
-    return None
-
-
-def _gemm(alpha: float, A: np.ndarray, B: np.ndarray, beta: float, C: np.ndarray) -> None:
-    """``C = alpha A B + beta C`` in place (BLAS dgemm through ctypes when it
-    can read the arrays as they are, else numpy)."""
-    f = _dgemm()
-    # BLAS only for what it can do safely: matching shapes (no bounds checks
-    # there), a writeable output that shares no memory with the inputs.
-    ok = (f is not None and C.flags.writeable and A.ndim == B.ndim == C.ndim == 2
-          and A.shape[1] == B.shape[0] and C.shape == (A.shape[0], B.shape[1])
-          and not np.may_share_memory(C, A) and not np.may_share_memory(C, B))
-    da, db, dc = (_blas_view(X) for X in (A, B, C)) if ok else (None, None, None)
-    if da is None or db is None or dc is None:
-        P = A @ B
-        if alpha != 1.0:
-            P *= alpha
-        if beta == 0.0:
-            C[...] = P
-        else:
-            if beta != 1.0:
-                C *= beta
-            C += P
-        return
-    m, k = A.shape
-    n = B.shape[1]
-    if dc[2]:  # C row-major: compute C^T = B^T A^T, column-major
-        da, db = (db[0], db[1], not db[2]), (da[0], da[1], not da[2])
-        m, n = n, m
-    f(102, 112 if da[2] else 111, 112 if db[2] else 111, m, n, k, float(alpha),
-      da[0], da[1], db[0], db[1], float(beta), dc[0], dc[1])
-
-
-def _pool():
-    global _POOL
-    if _POOL is None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="spectral-gemm")
-    return _POOL
-
-
-def _t_dot(Q: np.ndarray, W: np.ndarray) -> np.ndarray:
-    """``Q^T W`` for tall ``Q``, ``W``: row halves on two threads.
-
-    These products are bound by memory bandwidth, which one core does not
-    saturate; each thread's BLAS call stays single-threaded (the caller's
-    thread limit), so the BLAS pools do not fight.
-    """
-    sl = _row_slices(Q.shape[0])
-    if len(sl) == 1:
-        return Q.T @ W
-
-    def one(r):
-        out = np.empty((Q.shape[1], W.shape[1]), order="F")
-        _gemm(1.0, Q[r].T, W[r], 0.0, out)
-        return out
-
-    parts = list(_pool().map(one, sl))
-    return sum(parts[1:], parts[0])
-
-
-def _t_sub(W: np.ndarray, Q: np.ndarray, C: np.ndarray) -> None:
-    """``W -= Q C`` in place, row halves on two threads (see :func:`_t_dot`)."""
-    sl = _row_slices(Q.shape[0])
-    if len(sl) == 1:
-        W -= Q @ C
-        return
-
-    def one(r):
-        _gemm(-1.0, Q[r], C, 1.0, W[r])
-
-    list(_pool().map(one, sl))
-
-
-def _t_mul(Q: np.ndarray, S: np.ndarray, out: np.ndarray) -> None:
-    """``out[:] = Q S`` for tall ``Q``: row halves on two threads (compute-bound
-    here, so two cores give close to 2x)."""
-    sl = _row_slices(Q.shape[0])
-    if len(sl) == 1:
-        np.matmul(Q, S, out=out)
-        return
-
-    def one(r):
-        _gemm(1.0, Q[r], S, 0.0, out[r])
-
-    list(_pool().map(one, sl))
-
-
-_SPMM_ROWS = 32768  # row chunk of the threaded sparse products
-
-
-def _row_blocks(A) -> list:
-    """``A`` (CSR) cut once into row chunks for :func:`_t_spmm`, grouped by the
-    thread (:func:`_row_slices`) that multiplies them (slicing a CSR matrix
-    copies it, so this is done once per matrix)."""
-    A = sp.csr_matrix(A)
-    return [[(slice(c, min(r.stop, c + _SPMM_ROWS)), A[c:min(r.stop, c + _SPMM_ROWS)])
-             for c in range(r.start, r.stop, _SPMM_ROWS)] for r in _row_slices(A.shape[0])]
-
-
-def _t_spmm(blocks: list, X: np.ndarray, out: np.ndarray | None = None,
-            shift: np.ndarray | None = None) -> np.ndarray:
-    """``A X`` (or ``A X - X diag(shift)``) for ``A`` given as :func:`_row_blocks`
-    and a dense ``X``: one thread per group of row chunks (scipy's sparse
-    kernels release the GIL).
-
-    ``X`` is made C-ordered first (scipy's CSR kernel reads it row by row).
-    Each chunk's product is a small temporary the allocator recycles, written
-    into ``out``: fresh pages for an ``n x k`` temporary cost more than the
-    product itself at 0.5M rows on this project's machine (first-touch faults).
-    """
-    X = np.ascontiguousarray(X)
-    n = blocks[-1][-1][0].stop
-    if out is None:
-        out = np.empty((n, X.shape[1]))
-
-    def one(chunks):
-        for r, B in chunks:
-            Y = B @ X
-            if shift is not None:
-                Y -= X[r] * shift
-            out[r] = Y
-
-    if len(blocks) == 1:
-        one(blocks[0])
-    else:
-        list(_pool().map(one, blocks))
-    return out
-
-
-def _basis_buffer(n: int, cols: int, order: str = "F") -> np.ndarray:
-    """An uninitialised ``(n, cols)`` array (Fortran order by default) for the
-    Krylov basis or the Ritz vectors.
-
-    Its pages are faulted in one block at a time as the basis grows.  numpy
-    asks the kernel for transparent huge pages on large arrays; where the
-    kernel compacts memory on such a fault (``defrag = madvise``, the Debian
-    default), each first touch of a block stalled: 3.0 s of a 24 s k = 50
-    solve at 556k vertices on this project's machine.  An anonymous map
-    advised ``MADV_NOHUGEPAGE`` faults 4 KiB pages without compaction.
-    """
-    import mmap
-
-    nbytes = 8 * n * cols
-    advice = getattr(mmap, "MADV_NOHUGEPAGE", None)
-    if advice is None or nbytes < (64 << 20):
-        return np.empty((n, cols), order=order)
-    buf = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
-    try:
-        buf.madvise(advice)
-    except OSError:
-        pass
-    return np.frombuffer(buf, dtype=np.float64).reshape((n, cols), order=order)
-
-
-class _Prefault:
-    """Touch the Krylov basis' pages a few blocks ahead, on a thread of its own.
-
-    The first write into a new block of the basis faults its pages in (22-26
-    ms per 4 x 0.5M block here, 1.3 s of a k = 50 solve).  ``ctypes.memset``
-    releases the GIL, so the faults are taken while the main thread is in a
-    solve.  Only for a :func:`_basis_buffer` in Fortran order.
-    """
-
-    def __init__(self, Q: np.ndarray, written: int):
-        import ctypes
-        from concurrent.futures import ThreadPoolExecutor
-
-        self._memset = ctypes.memset
-        self._Q = Q
-        self._col = 8 * Q.shape[0]
-        self._ncols = Q.shape[1]
-        self._done = written  # columns touched so far (never written to again here)
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="spectral-prefault")
-        self._jobs: list = []
-
-    def ahead(self, start: int, upto: int) -> None:
-        """Fault in columns ``[start, upto)`` not touched yet (in the background).
-        The caller writes none of them before :meth:`wait`."""
-        lo, upto = max(start, self._done), min(upto, self._ncols)
-        if upto > lo:
-            self._done = upto
-            # Q goes with the job, so it outlives the job even if the caller fails
-            self._jobs.append(self._pool.submit(self._touch, self._Q, lo, upto))
-
-    def _touch(self, Q: np.ndarray, lo: int, upto: int) -> None:
-        self._memset(Q.ctypes.data + lo * self._col, 0, (upto - lo) * self._col)
-
-    def wait(self) -> None:
-        """Block until every requested column is touched."""
-        for job in self._jobs:
-            job.result()
-        self._jobs.clear()
-
-    def close(self) -> None:
-        self._pool.shutdown(wait=True)
-        self._Q = None
-
-
 def _col_norms(W: np.ndarray) -> np.ndarray:
     """Column 2-norms without an ``n x b`` temporary."""
     return np.sqrt(np.einsum("ij,ij->j", W, W))
@@ -480,7 +225,7 @@ def _cholqr(W: np.ndarray, out: np.ndarray | None = None):
     R = np.eye(W.shape[1])
     Q = W
     for p in range(2):
-        G = _t_dot(Q, Q)
+        G = t_dot(Q, Q)
         try:
             Rj = la.cholesky((G + G.T) / 2, lower=False)
         except la.LinAlgError:
@@ -492,7 +237,7 @@ def _cholqr(W: np.ndarray, out: np.ndarray | None = None):
         # way, 0.08 s with a triangular solve on n right-hand sides
         Rinv = la.solve_triangular(Rj, np.eye(Rj.shape[0]), lower=False, check_finite=False)
         dst = out if p == 1 and out is not None else np.empty(Q.shape, order="F")
-        _t_mul(Q, Rinv, dst)
+        t_mul(Q, Rinv, dst)
         Q = dst
         R = Rj @ R
     return Q, R
@@ -553,7 +298,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     n = L.shape[0]
     mdiag = np.asarray(mdiag, dtype=np.float64)
     sq, isq, Ls = _mass_scaled(L, mdiag)
-    Ls_rows = _row_blocks(Ls)
+    Ls_rows = row_blocks(Ls)
     c0 = 0 if locked is None else int(np.asarray(locked).shape[1])
     c0 = min(c0, k)
     kk = k - c0  # pairs the Krylov space must deliver
@@ -575,7 +320,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
             "final_rayleigh_ritz": 0, "explicit_checks": 0, "block_seconds": 0.0}
     # Q holds the locked columns, then the Krylov blocks.  Fortran order:
     # columns not reached yet are never touched (no memory).
-    Q = _basis_buffer(n, c0 + max_dim + b)
+    Q = basis_buffer(n, c0 + max_dim + b)
     if c0:
         Q[:, :c0] = Y0
     H = np.zeros((max_dim + b, max_dim + b))
@@ -588,7 +333,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         return la.qr(W, mode="economic")[0]
 
     Q[:, c0:c0 + b] = fresh(c0)
-    prefault = _Prefault(Q, c0 + b) if n >= _SPLIT_ROWS else None
+    prefault = Prefault(Q, c0 + b) if n >= SPLIT_ROWS else None
     m = 0  # Krylov columns whose image under T is in H
     checks = final_rr = explicit = 0
     res = np.full(kk, np.inf)
@@ -614,13 +359,13 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         # T Q_j lies, up to round-off, in span(Q_{j-1}, Q_j, Q_{j+1}): the last
         # two blocks first (cheap), then full passes over the whole basis.
         lo = max(c0, j0 - b)
-        Cl = _t_dot(Q[:, lo:j1], W)
-        _t_sub(W, Q[:, lo:j1], Cl)
+        Cl = t_dot(Q[:, lo:j1], W)
+        t_sub(W, Q[:, lo:j1], Cl)
         H[lo - c0:m + b, m:m + b] += Cl
         before = _col_norms(W)
         for _ in range(2):
-            C = _t_dot(Q[:, :j1], W)
-            _t_sub(W, Q[:, :j1], C)
+            C = t_dot(Q[:, :j1], W)
+            t_sub(W, Q[:, :j1], C)
             H[:m + b, m:m + b] += C[c0:]
             after = _col_norms(W)
             if (after >= 0.5 * before).all():
@@ -652,9 +397,9 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         t2 = time.perf_counter()
         if Zbuf is None:
             Zbuf = np.empty((n, b))
-        Z = _t_spmm(Ls_rows, Q[:, j1:j1 + b], out=Zbuf, shift=np.full(b, sigma))
+        Z = spmm_rows(Ls_rows, Q[:, j1:j1 + b], out=Zbuf, shift=np.full(b, sigma))
         t_spmm += time.perf_counter() - t2
-        G = _t_dot(Z, Z)
+        G = t_dot(Z, Z)
         num = np.sqrt(np.maximum(np.einsum("ij,ij->j", Rb, G @ Rb), 0.0)) / np.abs(nu)
         pos = lam[lam > 1e-12 * max(1.0, abs(lam).max())]
         floor = pos.min() if pos.size else 1.0
@@ -666,18 +411,18 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         if (est < tol).all() or full:
             explicit += 1
             t = time.perf_counter()
-            X = _basis_buffer(n, kk, order="C")  # C order: the sparse products read rows
+            X = basis_buffer(n, kk, order="C")  # C order: the sparse products read rows
             for c in range(0, kk, 64):  # column chunks bound the temporaries
                 # S is reversed (a negative stride): a contiguous copy for BLAS
-                _t_mul(Q[:, c0:c0 + m], np.ascontiguousarray(S[:, c:c + 64]), X[:, c:c + 64])
+                t_mul(Q[:, c0:c0 + m], np.ascontiguousarray(S[:, c:c + 64]), X[:, c:c + 64])
             if c0:
-                _t_sub(X, Q[:, :c0], _t_dot(Q[:, :c0], X))
+                t_sub(X, Q[:, :c0], t_dot(Q[:, :c0], X))
             # Guard: should the Ritz vectors have lost orthonormality (beyond
             # 1e-12), a last Rayleigh-Ritz step on them (k x k) restores it.
-            G = _t_dot(X, X)
+            G = t_dot(X, X)
             t2 = time.perf_counter()
             if np.abs(G - np.eye(kk)).max() > 1e-12:
-                LX = _t_spmm(Ls_rows, X)
+                LX = spmm_rows(Ls_rows, X)
                 A = X.T @ LX
                 lam, Cr = la.eigh((A + A.T) / 2, (G + G.T) / 2)
                 X = X @ Cr
@@ -685,7 +430,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
                 LX -= X * lam
                 final_rr += 1
             else:  # the residual L'X - X diag(lam) in one pass
-                LX = _t_spmm(Ls_rows, X, shift=lam)
+                LX = spmm_rows(Ls_rows, X, shift=lam)
             t_spmm += time.perf_counter() - t2
             num = np.sqrt(np.einsum("ij,ij,i->j", LX, LX, mdiag))
             dn = np.sqrt(np.einsum("ij,ij,i->j", X, X, mdiag))
@@ -724,7 +469,7 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
         X *= isq[:, None]
         Y = X
     else:
-        Y = _basis_buffer(n, c0 + kk, order="C")
+        Y = basis_buffer(n, c0 + kk, order="C")
         np.multiply(Y0, isq[:, None], out=Y[:, :c0])
         np.multiply(X, isq[:, None], out=Y[:, c0:])
     info = {"converged": converged, "n_converged": int(c0 + n_conv),

@@ -16,9 +16,8 @@ from spectral_relief.basrelief import (
     bas_relief_from_depth,
     compress_magnitude,
     edge_gradients,
-    poisson_matrix,
-    poisson_solve,
 )
+from spectral_relief.grid_poisson import poisson_matrix, poisson_solve
 from spectral_relief.errors import ParameterError
 
 EXACT = dict(alpha=0.0, silhouette=np.inf, height=1.0, width=None, solver_tol=1e-12)

@@ -329,9 +329,10 @@ def test_block_lanczos_two_thread_updates_and_semi_orthogonality(monkeypatch):
     # The split row products run above 100k vertices only; force them here
     # and check the result against ARPACK: eigenvalues, residuals and
     # M-orthonormality (guarded by a last Rayleigh-Ritz step).
-    from spectral_relief import spectral_block
+    from spectral_relief import _blas, spectral_block
 
-    monkeypatch.setattr(spectral_block, "_SPLIT_ROWS", 0)
+    monkeypatch.setattr(spectral_block, "SPLIT_ROWS", 0)
+    monkeypatch.setattr(_blas, "SPLIT_ROWS", 0)
     V, F = icosphere(4)
     ref = compute_basis(V, F, 40, method="arpack")
     B = compute_basis(V, F, 40, method="block")
@@ -346,30 +347,30 @@ def test_threaded_products_match_numpy(monkeypatch):
     # The row-split helpers of the block solver against plain products: several
     # row chunks per thread, a shifted product written into a given array, and
     # the basis buffer (an anonymous map above 64 MiB) behaving as an array.
-    from spectral_relief import spectral_block as sb
+    from spectral_relief import _blas as sb
 
-    monkeypatch.setattr(sb, "_SPLIT_ROWS", 0)
+    monkeypatch.setattr(sb, "SPLIT_ROWS", 0)
     monkeypatch.setattr(sb, "_SPMM_ROWS", 700)
     rng = np.random.default_rng(3)
     A = sp.random(5003, 5003, density=1e-3, random_state=4, format="csr")
     X = np.asfortranarray(rng.standard_normal((5003, 7)))
-    blocks = sb._row_blocks(A)
+    blocks = sb.row_blocks(A)
     assert len(blocks) == 2 and len(blocks[0]) > 1
-    np.testing.assert_allclose(sb._t_spmm(blocks, X), A @ X, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(sb.spmm_rows(blocks, X), A @ X, rtol=1e-13, atol=1e-13)
     shift = rng.standard_normal(7)
     out = np.empty((5003, 7))
-    sb._t_spmm(blocks, X, out=out, shift=shift)
+    sb.spmm_rows(blocks, X, out=out, shift=shift)
     np.testing.assert_allclose(out, A @ X - X * shift, rtol=1e-13, atol=1e-13)
     S = rng.standard_normal((7, 3))
     out = np.empty((5003, 3))
-    sb._t_mul(X, S, out)
+    sb.t_mul(X, S, out)
     np.testing.assert_allclose(out, X @ S, rtol=1e-13, atol=1e-13)
     C = np.asfortranarray(rng.standard_normal((5003, 3)))
-    np.testing.assert_allclose(sb._t_dot(X, C), X.T @ C, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(sb.t_dot(X, C), X.T @ C, rtol=1e-12, atol=1e-12)
     W = C.copy()
-    sb._t_sub(W, X, S)
+    sb.t_sub(W, X, S)
     np.testing.assert_allclose(W, C - X @ S, rtol=1e-12, atol=1e-12)
-    Q = sb._basis_buffer(100_000, 90)  # 72 MB
+    Q = sb.basis_buffer(100_000, 90)  # 72 MB
     assert Q.shape == (100_000, 90) and Q.flags.f_contiguous and Q.flags.writeable
     Q[:, 5:9] = 1.0
     assert Q[:, 5:9].sum() == 400_000.0
@@ -380,12 +381,12 @@ def test_gemm_every_layout_matches_numpy(monkeypatch, use_ctypes):
     # C = alpha A B + beta C through BLAS in place: column- and row-major
     # operands, transposed views and slices with a leading dimension; with the
     # ctypes path off, the numpy fallback.
-    from spectral_relief import spectral_block as sb
+    from spectral_relief import _blas as sb
 
-    if use_ctypes and sb._dgemm() is None:
+    if use_ctypes and sb.dgemm() is None:
         pytest.skip("numpy's OpenBLAS symbol was not found; the numpy fallback is tested")
     if not use_ctypes:
-        monkeypatch.setattr(sb, "_dgemm", lambda: None)
+        monkeypatch.setattr(sb, "dgemm", lambda: None)
     rng = np.random.default_rng(5)
     base = rng.standard_normal((40, 30))
     for order_a in "CF":
@@ -396,25 +397,25 @@ def test_gemm_every_layout_matches_numpy(monkeypatch, use_ctypes):
                 C0 = np.array(rng.standard_normal((13, 5)), order=order_c)
                 for alpha, beta in [(1.0, 0.0), (-1.0, 1.0), (0.5, -2.0)]:
                     C = C0.copy(order="K")
-                    sb._gemm(alpha, A, B, beta, C)
+                    sb.gemm(alpha, A, B, beta, C)
                     np.testing.assert_allclose(C, alpha * (A @ B) + beta * C0, rtol=1e-13, atol=1e-13)
     big = np.asfortranarray(rng.standard_normal((50, 20)))
     A, B = big[3:40, 2:9].T, big[5:42, 10:14]  # strided views: lda = 50
     C = np.zeros((7, 4), order="F")
-    sb._gemm(1.0, A, B, 0.0, C)
+    sb.gemm(1.0, A, B, 0.0, C)
     np.testing.assert_allclose(C, A @ B, rtol=1e-13, atol=1e-13)
     S = rng.standard_normal((7, 4))
     ref = big[:, :7] @ S
-    sb._gemm(1.0, big[:, :7], S, 0.0, big[:, 15:19])  # a column block written in place
+    sb.gemm(1.0, big[:, :7], S, 0.0, big[:, 15:19])  # a column block written in place
     np.testing.assert_allclose(big[:, 15:19], ref, rtol=1e-13, atol=1e-13)
     # An output overlapping an input is left to numpy (BLAS would read what
     # it has overwritten); mismatched shapes raise instead of writing past C.
     X = np.asfortranarray(rng.standard_normal((30, 5)))
     S3 = rng.standard_normal((3, 3))
     want = X[:, :3] @ S3
-    sb._gemm(1.0, X[:, :3], S3, 0.0, X[:, 1:4])
+    sb.gemm(1.0, X[:, :3], S3, 0.0, X[:, 1:4])
     np.testing.assert_allclose(X[:, 1:4], want, rtol=1e-13, atol=1e-13)
     P = np.zeros((6, 4), order="F")
     with pytest.raises(ValueError):
-        sb._gemm(1.0, np.ones((5, 2)), np.ones((2, 2)), 0.0, P[:3, :2])
+        sb.gemm(1.0, np.ones((5, 2)), np.ones((2, 2)), 0.0, P[:3, :2])
     assert not P[3:].any()

@@ -58,7 +58,7 @@ def _timed(fn):
 
 
 def _mg(mask, b):
-    from spectral_relief.basrelief import poisson_solve
+    from spectral_relief.grid_poisson import poisson_solve
 
     (h, info), wall, cpu = _timed(lambda: poisson_solve(mask, b, method="multigrid", tol=1e-10))
     return h, wall, cpu, f"{info['iterations']} it, res {info['residual']:.1e}"
@@ -67,7 +67,7 @@ def _mg(mask, b):
 def _cholmod(mask, b):
     from threadpoolctl import threadpool_limits
 
-    from spectral_relief.basrelief import poisson_matrix
+    from spectral_relief.grid_poisson import poisson_matrix
     from spectral_relief.solve import factorize
 
     A = poisson_matrix(mask).tocsc()
@@ -86,7 +86,7 @@ def _cholmod(mask, b):
 def _spsolve(mask, b):
     from scipy.sparse.linalg import spsolve
 
-    from spectral_relief.basrelief import poisson_matrix
+    from spectral_relief.grid_poisson import poisson_matrix
 
     A = poisson_matrix(mask).tocsc()
     x, wall, cpu = _timed(lambda: spsolve(A, b[mask]))
@@ -114,7 +114,7 @@ def _spsolve_main(n: int) -> None:
 
 
 def run(scratch: Path, quick: bool) -> str:
-    from spectral_relief.basrelief import poisson_solve
+    from spectral_relief.grid_poisson import poisson_solve
 
     sizes = [256] if quick else [1024, 2048]
     # Warm up imports and first-use costs, so they are not charged to a solver.
