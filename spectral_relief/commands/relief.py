@@ -45,7 +45,8 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
 
     The relief faces the viewer along +z of its frame; --view names the side
     the viewer stands on (the same convention in relief, basrelief and
-    render). --help-all lists the advanced and spectral-solver options.
+    render). The advanced and spectral-solver options are listed by
+    --help-all.
     """
     from ..cleanup import repair
     from ..io import load, save

@@ -65,7 +65,8 @@ DIRECT_MAX_N = 300_000
 
 
 def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: float = 0.02,
-              proxy_vertices: int = 60_000, backend: str = "auto") -> tuple[np.ndarray, dict]:
+              couple: np.ndarray | None = None, proxy_vertices: int = 60_000,
+              backend: str = "auto") -> tuple[np.ndarray, dict]:
     """Smooth base of a per-vertex field: ``(M + t L) b = M z``, ``t = (detail_scale diag)^2``.
 
     Cotangent ``L`` and Voronoi mass ``M``.  Up to ``DIRECT_MAX_N`` vertices
@@ -79,6 +80,13 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     and no factorisation of the full mesh is needed (at 2.15M vertices that
     factorisation took 20.8 s).
 
+    ``couple`` (p, 2) vertex pairs of different parts that overlap in the
+    view (:func:`~spectral_relief.relief.constraints.overlap_pairs`) join the
+    parts in the smoothing with springs as stiff as a typical mesh edge, so
+    that overlapping parts share their base: scaling the base then moves them
+    together and the detail, which holds the gap between them, keeps the one
+    in front in front.
+
     Returns
     -------
     base : (n,) float array
@@ -91,9 +99,17 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     t = (detail_scale * diag) ** 2
     M = mass_matrix(V, F, kind="voronoi")
-    A = sp.csr_matrix(M + t * cotangent_laplacian(V, F))
-    rhs = np.asarray(M.diagonal()) * z
+    Lc = cotangent_laplacian(V, F)
     n = V.shape[0]
+    if couple is not None and len(couple):
+        E = np.asarray(couple, dtype=np.int64)
+        kappa = float(np.median(np.abs(Lc.data[Lc.data < 0]))) if Lc.nnz else 1.0
+        B = sp.csr_matrix((np.tile([1.0, -1.0], E.shape[0]),
+                           (np.repeat(np.arange(E.shape[0]), 2), E.reshape(-1))),
+                          shape=(E.shape[0], n))
+        Lc = Lc + kappa * sp.csr_matrix(B.T @ B)
+    A = sp.csr_matrix(M + t * Lc)
+    rhs = np.asarray(M.diagonal()) * z
     if n <= DIRECT_MAX_N:
         return factorize(A, backend=backend).solve(rhs), {"method": "direct"}
     from ..prolongation import build_proxy, prolongation_matrix
@@ -109,12 +125,13 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
 
 def compress_depth(V: np.ndarray, F: np.ndarray, depth: float | None, *,
                    detail_scale: float = 0.02, detail: float = 1.0, s_max: float = 1.0,
-                   split: Callable | None = None) -> tuple[np.ndarray, dict]:
+                   split: Callable | None = None, couple: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, dict]:
     """Bring the part in front of the plane within ``depth``, keeping its detail.
 
     The depth ``z`` (clamped at 0) splits into a smooth base ``b``
-    (:func:`heat_base`, or ``split(z)`` returning ``(base, detail)``) and the
-    detail ``z - b``.  The base is scaled (``z' = max(s b + g detail, s z)``,
+    (:func:`heat_base`, its parts joined by the ``couple`` pairs, or
+    ``split(z)`` returning ``(base, detail)``) and the detail ``z - b``.  The base is scaled (``z' = max(s b + g detail, s z)``,
     with the largest ``s`` in [0, ``s_max``] for which ``max(z') <= depth``,
     ``g = detail``); the second term is the plain linear scaling: it takes
     over in hollows near the plane, where subtracting the detail from a
@@ -142,7 +159,7 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float | None, *,
     if split is not None:
         b, d = split(zp)
     else:
-        b, base_info = heat_base(V, F, zp, detail_scale=detail_scale)
+        b, base_info = heat_base(V, F, zp, detail_scale=detail_scale, couple=couple)
         b = np.maximum(b, 0.0)
         d = zp - b
         info["base_solve"] = base_info

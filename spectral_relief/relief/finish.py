@@ -85,7 +85,7 @@ def physical_scale(X: np.ndarray, width: float | None) -> float:
 
 def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float | None,
                   detail_scale: float, detail: float, base: float | None, solid_resolution: int,
-                  split=None, s_max: float = 1.0, timings: dict, say) -> tuple:
+                  split=None, s_max: float = 1.0, couple=None, timings: dict, say) -> tuple:
     """Depth budget, clip at the plane, optional solid.
 
     Returns ``(Xc, clip, surface, solid, grid, budget_info)``: the
@@ -100,7 +100,8 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     t0 = clock()
     say("depth budget")
     Xc, info = compress_depth(X, Fs, None if depth is None else depth / scale,
-                              detail_scale=detail_scale, detail=detail, s_max=s_max, split=split)
+                              detail_scale=detail_scale, detail=detail, s_max=s_max, split=split,
+                              couple=couple)
     timings["depth_budget"] = clock() - t0
     t0 = clock()
     say("clip")

@@ -101,12 +101,16 @@ class ReliefParams:
         ``soft``: the seed's energy (eq. 12), the attenuation points pulled
         with weight ``weight``; ``hard``: pinned exactly (the seed's literal
         option, which leaves pinhole dimples around each point).
-    weight : float, default 1.0
-        Weight ``w`` of soft constraints (> 0).  Lower keeps more of the
-        scene's shape (measured on the shared scans: mean normal deviation
-        31.0 / 32.8 / 34.4 degrees on homer at w = 0.3 / 1 / 10, the depth
-        budget doing the rest); higher pulls the points closer to their
-        targets, toward the hard solve.
+    weight : float, default 10.0
+        Weight ``w`` of soft constraints (> 0).  Lower keeps more of each
+        connected surface's shape and leaves more of the flattening to the
+        depth budget, but a separate part's translation is not resisted by any
+        shape, so at low weight parts slide against each other: measured with
+        ``--width 120 --depth 8 --base 2`` seen from the front, w = 0.1 beat
+        the hard solve on homer and the bunny (normal deviation 20.7 and 33.4
+        degrees against 22.8 and 34.4) while a sheet 5 % in front of a sphere
+        kept only 34 % of its visible vertices visible (w = 10: 100 %); see
+        docs/quality.md.
     connect : {"none", "nearest", "order"}, default "none"
         Scenes of several parts.  ``nearest`` ties each part to its nearest
         parts with weak pseudo-edges; ``order`` adds pseudo-edges between
@@ -172,7 +176,7 @@ class ReliefParams:
     base: float | None = None
     laplacian: str = "uniform"
     constraints: str = "soft"
-    weight: float = 1.0
+    weight: float = 10.0
     connect: str = "none"
     pseudo_weight: float = 1.0
     clearance: float = 0.02

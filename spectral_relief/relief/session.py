@@ -155,13 +155,19 @@ class ReliefSession:
         if p.connect == "nearest":
             return nearest_pseudo_edges(Vs, sc.part, cons, diag=sc.diag, weight=p.pseudo_weight,
                                         pairs=self._nearest)
-        if self._overlap is None:
-            # Translation-invariant: found once on the scene as prepared.
-            self._overlap = overlap_pairs(sc.deformed, sc.faces, sc.vis, sc.part, sc.viewpoint,
-                                          diag=sc.diag)
         return order_pseudo_edges(Vs, sc.faces, sc.vis, sc.part, sc.viewpoint, cons,
                                   diag=sc.diag, weight=p.pseudo_weight, clearance=p.clearance,
-                                  nearest=self._nearest, overlap=self._overlap)
+                                  nearest=self._nearest, overlap=self.overlap)
+
+    @property
+    def overlap(self) -> np.ndarray:
+        """Vertex pairs of different parts that overlap in the view (found once:
+        they do not depend on the plane or the depth)."""
+        if self._overlap is None:
+            sc = self.scene
+            self._overlap = np.zeros((0, 2), np.int64) if sc.nparts <= 1 else overlap_pairs(
+                sc.deformed, sc.faces, sc.vis, sc.part, sc.viewpoint, diag=sc.diag)
+        return self._overlap
 
     # -- solve ---------------------------------------------------------------
     def solve(self, params: ReliefParams | None = None, *, metrics: bool = True, **changes
@@ -258,7 +264,7 @@ class ReliefSession:
         Xc, clip, surface, solid, grid, budget = cut_and_close(
             X, sc.faces, scale=scale, depth=p.depth, detail_scale=p.detail_scale, detail=p.detail,
             base=p.base, solid_resolution=p.solid_resolution, split=split, s_max=s_max,
-            timings=timings, say=say)
+            couple=None if split is not None else self.overlap, timings=timings, say=say)
         if self.solver.name == "spectral":
             budget["spectral_compression"] = float(p.spectral_compression)
 
