@@ -221,7 +221,7 @@ def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices:
         ``Phi = P W``; ``info`` records the proxy size, nnz and the time of each step.
     """
     from .subspace import Subspace
-    from .spectral import eigenpairs
+    from .eigensolve import eigenpairs
 
     V, F = check_mesh_arrays(V, F)
     info: dict = {"kind": "lifted", "proxy_method": method, "smoothing": int(smoothing)}
