@@ -8,7 +8,8 @@ Two entry points:
   depth map use.
 - :func:`depth_map`: a depth image of a mesh seen from a view direction,
   orthographic or perspective, with its background mask and the
-  :class:`Camera` that maps pixels to rays (DESIGN.md section 6).
+  :class:`~spectral_relief.camera.Camera` that maps pixels to rays (DESIGN.md
+  section 6).  Views and cameras come from :mod:`spectral_relief.camera`.
 
 open3d is imported lazily, inside the functions, so importing this module is
 cheap; its failures are re-raised as :class:`~spectral_relief.errors.RenderError`.
@@ -25,21 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import check_mesh_arrays
+from .camera import Camera, basis_from_forward, eye_direction, view_basis
 from .errors import DependencyError, MeshError, ParameterError, RenderError
 
 __all__ = ["RayCaster", "cast_rays", "Camera", "DepthMap", "depth_map", "view_direction"]
-
-#: Named views: the direction the camera looks along (from the viewer toward the
-#: scene).  "front" is the relief frame's convention (viewer on +z, looking -z).
-NAMED_VIEWS = {
-    "front": (0.0, 0.0, -1.0),
-    "back": (0.0, 0.0, 1.0),
-    "left": (1.0, 0.0, 0.0),     # viewer on -x
-    "right": (-1.0, 0.0, 0.0),   # viewer on +x
-    "top": (0.0, -1.0, 0.0),     # viewer on +y
-    "bottom": (0.0, 1.0, 0.0),   # viewer on -y
-}
-
 
 def _open3d():
     try:
@@ -158,6 +148,54 @@ class RayCaster:
         return t, ids
 
 
+    @property
+    def center(self) -> np.ndarray:
+        """The shift applied to coordinates before the float32 conversion, ``(3,)``."""
+        return self._center.copy()
+
+    def cast_block(self, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """First hit of each ray with its barycentric coordinates, all rays in one batch.
+
+        For renderers: ``rays`` is a trusted float32 ``(r, 6)`` block (origin
+        relative to :attr:`center`, then direction), not validated as in :meth:`cast`.
+
+        Returns
+        -------
+        t_hit : (r,) float32 array
+            ``inf`` where the ray misses.
+        triangle_ids : (r,) int64 array
+            ``-1`` where the ray misses.
+        uv : (r, 2) float32 array
+            The hit is ``(1 - u - v) V[f0] + u V[f1] + v V[f2]`` of its triangle ``f``.
+        """
+        o3d = _open3d()
+        try:
+            ans = self._scene.cast_rays(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays)))
+            t = ans["t_hit"].numpy()
+            ids = ans["primitive_ids"].numpy().astype(np.int64)
+            uv = ans["primitive_uvs"].numpy()
+        except Exception as exc:  # noqa: BLE001 - native failure, re-raised as ours
+            raise RenderError(f"open3d ray casting failed on {len(rays)} rays: {exc}") from exc
+        miss = ~np.isfinite(t) | (ids >= self.n_faces) | (ids < 0)
+        t[miss] = np.inf
+        ids[miss] = -1
+        return t, ids, uv
+
+    def occluded_block(self, rays: np.ndarray, *, tfar: float = np.inf) -> np.ndarray:
+        """Whether each ray of a trusted float32 ``(r, 6)`` block (see :meth:`cast_block`)
+        hits the mesh before ``tfar`` (in units of its direction's length), ``(r,)`` bool.
+
+        One batch; shadow and ambient-occlusion rays use it.
+        """
+        o3d = _open3d()
+        try:
+            hit = self._scene.test_occlusions(o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays)),
+                                              tfar=float(tfar))
+            return hit.numpy().astype(bool)
+        except Exception as exc:  # noqa: BLE001 - native failure, re-raised as ours
+            raise RenderError(f"open3d occlusion test failed on {len(rays)} rays: {exc}") from exc
+
+
 def cast_rays(V, F, origins, directions) -> tuple[np.ndarray, np.ndarray]:
     """First hit of each ray with the mesh ``(V, F)``, all rays in one batch.
 
@@ -198,128 +236,26 @@ def cast_rays(V, F, origins, directions) -> tuple[np.ndarray, np.ndarray]:
 # ---------------------------------------------------------------------------
 
 def view_direction(view) -> np.ndarray:
-    """The unit direction the camera looks along, from a name or a 3-vector.
+    """The unit direction the camera looks along (from the eye toward the object).
 
-    Names: ``front`` (looks along -z: the viewer stands on +z, the relief
-    frame's convention), ``back``, ``left``, ``right``, ``top``, ``bottom``; or
-    a string ``"x,y,z"``; or any 3-vector.
+    Kept for the relief and bas-relief callers; it is ``-camera.eye_direction(view)``:
+    a view (a name such as ``"front"``, a string ``"x,y,z"`` or a 3-vector)
+    names the side the viewer stands on, so a vector points from the object
+    toward the eye (see :mod:`spectral_relief.camera`).
+
+    Examples
+    --------
+    >>> view_direction("front").tolist(), view_direction("0,0,2").tolist()
+    ([-0.0, -0.0, -1.0], [-0.0, -0.0, -1.0])
     """
-    if isinstance(view, str):
-        key = view.strip().lower()
-        if key in NAMED_VIEWS:
-            d = np.array(NAMED_VIEWS[key], dtype=np.float64)
-        else:
-            try:
-                d = np.array([float(s) for s in key.split(",")], dtype=np.float64)
-            except ValueError:
-                d = np.zeros(0)
-            if d.shape != (3,):
-                raise ParameterError(
-                    f"view {view!r}: give one of {sorted(NAMED_VIEWS)} or a direction 'x,y,z'")
-    else:
-        d = np.asarray(view, dtype=np.float64).reshape(-1)
-        if d.shape != (3,):
-            raise ParameterError(f"view must be a 3-vector, got shape {d.shape}")
-    n = float(np.linalg.norm(d))
-    if not math.isfinite(n) or n == 0:
-        raise ParameterError(f"view direction {view!r} must be finite and non-zero")
-    return d / n
+    return -eye_direction(view)
 
 
 def _frame(forward: np.ndarray, up) -> tuple[np.ndarray, np.ndarray]:
-    """Right and up unit vectors completing ``forward`` (right-handed: right x up = -forward)."""
-    if up is None:
-        up = np.array([0.0, 1.0, 0.0])
-        if abs(forward @ up) > 0.99:
-            # Looking along y: keep -z "up" in the image for a top view, +z for bottom.
-            up = np.array([0.0, 0.0, -1.0]) if forward[1] < 0 else np.array([0.0, 0.0, 1.0])
-    up = np.asarray(up, dtype=np.float64).reshape(3)
-    u = up - (up @ forward) * forward
-    nu = np.linalg.norm(u)
-    if not nu > 1e-9:
-        raise ParameterError("the up vector must not be parallel to the view direction")
-    u /= nu
-    right = np.cross(forward, u)
+    """Right and up unit vectors completing ``forward`` (kept for the relief code;
+    see :func:`spectral_relief.camera.basis_from_forward`)."""
+    _, right, u = basis_from_forward(forward, up)
     return right, u
-
-
-@dataclass(frozen=True)
-class Camera:
-    """A camera that maps pixels to rays.
-
-    Pixel ``(i, j)`` (row ``i`` from the top, column ``j`` from the left) has
-    its centre at image-plane coordinates
-    ``x = offset[0] + (j - (W - 1) / 2) * step`` along ``right`` and
-    ``y = offset[1] - (i - (H - 1) / 2) * step`` along ``up``.
-
-    - ``orthographic``: ``step`` is in world units; the ray starts at
-      ``origin + x right + y up`` and goes along ``forward``.
-    - ``perspective``: ``step`` is in tangent units; the ray starts at the eye
-      ``origin`` and goes along ``forward + x right + y up``.
-
-    In both cases the ray parameter of a hit is its *planar* depth: distance
-    along ``forward`` from the camera plane (through ``origin``).
-
-    Attributes
-    ----------
-    projection : {"orthographic", "perspective"}
-    origin, forward, right, up : (3,) float arrays
-    step : float
-    offset : (2,) float array
-    shape : (H, W)
-    pixel_size : float
-        World size of one pixel: ``step`` (orthographic), or ``step`` times the
-        distance from the eye to the scene's centre (perspective).
-    fov : float or None
-        Full angle of the long side in degrees (perspective only).
-    """
-
-    projection: str
-    origin: np.ndarray
-    forward: np.ndarray
-    right: np.ndarray
-    up: np.ndarray
-    step: float
-    offset: np.ndarray
-    shape: tuple[int, int]
-    pixel_size: float
-    fov: float | None = None
-
-    def _plane_xy(self) -> tuple[np.ndarray, np.ndarray]:
-        H, W = self.shape
-        x = self.offset[0] + (np.arange(W) - (W - 1) / 2.0) * self.step
-        y = self.offset[1] - (np.arange(H) - (H - 1) / 2.0) * self.step
-        return x, y
-
-    def rays(self) -> tuple[np.ndarray, np.ndarray]:
-        """Origins and directions of all pixels, row-major, each ``(H * W, 3)``."""
-        x, y = self._plane_xy()
-        X = x[None, :, None] * self.right + y[:, None, None] * self.up  # (H, W, 3)
-        X = X.reshape(-1, 3)
-        if self.projection == "orthographic":
-            return self.origin + X, np.broadcast_to(self.forward, X.shape)
-        return np.broadcast_to(self.origin, X.shape), self.forward + X
-
-    def project(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Continuous pixel coordinates and planar depth of 3D points.
-
-        Returns
-        -------
-        rows, cols : (p,) float arrays
-            Pixel-centre coordinates (``rows == i`` at the centre of row i).
-        depth : (p,) float array
-            Distance along ``forward`` from the camera plane.
-        """
-        P = np.asarray(points, dtype=np.float64).reshape(-1, 3) - self.origin
-        depth = P @ self.forward
-        x, y = P @ self.right, P @ self.up
-        if self.projection == "perspective":
-            with np.errstate(divide="ignore", invalid="ignore"):
-                x, y = x / depth, y / depth
-        H, W = self.shape
-        cols = (x - self.offset[0]) / self.step + (W - 1) / 2.0
-        rows = -(y - self.offset[1]) / self.step + (H - 1) / 2.0
-        return rows, cols, depth
 
 
 @dataclass(frozen=True)
@@ -377,8 +313,9 @@ def depth_map(
     V : (n, 3) float array
     F : (m, 3) int array
     view : str or (3,) float array
-        Direction the camera looks along (see :func:`view_direction`);
-        default ``"front"``: looking along -z.
+        The side the viewer stands on (see :func:`spectral_relief.camera.eye_direction`:
+        a vector points from the object toward the eye); default ``"front"``:
+        eye on +z, looking along -z.
     up : (3,) float array, optional
         World direction that appears upward in the image; default +y (or -z /
         +z when looking along y).
@@ -421,8 +358,7 @@ def depth_map(
     if projection not in ("orthographic", "perspective"):
         raise ParameterError(
             f"projection must be 'orthographic' or 'perspective', got {projection!r}")
-    forward = view_direction(view)
-    right, upv = _frame(forward, up)
+    forward, right, upv = view_basis(view, up)
     Vu = V[np.unique(F)]
     center = 0.5 * (Vu.min(axis=0) + Vu.max(axis=0))
     radius = float(np.max(np.linalg.norm(Vu - center, axis=1)))

@@ -138,7 +138,9 @@ def test_perspective_and_views():
     assert np.allclose(rows, ii, atol=1e-3) and np.allclose(cols, jj, atol=1e-3)
     top = depth_map(V, F, view="top", resolution=64)
     assert top.shape[1] == 64 and top.shape[0] < 40  # x by z: 4 x 1
-    assert np.allclose(view_direction("0,0,-2"), [0, 0, -1])
+    # a vector names the side the eye is on: the camera looks back along it
+    assert np.allclose(view_direction("0,0,-2"), [0, 0, 1])
+    assert np.allclose(view_direction("front"), [0, 0, -1])
     with pytest.raises(ParameterError):
         view_direction("sideways")
     with pytest.raises(ParameterError):
