@@ -17,8 +17,9 @@ import numpy as np
 
 from .errors import ParameterError
 
-__all__ = ["ImageDifference", "image_difference", "assert_images_close", "load_png",
-           "check_reference_image", "regenerate_images", "REGEN_ENV"]
+__all__ = ["ImageDifference", "image_difference", "assert_images_close", "ssim", "load_png",
+           "check_reference_image", "regenerate_images", "REGEN_ENV", "midpoint_subdivide",
+           "sphere_on_ground", "shadow_outline_shift", "ground_region"]
 
 #: Set this environment variable to 1 to rewrite reference images.
 REGEN_ENV = "SPECTRAL_RELIEF_REGEN_IMAGES"
@@ -44,24 +45,63 @@ def _as_image(a, name: str) -> np.ndarray:
     return arr
 
 
-def image_difference(actual, expected, *, pixel_tol: int = 16) -> dict:
+def _luma(img: np.ndarray) -> np.ndarray:
+    img = img.astype(np.float64)
+    if img.shape[2] >= 3:
+        return img[:, :, 0] * 0.299 + img[:, :, 1] * 0.587 + img[:, :, 2] * 0.114
+    return img[:, :, 0]
+
+
+def ssim(actual, expected, *, sigma: float = 1.5) -> float:
+    """Mean structural similarity of two uint8 images' luminance (Wang et al. 2004,
+    Gaussian window of ``sigma`` pixels, K1 = 0.01, K2 = 0.03); 1 for equal images."""
+    from scipy.ndimage import gaussian_filter
+
+    x = _luma(_as_image(actual, "actual"))
+    y = _luma(_as_image(expected, "expected"))
+    if x.shape != y.shape:
+        raise ParameterError(f"images differ in shape: actual {x.shape}, expected {y.shape}")
+    c1, c2 = (0.01 * 255) ** 2, (0.03 * 255) ** 2
+    g = lambda a: gaussian_filter(a, sigma, mode="reflect")  # noqa: E731
+    mx, my = g(x), g(y)
+    vx, vy, cxy = g(x * x) - mx * mx, g(y * y) - my * my, g(x * y) - mx * my
+    s = ((2 * mx * my + c1) * (2 * cxy + c2)) / ((mx * mx + my * my + c1) * (vx + vy + c2))
+    return float(s.mean())
+
+
+def _blurred_diff(a: np.ndarray, e: np.ndarray, blur: float) -> np.ndarray:
+    """Largest channel of the (Gaussian-blurred, ``blur`` px) absolute difference, ``(h, w)``."""
+    d = np.abs(a.astype(np.float64) - e.astype(np.float64))
+    if blur > 0:
+        from scipy.ndimage import gaussian_filter
+
+        d = gaussian_filter(d, (blur, blur, 0), mode="nearest")
+    return d.max(axis=2)
+
+
+def image_difference(actual, expected, *, pixel_tol: int = 16, blur: float = 1.0) -> dict:
     """Statistics of ``actual - expected`` (uint8 images of the same shape).
 
     Returns a dict with ``rms`` (RMS over all channels, in 0-255 units),
-    ``max`` (largest channel difference), and ``bad_fraction`` (share of pixels
-    where some channel differs by more than ``pixel_tol``).
+    ``max`` (largest channel difference), ``bad_fraction`` (share of pixels
+    where the difference, blurred by a Gaussian of ``blur`` pixels (0: not
+    blurred), exceeds ``pixel_tol`` in some channel) and ``ssim``.
     """
-    a = _as_image(actual, "actual").astype(np.int16)
-    e = _as_image(expected, "expected").astype(np.int16)
+    a = _as_image(actual, "actual")
+    e = _as_image(expected, "expected")
     if a.shape != e.shape:
         raise ParameterError(f"images differ in shape: actual {a.shape}, expected {e.shape}")
-    d = np.abs(a - e)
+    d = np.abs(a.astype(np.int16) - e.astype(np.int16))
+    if not d.size:
+        return {"rms": 0.0, "max": 0, "bad_fraction": 0.0, "ssim": 1.0}
     return {"rms": float(np.sqrt(np.mean(d.astype(np.float64) ** 2))),
-            "max": int(d.max()) if d.size else 0,
-            "bad_fraction": float(np.mean(d.max(axis=2) > pixel_tol)) if d.size else 0.0}
+            "max": int(d.max()),
+            "bad_fraction": float(np.mean(_blurred_diff(a, e, blur) > pixel_tol)),
+            "ssim": 1.0 if not d.any() else ssim(a, e)}
 
 
-def _diff_image(actual: np.ndarray, expected: np.ndarray, pixel_tol: int) -> np.ndarray:
+def _diff_image(actual: np.ndarray, expected: np.ndarray, pixel_tol: int,
+                blur: float = 0.0) -> np.ndarray:
     """Side by side: expected | actual | difference (amplified, bad pixels in red)."""
     a, e = actual[:, :, :3], expected[:, :, :3]
     if a.shape[2] == 1:
@@ -69,23 +109,28 @@ def _diff_image(actual: np.ndarray, expected: np.ndarray, pixel_tol: int) -> np.
     d = np.abs(a.astype(np.int16) - e.astype(np.int16)).max(axis=2)
     amp = np.clip(d * 4, 0, 255).astype(np.uint8)
     diff = np.repeat(amp[:, :, None], 3, axis=2)
-    diff[d > pixel_tol] = (255, 0, 0)
+    diff[_blurred_diff(a, e, blur) > pixel_tol] = (255, 0, 0)
     return np.concatenate([e, a, diff], axis=1)
 
 
-def assert_images_close(actual, expected, *, rms_tol: float = 2.0, pixel_tol: int = 16,
-                        max_bad_fraction: float = 0.005, diff_path=None) -> dict:
-    """Assert that two images match within tolerances.
+def assert_images_close(actual, expected, *, min_ssim: float = 0.98, pixel_tol: int = 16,
+                        max_bad_fraction: float = 0.005, blur: float = 1.0,
+                        rms_tol: float | None = None, diff_path=None) -> dict:
+    """Assert that two images match perceptually, within tolerances.
 
     Parameters
     ----------
     actual, expected : (h, w[, c]) uint8 arrays
-    rms_tol : float
-        Largest RMS difference allowed, in 0-255 units.
+    min_ssim : float
+        Smallest structural similarity allowed (1: identical).
     pixel_tol : int
-        A pixel is *bad* when a channel differs by more than this.
+        A pixel is *bad* when its blurred difference exceeds this in a channel.
     max_bad_fraction : float
         Largest share of bad pixels allowed.
+    blur : float
+        Gaussian blur of the difference, pixels (0: compare pixel by pixel).
+    rms_tol : float, optional
+        Largest RMS difference allowed, in 0-255 units (not checked by default).
     diff_path : path, optional
         Where to write a diff image (expected | actual | difference) on failure.
 
@@ -104,18 +149,21 @@ def assert_images_close(actual, expected, *, rms_tol: float = 2.0, pixel_tol: in
     if a.shape != e.shape:
         raise ImageDifference(f"images differ in shape: actual {a.shape}, expected {e.shape}",
                               stats={}, diff_path=None)
-    stats = image_difference(a, e, pixel_tol=pixel_tol)
-    if stats["rms"] <= rms_tol and stats["bad_fraction"] <= max_bad_fraction:
+    stats = image_difference(a, e, pixel_tol=pixel_tol, blur=blur)
+    if (stats["ssim"] >= min_ssim and stats["bad_fraction"] <= max_bad_fraction
+            and (rms_tol is None or stats["rms"] <= rms_tol)):
         return stats
     written = None
     if diff_path is not None:
         from .render import save_png
 
-        written = save_png(_diff_image(a, e, pixel_tol), diff_path)
+        written = save_png(_diff_image(a, e, pixel_tol, blur), diff_path)
     raise ImageDifference(
-        f"images differ: RMS {stats['rms']:.3f} (tolerance {rms_tol}), "
-        f"{100 * stats['bad_fraction']:.3f}% of pixels off by more than {pixel_tol} "
-        f"(tolerance {100 * max_bad_fraction:.3f}%), largest difference {stats['max']}"
+        f"images differ: SSIM {stats['ssim']:.4f} (minimum {min_ssim}), "
+        f"{100 * stats['bad_fraction']:.3f}% of pixels off by more than {pixel_tol} after a "
+        f"{blur:g} px blur (tolerance {100 * max_bad_fraction:.3f}%), RMS {stats['rms']:.3f}"
+        + (f" (tolerance {rms_tol})" if rms_tol is not None else "")
+        + f", largest difference {stats['max']}"
         + (f"; diff image: {written}" if written else ""),
         stats=stats, diff_path=written)
 
@@ -155,3 +203,84 @@ def check_reference_image(actual, reference_path, *, diff_dir=None, regenerate: 
                               stats={}, diff_path=None)
     diff = Path(diff_dir) / f"{ref.stem}.diff.png" if diff_dir else ref.with_suffix(".diff.png")
     return assert_images_close(actual, load_png(ref), diff_path=diff, **tolerances)
+
+
+# --------------------------------------------------------------------------- test scenes
+
+def midpoint_subdivide(V, F, times: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Split every triangle into four at its edge midpoints, ``times`` times.
+
+    The surface does not move (new vertices lie on the old edges), so shadows
+    cast by the result must not move either.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    for _ in range(times):
+        E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+        uniq, inv = np.unique(E, axis=0, return_inverse=True)
+        mids = V.shape[0] + inv.reshape(3, -1).T  # (m, 3): edges 01, 12, 20
+        V = np.vstack([V, 0.5 * (V[uniq[:, 0]] + V[uniq[:, 1]])])
+        a, b, c = F.T
+        ab, bc, ca = mids.T
+        F = np.concatenate([np.stack([a, ab, ca], 1), np.stack([b, bc, ab], 1),
+                            np.stack([c, ca, bc], 1), np.stack([ab, bc, ca], 1)])
+    return V, F
+
+
+def sphere_on_ground(nx: int = 24, ny: int = 12, *, sphere_subdivisions: int = 3
+                     ) -> tuple[np.ndarray, np.ndarray, int]:
+    """A sphere (radius 0.5, resting 0.05 above the plane) on a flat 4 x 2 ground
+    grid of ``nx x ny`` vertices in z = 0: the shadow test scene (the issue's
+    24 x 12 grid).  Returns ``(V, F, n_ground_faces)``; ground faces come first.
+    """
+    xs, ys = np.meshgrid(np.linspace(-2.0, 2.0, nx), np.linspace(-1.0, 1.0, ny), indexing="ij")
+    Vg = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    Fg = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    t = (1.0 + 5 ** 0.5) / 2.0
+    Vs = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                   [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    Fs = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
+                   [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
+                   [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+                   [8, 6, 7], [9, 8, 1]])
+    Vs, Fs = midpoint_subdivide(Vs, Fs, sphere_subdivisions)
+    Vs = 0.5 * Vs / np.linalg.norm(Vs, axis=1, keepdims=True) + (0.0, 0.0, 0.55)
+    return np.vstack([Vg, Vs]), np.vstack([Fg, Fs + len(Vg)]), len(Fg)
+
+
+def shadow_outline_shift(a, b, region) -> float:
+    """Mean distance in pixels between the shadow outlines of two renders of a flat
+    ground, over the pixels in ``region`` ((h, w) bool: ground only, no occluder).
+
+    Each pixel's shadow coverage is read from its luminance between the lit and
+    the shadowed ground's levels (so anti-aliased edges count with their
+    sub-pixel position); the area between the two outlines divided by the
+    outline's length is the mean shift along it.
+    """
+    la, lb = _luma(_as_image(a, "a")), _luma(_as_image(b, "b"))
+    region = np.asarray(region, dtype=bool)
+    vals = la[region]
+    lit, dark = float(np.percentile(vals, 99)), float(np.percentile(vals, 1))
+    if lit - dark < 20:
+        raise ParameterError("no shadow on the ground region: lit and shadowed levels are equal")
+    ca = np.clip((lit - la) / (lit - dark), 0.0, 1.0) * region
+    cb = np.clip((lit - lb) / (lit - dark), 0.0, 1.0) * region
+    m = ca > 0.5
+    length = (np.count_nonzero(m[1:] != m[:-1]) + np.count_nonzero(m[:, 1:] != m[:, :-1])) / 1.27
+    # 1.27 ~ 4/pi: a 4-neighbour count over-counts a curve's length on average
+    return float(np.abs(ca - cb).sum() / max(length, 1.0))
+
+
+def ground_region(V, F, n_ground_faces: int, camera, *, margin: int = 2) -> np.ndarray:
+    """Pixels whose centre ray hits one of the first ``n_ground_faces`` faces,
+    ``margin`` pixels away from any other pixel, ``(h, w)`` bool."""
+    from scipy.ndimage import binary_erosion
+
+    from .raycast import RayCaster
+
+    O, D = camera.rays()
+    _, ids = RayCaster(V, F).cast(O, D)
+    g = ((ids >= 0) & (ids < n_ground_faces)).reshape(camera.height, camera.width)
+    return binary_erosion(g, iterations=margin) if margin else g

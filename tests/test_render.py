@@ -1,15 +1,14 @@
-"""Rendering: headless open3d renders checked against ray-cast silhouettes,
-repeatability, reference images, worker crash/hang recovery, sheets and the CLI.
+"""Rendering: ray-cast renders checked against silhouettes, repeatability,
+reference images, colour maps, sheets and the CLI (the renderer's own
+properties, shadows, hue, AO, are in test_raytrace.py; Filament in
+test_render_filament.py).
 
-One renderer (worker process) is shared by the module: its start costs about
-a second or two.  Reference images live in tests/reference_images/; rewrite
-them with SPECTRAL_RELIEF_REGEN_IMAGES=1.
+Reference images live in tests/reference_images/; rewrite them with
+SPECTRAL_RELIEF_REGEN_IMAGES=1.
 """
 
 from __future__ import annotations
 
-import os
-import signal
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ import pytest
 from conftest import grid, icosphere, shared_mesh
 from spectral_relief import render as R
 from spectral_relief.colormap import apply_cmap, colorbar_panel, scalar_range
-from spectral_relief.errors import ParameterError, RenderError
+from spectral_relief.errors import ParameterError
 from spectral_relief.testing import check_reference_image, load_png
 
 REF = Path(__file__).parent / "reference_images"
@@ -27,13 +26,8 @@ SIZE = (160, 120)
 
 @pytest.fixture(scope="module")
 def renderer():
-    r = R.Renderer(timeout=60)
-    try:
-        r.render_colors(*icosphere(0), np.ones((12, 3)), R.fit_camera(icosphere(0)[0], size=SIZE))
-    except RenderError as exc:  # pragma: no cover - a machine without the drivers
-        pytest.skip(f"rendering unavailable here: {exc}")
-    yield r
-    r.close()
+    with R.Renderer() as r:
+        yield r
 
 
 def bumpy_relief(n: int = 48):
@@ -97,24 +91,6 @@ def test_perspective_differs_from_orthographic(renderer):
     assert iou(a, b) < 0.98
 
 
-def test_shadow_is_cast_by_an_occluder():
-    # a tall block on a plane, light from +x at 20 degrees: plane vertices on -x
-    # side of the block are in its shadow, the others are lit
-    Vp, Fp = grid(21, 21, size=2.0)
-    Vp[:, :2] -= 1.0
-    Vb, Fb = icosphere(2, radius=0.3)
-    Vb[:, 2] = Vb[:, 2] * 2 + 0.6
-    V = np.vstack([Vp, Vb])
-    F = np.vstack([Fp, Fb + len(Vp)])
-    cam = R.fit_camera(V, view="z", size=SIZE)
-    s = R.vertex_shading(V, F, cam, "raking:20:0")  # azimuth 0: from image right (+x)
-    on_plane = np.arange(len(Vp))
-    behind = on_plane[(Vp[:, 0] < -0.5) & (Vp[:, 0] > -0.9) & (np.abs(Vp[:, 1]) < 0.1)]
-    front = on_plane[(Vp[:, 0] > 0.5) & (np.abs(Vp[:, 1]) < 0.1)]
-    assert behind.size and front.size
-    assert s[behind].max() < s[front].min()
-
-
 # ------------------------------------------------------------------ determinism and references
 
 def test_two_renders_are_identical(renderer):
@@ -128,13 +104,11 @@ def test_two_renders_are_identical(renderer):
 def test_reference_images(renderer, tmp_path):
     V, F = bumpy_relief(32)
     img = renderer.render_mesh(V, F, size=SIZE, light="raking:25")
-    check_reference_image(img, REF / "relief_raking.png", diff_dir=tmp_path,
-                          rms_tol=2.0, pixel_tol=24, max_bad_fraction=0.01)
+    check_reference_image(img, REF / "relief_raking.png", diff_dir=tmp_path)
     Vs, Fs = icosphere(2)
     img = renderer.render_mesh(Vs, Fs, size=SIZE, light="studio", scalars=Vs[:, 2],
                                colorbar=True)
-    check_reference_image(img, REF / "sphere_scalars.png", diff_dir=tmp_path,
-                          rms_tol=2.0, pixel_tol=24, max_bad_fraction=0.01)
+    check_reference_image(img, REF / "sphere_scalars.png", diff_dir=tmp_path)
 
 
 def test_colors_come_out_as_given(renderer):
@@ -190,54 +164,6 @@ def test_eigenvector_sheet_rejects_bad_indices(renderer):
     V, F = icosphere(1)
     with pytest.raises(ParameterError, match="out of range"):
         R.eigenvector_sheet(V, F, np.zeros((len(V), 3)), [0, 5], renderer=renderer)
-
-
-# ------------------------------------------------------------------ worker robustness
-
-def test_worker_crash_is_recovered(renderer):
-    V, F = icosphere(2)
-    a = renderer.render_mesh(V, F, size=SIZE)
-    pid = renderer.pid
-    assert pid is not None and pid != os.getpid()
-    os.kill(pid, signal.SIGKILL)
-    b = renderer.render_mesh(V, F, size=SIZE)  # restarted transparently
-    assert renderer.pid != pid
-    assert np.array_equal(a, b)
-
-
-def test_hung_worker_times_out_and_restarts():
-    V, F = icosphere(1)
-    with R.Renderer(timeout=3) as r:
-        r.render_mesh(V, F, size=(64, 48))
-        pid = r.pid
-        os.kill(pid, signal.SIGSTOP)  # a hang: the worker never answers
-        try:
-            img = r.render_mesh(V, F, size=(64, 48))
-        finally:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        assert r.pid != pid and r.stats["failures"] == 1
-        assert foreground(img).any()
-
-
-def test_unavailable_renderer_raises_one_line_error(monkeypatch):
-    # no Vulkan driver: open3d's Filament aborts the worker at start
-    monkeypatch.setenv("VK_ICD_FILENAMES", "/nonexistent/icd.json")
-    with R.Renderer(timeout=20, start_timeout=60) as r:
-        with pytest.raises(RenderError) as info:
-            r.render_mesh(*icosphere(0), size=(32, 32))
-    assert "\n" not in str(info.value).strip()
-
-
-def test_size_change_restarts_worker(renderer):
-    V, F = icosphere(1)
-    starts = renderer.stats["starts"]
-    img = renderer.render_mesh(V, F, size=(100, 80))
-    assert img.shape == (80, 100, 3)
-    renderer.render_mesh(V, F, size=SIZE)
-    assert renderer.stats["starts"] == starts + 2
 
 
 # ------------------------------------------------------------------ parameters, colour maps, sheets
@@ -389,6 +315,7 @@ def test_bunny_render_matches_silhouette(renderer):
     from spectral_relief.io import load
 
     m = load(shared_mesh("stanford-bunny.obj"))
-    img = renderer.render_mesh(m.V, m.F, size=SIZE, light="raking:25")
+    # one ray per pixel: the silhouette is the camera's, without anti-aliased fringes
+    img = renderer.render_mesh(m.V, m.F, size=SIZE, light="raking:25", supersample=1)
     mask = R.silhouette_mask(m.V, m.F, R.fit_camera(m.V, size=SIZE))
     assert iou(foreground(img), mask) >= 0.98

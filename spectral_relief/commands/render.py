@@ -37,15 +37,16 @@ def _scalars(mesh, spec: str, view):
     """Per-vertex scalars, colour map, symmetric range and label for --color."""
     import numpy as np
 
+    from ..camera import eye_direction
     from ..errors import ParameterError
-    from ..render import _parse_view
 
     kind, _, arg = spec.partition(":")
     kind = kind.strip().lower()
     if kind == "none":
         return None
     if kind == "depth":
-        d, _ = _parse_view(view if not isinstance(view, list) else view[0])
+        # height toward the eye: near is bright
+        d = eye_direction(view if not isinstance(view, list) else view[0])
         return mesh.V @ d, "viridis", False, "depth"
     if kind == "eigen":
         try:
@@ -122,10 +123,9 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
     images = []
     for v in views:
         if sc is not None and color.startswith("depth") and len(views) > 1:
-            from ..render import _parse_view
+            from ..camera import eye_direction
 
-            d, _ = _parse_view(v)
-            kwargs["scalars"] = m.V @ d
+            kwargs["scalars"] = m.V @ eye_direction(v)
         images.append(render_mesh(m.V, m.F, view=v, **kwargs))
     if len(images) == 1:
         image = images[0]

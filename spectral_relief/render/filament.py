@@ -1,9 +1,14 @@
-"""The :class:`Renderer` (a restartable worker process around open3d's offscreen
-renderer) and :func:`render_mesh`."""
+"""The Filament path: :class:`FilamentRenderer`, a restartable worker process around
+open3d's offscreen rasteriser, with lighting baked per vertex.
+
+No longer the default (see :mod:`spectral_relief.render.raytrace`): kept so
+that ``tools/bench render`` can compare the two, and for machines where a
+rasteriser is wanted.  It needs Mesa's Vulkan driver (``libvulkan1``,
+``mesa-vulkan-drivers``) and EGL, which ``tools/setup`` no longer installs.
+"""
 
 from __future__ import annotations
 
-import atexit
 import os
 import pickle
 import select
@@ -12,20 +17,30 @@ import subprocess
 import sys
 import tempfile
 import threading
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from .._validate import check_mesh_arrays
 from ..errors import ParameterError, RenderError
-from .camera import Camera, _size, fit_camera
+from ..camera import Camera, fit_camera
+from ..camera import image_size as _size
+from .raytrace import material
 from .shading import vertex_shading
 
-__all__ = ["Renderer", "render_mesh", "shared_renderer", "DEFAULT_COLOR"]
+__all__ = ["FilamentRenderer", "worker_camera"]
 
-#: The plain material colour: a light clay, so that shading reads.
-DEFAULT_COLOR = (0.86, 0.84, 0.80)
+
+def worker_camera(camera: Camera) -> dict:
+    """The camera as the render worker's dict (eye, centre, up, near/far, window at near)."""
+    left, right, bottom, top = camera.window
+    near = camera.near if camera.near is not None else 1e-3
+    far = camera.far if camera.far is not None else 1e3
+    scale = 1.0 if camera.projection == "orthographic" else near
+    center = camera.eye + camera.forward * 0.5 * (near + far)
+    return {"projection": camera.projection, "eye": camera.eye.tolist(), "center": center.tolist(),
+            "up": np.asarray(camera.up, dtype=np.float64).tolist(), "near": near, "far": far,
+            "window": [left * scale, right * scale, bottom * scale, top * scale]}
 
 # --------------------------------------------------------------------------- worker
 
@@ -36,7 +51,7 @@ def _env_float(name: str, default: float) -> float:
         return default
 
 
-class Renderer:
+class FilamentRenderer:
     """An offscreen renderer, started once per process and reused for many images.
 
     Caches a worker subprocess (:mod:`spectral_relief._render_worker`) that has
@@ -59,7 +74,7 @@ class Renderer:
 
     Examples
     --------
-    >>> with Renderer() as r:                                # doctest: +SKIP
+    >>> with FilamentRenderer() as r:                                # doctest: +SKIP
     ...     img = r.render_mesh(V, F, light="raking:20")
     """
 
@@ -130,7 +145,7 @@ class Renderer:
         with self._lock:
             self._stop()
 
-    def __enter__(self) -> "Renderer":
+    def __enter__(self) -> "FilamentRenderer":
         return self
 
     def __exit__(self, *exc) -> None:
@@ -207,12 +222,14 @@ class Renderer:
         """Rasterise a mesh with given per-vertex colours (no lighting), ``(h, w, 3)`` uint8."""
         # The worker draws in float32: centre the model on the camera's target
         # first, so precision does not depend on where the model sits.
-        c = np.asarray(camera.center, dtype=np.float64)
-        camera = replace(camera, eye=tuple(np.asarray(camera.eye) - c), center=(0.0, 0.0, 0.0))
+        wc = worker_camera(camera)
+        c = np.asarray(wc["center"], dtype=np.float64)
+        wc["eye"] = (np.asarray(wc["eye"]) - c).tolist()
+        wc["center"] = [0.0, 0.0, 0.0]
         msg = {"op": "render", "V": np.ascontiguousarray(np.asarray(V, dtype=np.float64) - c),
                "F": np.ascontiguousarray(F, dtype=np.int32),
                "C": np.ascontiguousarray(np.clip(colors, 0.0, 1.0), dtype=np.float64),
-               "camera": camera.to_worker(), "background": [float(c) for c in background]}
+               "camera": wc, "background": [float(c) for c in background]}
         size = (camera.width, camera.height)
         with self._lock:
             last = None
@@ -242,38 +259,20 @@ class Renderer:
                     colorbar_label: str | None = None, camera: Camera | None = None,
                     up=None) -> np.ndarray:
         """Render a mesh to an ``(h, w, 3)`` uint8 image; see :func:`render_mesh`."""
-        from ..colormap import apply_cmap, colorbar_panel, scalar_range
+        from ..colormap import apply_cmap, colorbar_panel
 
         V, F = check_mesh_arrays(V, F)
         if F.shape[0] == 0:
             raise ParameterError("cannot render a mesh without faces")
         w, h = _size(size)
         n = V.shape[0]
-        given = sum(x is not None for x in (color, vertex_colors, scalars))
-        if given > 1:
-            raise ParameterError("give at most one of color, vertex_colors and scalars")
-        lo = hi = None
-        if scalars is not None:
-            s = np.asarray(scalars, dtype=np.float64).reshape(-1)
-            if s.shape[0] != n:
-                raise ParameterError(f"scalars has {s.shape[0]} values but the mesh has {n} vertices")
-            lo, hi = scalar_range(s)
-            lo = lo if vmin is None else float(vmin)
-            hi = hi if vmax is None else float(vmax)
-            base = apply_cmap(s, cmap=cmap, vmin=lo, vmax=hi)
-        elif vertex_colors is not None:
-            base = np.asarray(vertex_colors, dtype=np.float64)
-            if base.shape != (n, 3):
-                raise ParameterError(f"vertex_colors must have shape ({n}, 3), got {base.shape}")
-            if base.size and np.nanmax(base) > 1.0:  # 0-255 colours
-                base = base / 255.0
+        mat = material(n, color=color, vertex_colors=vertex_colors, scalars=scalars, cmap=cmap,
+                       vmin=vmin, vmax=vmax)
+        lo, hi = mat.vmin, mat.vmax
+        if mat.scalars is not None:
+            base = apply_cmap(mat.scalars, cmap=cmap, vmin=lo, vmax=hi)
         else:
-            rgb = np.asarray(DEFAULT_COLOR if color is None else color, dtype=np.float64).reshape(-1)
-            if rgb.shape != (3,):
-                raise ParameterError(f"color must be (r, g, b), got {color!r}")
-            if rgb.max() > 1.0:
-                rgb = rgb / 255.0
-            base = np.broadcast_to(rgb, (n, 3))
+            base = np.broadcast_to(mat.colors, (n, 3))
         bar_w = 0
         if colorbar and scalars is not None:
             bar_w = max(60, min(120, w // 7))
@@ -289,70 +288,3 @@ class Renderer:
                                                 background=background, label=colorbar_label)
         return img
 
-
-_shared: Renderer | None = None
-_shared_lock = threading.Lock()
-
-
-def shared_renderer() -> Renderer:
-    """The process-wide :class:`Renderer` that :func:`render_mesh` uses."""
-    global _shared
-    with _shared_lock:
-        if _shared is None:
-            _shared = Renderer()
-            atexit.register(_shared.close)
-        return _shared
-
-
-def render_mesh(V, F, *, view="z", projection: str = "orthographic", size=(800, 600),
-                light="raking:25", color=None, vertex_colors=None, scalars=None,
-                cmap: str = "viridis", colorbar: bool = False, background=(1.0, 1.0, 1.0),
-                renderer: Renderer | None = None, **kwargs) -> np.ndarray:
-    """Render a mesh offscreen to an image.
-
-    Parameters
-    ----------
-    V : (n, 3) float array
-    F : (m, 3) int array
-    view : str or (3,) float
-        Named axis (``"z"``: eye on +z looking toward -z; ``"-z"``, ``"x"``, ``"-x"``,
-        ``"y"``, ``"-y"``, ``"iso"``) or a vector from the object toward the eye.
-        The camera frames the mesh's extent.
-    projection : {"orthographic", "perspective"}
-    size : (width, height) int
-    light : str
-        ``"raking[:ELEVATION[:AZIMUTH]]"`` (grazing light with cast shadows),
-        ``"studio"``, ``"headlight"`` or ``"flat"``; see :func:`parse_light`.
-    color : (3,) float, optional
-        Plain material colour (default a light clay).
-    vertex_colors : (n, 3) float array, optional
-        A colour per vertex, in [0, 1] (or 0-255).
-    scalars : (n,) float array, optional
-        A value per vertex, coloured through ``cmap`` (``vmin``/``vmax`` keywords
-        fix the range).
-    cmap : str
-        ``"viridis"``, ``"coolwarm"`` or ``"gray"``.
-    colorbar : bool
-        Draw a colour bar with the range on the right (with ``scalars``).
-    background : (3,) float
-    renderer : Renderer, optional
-        Default: the process-wide shared one.
-    **kwargs
-        ``up`` (image up vector), ``vmin``/``vmax`` (scalar range),
-        ``colorbar_label``, ``camera`` (a :class:`Camera` to use as is).
-
-    Returns
-    -------
-    (h, w, 3) uint8 array
-
-    Raises
-    ------
-    RenderError
-        When rendering is unavailable (no Vulkan/EGL driver) or the renderer failed.
-    ParameterError
-        For bad options.
-    """
-    r = renderer if renderer is not None else shared_renderer()
-    return r.render_mesh(V, F, view=view, projection=projection, size=size, light=light,
-                         color=color, vertex_colors=vertex_colors, scalars=scalars, cmap=cmap,
-                         colorbar=colorbar, background=background, **kwargs)

@@ -11,8 +11,8 @@ import numpy as np
 
 from .._validate import check_mesh_arrays
 from ..errors import ParameterError
-from .camera import fit_camera
-from .renderer import Renderer, shared_renderer
+from ..camera import fit_camera
+from .raytrace import Renderer, shared_renderer
 
 __all__ = ["save_png", "render_sheet", "eigenvector_sheet"]
 

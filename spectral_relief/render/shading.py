@@ -1,4 +1,4 @@
-"""Per-vertex lighting (raking light with ray-cast shadows, studio, headlight) and
+"""Light presets, vertex normals, the Filament path's per-vertex lighting, and
 per-vertex fields used as colours (mean curvature, distance to a reference)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 
 from .._validate import check_mesh_arrays
 from ..errors import ParameterError
-from .camera import Camera
+from ..camera import Camera
 
 __all__ = ["vertex_normals", "parse_light", "vertex_shading", "mean_curvature", "distance_to_mesh"]
 
@@ -79,6 +79,8 @@ def parse_light(light) -> _Light:
 
 
 def _light_dir(camera: Camera, elevation: float, azimuth: float) -> np.ndarray:
+    """Unit vector toward a light ``elevation`` degrees above the image plane, from
+    ``azimuth`` degrees counter-clockwise from the image's right."""
     f, r, u = camera.axes()
     el, az = math.radians(elevation), math.radians(azimuth)
     return math.cos(el) * (math.cos(az) * r + math.sin(az) * u) - math.sin(el) * f
@@ -86,6 +88,10 @@ def _light_dir(camera: Camera, elevation: float, azimuth: float) -> np.ndarray:
 
 def vertex_shading(V, F, camera: Camera, light="raking:25", *, normals=None) -> np.ndarray:
     """Brightness of each vertex under ``light`` seen by ``camera``, ``(n,)`` in [0, 1].
+
+    The Filament path's lighting (baked into vertex colours, so shadow edges
+    follow the mesh resolution); the default renderer shades per pixel
+    (:mod:`spectral_relief.render.raytrace`).
 
     Normals are turned toward the eye (two-sided lighting, so that meshes with
     inconsistent face orientation still read).  The raking light casts

@@ -1,0 +1,129 @@
+"""Per-pixel lighting for the ray-cast renderer: light rigs, the ambient-occlusion
+pattern, and how light modulates a colour (numpy only).
+
+Every function works on flat arrays of samples (one row per primary-ray hit),
+so that the renderer shades a whole image in a few vectorised passes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera import Camera
+from .shading import _Light, _light_dir, parse_light
+
+__all__ = ["LightRig", "light_rig", "ao_directions", "onb", "modulate"]
+
+#: Blinn-Phong exponent and weight of the small specular term.
+SPEC_EXPONENT = 40.0
+SPEC_WEIGHT = 0.10
+#: Colour maps keep this share of their value in the darkest shadow, so the hue stays readable.
+CMAP_FLOOR = 0.5
+
+
+@dataclass(frozen=True)
+class LightRig:
+    """Directional lights of a preset, in world coordinates.
+
+    ``I = ambient * ao + head * |n . e| + sum_k weight_k * min(gain_k * max(n . L_k, 0), 1) * visible_k``
+    plus a specular highlight of the first light.  ``shadows[k]``: whether
+    light ``k`` casts shadows (shadow rays).
+
+    Attributes
+    ----------
+    directions : (k, 3) float array
+        Unit vectors from the surface toward each light.
+    weights, gains : (k,) float arrays
+    shadows : tuple of bool
+    ambient, head : float
+    flat : bool
+        No shading at all (colours as given).
+    """
+
+    directions: np.ndarray
+    weights: np.ndarray
+    gains: np.ndarray
+    shadows: tuple
+    ambient: float
+    head: float
+    flat: bool = False
+
+
+def light_rig(light, camera: Camera) -> LightRig:
+    """The lights of a preset (see :func:`~spectral_relief.render.parse_light`) for ``camera``.
+
+    - raking: one grazing key light with shadows; a face toward the viewer gets
+      0.8 of it whatever the elevation, slopes toward the light brighten.
+    - studio: key (45 deg, upper left) and fill (15 deg, lower right), both
+      with shadows, plus some headlight.
+    - headlight: a light at the eye; its shadows are hidden behind what they
+      fall on (exactly so in orthographic views), so no shadow rays.
+    - flat: no shading.
+    """
+    spec: _Light = parse_light(light)
+    none = np.zeros((0, 3))
+    if spec.kind == "flat":
+        return LightRig(none, np.zeros(0), np.zeros(0), (), 1.0, 0.0, flat=True)
+    if spec.kind == "headlight":
+        return LightRig(none, np.zeros(0), np.zeros(0), (), 0.25, 0.75)
+    if spec.kind == "studio":
+        return LightRig(np.stack([_light_dir(camera, 45.0, 135.0), _light_dir(camera, 15.0, 330.0)]),
+                        np.array([0.55, 0.2]), np.array([1.0, 1.0]), (True, True), 0.15, 0.15)
+    gain = 0.8 / max(math.sin(math.radians(spec.elevation)), 0.15)
+    return LightRig(_light_dir(camera, spec.elevation, spec.azimuth)[None, :], np.array([0.75]),
+                    np.array([gain]), (True,), 0.12, 0.13)
+
+
+def onb(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangents ``(t, b)`` completing unit normals ``n`` (r, 3) to orthonormal frames
+    (Duff et al. 2017, branchless)."""
+    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
+    a = -1.0 / (sign + n[:, 2])
+    b = n[:, 0] * n[:, 1] * a
+    t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=1)
+    bt = np.stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]], axis=1)
+    return t, bt
+
+
+def ao_directions(count: int) -> np.ndarray:
+    """A fixed cosine-weighted pattern of ``count`` hemisphere directions ``(count, 3)``
+    around +z (a golden-angle spiral), the same on every run."""
+    i = np.arange(count) + 0.5
+    r = np.sqrt(i / count)
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(1.0 - r * r, 0.0))], 1)
+
+
+def pixel_rotation(pixel: np.ndarray, width: int) -> np.ndarray:
+    """A fixed per-pixel rotation angle of the AO pattern (interleaved gradient
+    noise, Jimenez 2014), so that neighbouring pixels sample different
+    directions and AO reads as fine grain rather than bands."""
+    x = (pixel % width).astype(np.float64)
+    y = (pixel // width).astype(np.float64)
+    return 2.0 * math.pi * np.modf(52.9829189 * np.modf(0.06711056 * x + 0.00583715 * y)[0])[0]
+
+
+def modulate(base: np.ndarray, intensity: np.ndarray, spec: np.ndarray, *,
+             colormap: bool) -> np.ndarray:
+    """Shaded colours ``(r, 3)`` in [0, 1] from unlit ``base`` colours.
+
+    Plain materials: ``base * intensity + spec``.  Colour maps: the value is
+    scaled within ``[CMAP_FLOOR, 1]`` and the highlight is white; scaling and
+    adding white keep the hue, and a colour that would clip is scaled back
+    rather than clipped per channel, so the hue at every pixel is the unlit
+    map's.
+    """
+    k = np.clip(intensity, 0.0, 1.0).astype(np.float32)
+    s = np.asarray(spec, dtype=np.float32)
+    if colormap:
+        k = CMAP_FLOOR + (1.0 - CMAP_FLOOR) * k
+        s = 0.5 * s
+    rgb = base.astype(np.float32) * k[:, None]
+    rgb += s[:, None]
+    peak = rgb.max(axis=1)
+    over = np.flatnonzero(peak > 1.0)
+    rgb[over] /= peak[over, None]
+    return rgb
