@@ -379,8 +379,8 @@ def test_batch_20_meshes_with_failures(batch_dir, cluster, capsys):
     _check_full_run(job, run_batch(job, scheduler=c.scheduler_address, progress=False),
                     expect_ran=0)
     page = (job.output_folder / "report.html").read_text()
-    assert page.count("<tr class=") == N_INPUTS
-    assert page.count('<tr class="failed"') == 2
+    assert page.count(' row" data-key=') == N_INPUTS
+    assert page.count('<tr class="failed row"') == 2
     assert "the file is empty" in page
 
 

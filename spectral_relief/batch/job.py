@@ -27,7 +27,7 @@ folder and naming pattern, and the cluster to run on::
     recycle_memory = "3GiB"             # ... or above this resident size (default 60 % of memory)
 
     [report]                            # optional
-    thumbnails = true                   # render a thumbnail per mesh (spectral_relief.render)
+    thumbnails = true                   # a thumbnail per mesh (default; false: none)
     thumbnail_size = [160, 120]
 
 Booleans become flags (``ascii = true`` -> ``--ascii``; ``--x/--no-x`` options
@@ -124,7 +124,7 @@ class Job:
     retries: int = 2
     tasks_per_worker: int | None = None
     recycle_memory: int | None = None
-    thumbnails: bool = False
+    thumbnails: bool = True
     thumbnail_size: tuple[int, int] = (160, 120)
     lines: dict = field(default_factory=dict, compare=False, repr=False)
 
@@ -372,7 +372,7 @@ class _Parser:
 
         rep = data.get("report", {})
         self.check_keys("report", rep)
-        thumbs = self.typed("report", "thumbnails", rep.get("thumbnails", False), (bool,), "true or false")
+        thumbs = self.typed("report", "thumbnails", rep.get("thumbnails", True), (bool,), "true or false")
         tsize = rep.get("thumbnail_size", [160, 120])
         if (not isinstance(tsize, list) or len(tsize) != 2
                 or not all(isinstance(x, int) and not isinstance(x, bool) and 16 <= x <= 2048 for x in tsize)):

@@ -73,16 +73,20 @@ def _task(job: Job, inp: Input, names: list[str | None]) -> dict:
     """The plain-data description of one input's work, sent to a worker."""
     steps = [{"run": s.run, "args": list(s.args), "label": s.label, "output": n,
               "mesh_output": s.output_is_mesh} for s, n in zip(job.steps, names)]
-    thumb = None
+    thumb = before = None
     if job.thumbnails:
+        from .thumbs import RELIEF_STEPS
+
         base = f"{inp.reldir}/{inp.path.name}" if inp.reldir else inp.path.name
         thumb = {"path": f"{THUMBS_DIR}/{base}.png", "size": list(job.thumbnail_size)}
+        if any(s.run in RELIEF_STEPS for s in job.steps):
+            before = {"path": f"{THUMBS_DIR}/{base}.before.png", "size": list(job.thumbnail_size)}
     recycle = job.recycle_memory
     if recycle is None and job.memory:
         recycle = int(0.6 * job.memory)  # well before the nanny's kill at 95 %
     return {"input": str(inp.path), "key": inp.key, "out": str(job.output_folder),
             "steps": steps, "job": job.signature(), "input_stat": inp.stat(),
-            "thumbnail": thumb, "tasks_per_worker": job.tasks_per_worker,
+            "thumbnail": thumb, "thumbnail_before": before, "tasks_per_worker": job.tasks_per_worker,
             "recycle_memory": recycle}
 
 
@@ -288,10 +292,10 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
             cluster = local_cluster(n_workers, memory=job.memory, retries=job.retries)
             client = Client(cluster)
         n_workers = n_workers or len(client.scheduler_info().get("workers", {}))
-        from .worker import process_input
+        from .thumbs import process_with_before
 
         for i, (inp, task) in enumerate(todo):
-            fut = client.submit(process_input, task, key=f"spectral-relief-batch-{i}-{task['job']}-"
+            fut = client.submit(process_with_before, task, key=f"spectral-relief-batch-{i}-{task['job']}-"
                                 f"{abs(hash(inp.key)) % 10**8}", pure=False, retries=job.retries)
             futures[fut] = task
         bar = tqdm(total=len(todo), file=sys.stderr, unit="mesh", disable=not progress,

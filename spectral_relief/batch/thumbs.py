@@ -1,0 +1,47 @@
+"""Before/after thumbnails for the batch report.
+
+The worker (:func:`spectral_relief.batch.worker.process_input`) renders the
+last mesh of an input's steps; for steps that turn a mesh into a relief, the
+report also shows the input it started from.  :func:`process_with_before`
+runs the worker's function and then renders that *before* picture, in the
+same worker process, with the same renderer and view.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .worker import part_name, process_input
+
+__all__ = ["RELIEF_STEPS", "process_with_before"]
+
+#: Steps whose output is a relief of their input: their rows show a before/after pair.
+RELIEF_STEPS = ("relief", "basrelief")
+
+
+def process_with_before(task: dict) -> dict:
+    """:func:`process_input`, then the input's own thumbnail when ``task["thumbnail_before"]``
+    (``{"path", "size"}``) is set and the input succeeded; failures only note it
+    (``record["thumbnail_before_error"]``)."""
+    record = process_input(task)
+    spec = task.get("thumbnail_before")
+    if not spec or record.get("status") != "ok":
+        return record
+    target = Path(task["out"]) / spec["path"]
+    tmp = part_name(target)
+    try:
+        from .. import render
+        from ..io import load
+
+        target.parent.mkdir(parents=True, exist_ok=True)
+        m = load(task["input"])
+        # the view and size of the worker's own thumbnail, so the pair compares
+        render.save_png(render.render_mesh(m.V, m.F, view="iso", size=tuple(spec["size"])), tmp)
+        os.replace(tmp, target)
+        record["thumbnail_before"] = spec["path"]
+    except Exception as exc:  # noqa: BLE001 - a missing thumbnail must not fail the input
+        record["thumbnail_before_error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+    finally:
+        tmp.unlink(missing_ok=True)
+    return record
