@@ -137,9 +137,9 @@ def view_basis(view, up=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
     Examples
     --------
-    >>> f, r, u = view_basis("top")
-    >>> f.tolist(), r.tolist(), u.tolist()
-    ([-0.0, -1.0, -0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0])
+    >>> # looking down: +x to the image's right, -z up in the image
+    >>> [(a + 0.0).round(3).tolist() for a in view_basis("top")]
+    [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]
     """
     d, default_up = _lookup(view)
     return basis_from_forward(-d, default_up if up is None else up)
@@ -305,8 +305,8 @@ def fit_camera(V, *, view="z", projection: str = "orthographic", size=(800, 600)
     Examples
     --------
     >>> cam = fit_camera([[0, 0, 0], [1, 1, 0]], size=(40, 30))
-    >>> cam.shape, cam.forward.tolist()
-    ((30, 40), [-0.0, -0.0, -1.0])
+    >>> cam.shape, (cam.forward + 0.0).tolist()
+    ((30, 40), [0.0, 0.0, -1.0])
     """
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
     w, h = image_size(size)

@@ -133,8 +133,9 @@ class Renderer:
     # ------------------------------------------------------------------ shading
     def _shade(self, sc: _Scene, camera: Camera, rows, cols, rig, mat: _Material, normals: str,
                ao: int, background: np.ndarray, pixel: np.ndarray):
-        """Colours ``(p, 3)`` float32, coverage and first-light shadow flags of rays through
-        pixel coordinates.  Works in float32, relative to the caster's centre."""
+        """Colours ``(p, 3)`` float32, coverage, first-light shadow flags and an edge signal
+        (the colour's channel sum lit without AO, so AO's grain does not mark edges) of
+        rays through pixel coordinates.  Works in float32, relative to the caster's centre."""
         O, D = camera.rays_at(rows, cols, shift=sc.caster.center, dtype=np.float32)
         rays = np.empty((O.shape[0], 6), dtype=np.float32)
         rays[:, :3] = O
@@ -144,9 +145,10 @@ class Renderer:
         out = np.empty((len(t), 3), dtype=np.float32)
         out[:] = background
         shadow = np.zeros(len(t), dtype=bool)
+        signal = np.zeros(len(t), dtype=np.float32)
         h = np.flatnonzero(hit)
         if h.size == 0:
-            return out, hit, shadow
+            return out, hit, shadow, signal
         fid = ids[h]
         u, v = uv[h, 0], uv[h, 1]
         w = np.stack([1.0 - u - v, u, v], axis=1)
@@ -168,7 +170,8 @@ class Renderer:
         base = self._base(sc, mat, tri, w)
         if rig.flat:
             out[h] = base
-            return out, hit, shadow
+            signal[h] = base.sum(axis=1)
+            return out, hit, shadow, signal
         P = rays[h, :3] + t[h, None] * Dh
         P += np.float32(2e-5 * sc.radius) * Ng  # shadow and AO rays start just off the surface
         head = np.clip(_dot(N, to_eye), 0.0, 1.0)
@@ -194,7 +197,8 @@ class Renderer:
         occl = self._ambient_occlusion(sc, P, Ng, pixel[h], camera.width, ao) if ao else 1.0
         intensity = float(rig.ambient) * occl + direct * (0.75 + 0.25 * occl)
         out[h] = modulate(base, intensity, spec, colormap=mat.scalars is not None)
-        return out, hit, shadow
+        signal[h] = base.sum(axis=1) * np.minimum(float(rig.ambient) + direct, 1.0) + 3.0 * spec
+        return out, hit, shadow, signal
 
     @staticmethod
     def _base(sc: _Scene, mat: _Material, tri: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -241,9 +245,10 @@ class Renderer:
         H, W = camera.shape
         pix = np.arange(H * W)
         rows, cols = np.divmod(pix, W)
-        rgb, hit, shadow = self._shade(sc, camera, rows, cols, rig, material, normals, ao, bg, pix)
+        rgb, hit, shadow, signal = self._shade(sc, camera, rows, cols, rig, material, normals, ao,
+                                               bg, pix)
         if ss > 1:
-            edge = _edges(rgb.reshape(H, W, 3), hit.reshape(H, W), shadow.reshape(H, W)).reshape(-1)
+            edge = _edges(signal.reshape(H, W), hit.reshape(H, W), shadow.reshape(H, W)).reshape(-1)
             e = np.flatnonzero(edge)
             if e.size:
                 offs = (np.arange(ss) + 0.5) / ss - 0.5
@@ -254,8 +259,7 @@ class Renderer:
                 sub_ao = -(-ao // (ss * ss)) if ao else 0  # the pixel's AO rays, shared out
                 # each sub-sample turns the AO pattern its own way (index within the pixel)
                 turn = np.repeat(e, ss * ss) * (ss * ss) + np.tile(np.arange(ss * ss), e.size)
-                sub, _, _ = self._shade(sc, camera, sr, scol, rig, material, normals, sub_ao, bg,
-                                        turn)
+                sub = self._shade(sc, camera, sr, scol, rig, material, normals, sub_ao, bg, turn)[0]
                 rgb[e] = sub.reshape(e.size, ss * ss, 3).mean(axis=1)
         self.stats["renders"] += 1
         return (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8).reshape(H, W, 3)
@@ -326,13 +330,13 @@ def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", a, b)
 
 
-def _edges(rgb: np.ndarray, hit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
-    """Pixels that differ from a 4-neighbour in coverage, shadow or colour, ``(H, W)`` bool."""
+def _edges(signal: np.ndarray, hit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
+    """Pixels that differ from a 4-neighbour in coverage, shadow or ``signal`` (a colour's
+    channel sum, by more than :data:`EDGE_CONTRAST`), ``(H, W)`` bool."""
     edge = np.zeros(hit.shape, dtype=bool)
     key = hit.view(np.uint8) + 2 * shadow.view(np.uint8)
     dy, dx = key[1:] != key[:-1], key[:, 1:] != key[:, :-1]
-    # colour: the channel sum (a contrast in any channel moves it)
-    g = rgb.sum(axis=2)
+    g = signal
     dy |= np.abs(g[1:] - g[:-1]) > EDGE_CONTRAST
     dx |= np.abs(g[:, 1:] - g[:, :-1]) > EDGE_CONTRAST
     edge[1:] |= dy
