@@ -3,9 +3,10 @@
 
 Usage: python tools/gallery.py [OUT_DIR]
 
-Needs ../shared/meshes (the bunny and the horse) and a working renderer
-(`spectral-relief render` works).  Every picture is made from the current
-code, so re-running this after a change shows what the change did.
+Needs ../shared/meshes (the bunny and the horse).  Rendering is ray cast on
+the CPU (no GPU stack); the relief pictures use 16 ambient-occlusion samples
+per pixel.  Every picture is made from the current code, so re-running this
+after a change shows what the change did.
 """
 
 from __future__ import annotations
@@ -36,8 +37,9 @@ def main() -> int:
     # The demo scene, before and after.
     V, F = sr.load(ROOT / "data" / "scene.ply")
     res = high_relief(V, F, params=ReliefParams(k=64, depth=0.5))
-    before = render_mesh(V @ res.rotation.T, F, view="z", light="raking:30", size=size)
-    after = render_mesh(*res.surface, view="z", light="raking:30", size=size)
+    ao = dict(ao_samples=16)
+    before = render_mesh(V @ res.rotation.T, F, view="z", light="raking:30", size=size, **ao)
+    after = render_mesh(*res.surface, view="z", light="raking:30", size=size, **ao)
     save_png(render_sheet([before, after], ["data/scene.ply", "high relief, depth 0.5"], columns=2),
              out / "scene-relief.png")
 
@@ -46,9 +48,10 @@ def main() -> int:
     Vb, Fb = bunny
     zb = (Vb @ relief_frame("front").T)[:, 2]
     rb = high_relief(Vb, Fb, params=ReliefParams(k=64, depth=0.1 * float(np.ptp(zb))))
-    inp = render_mesh(Vb @ rb.rotation.T, Fb, view="z", light="raking:20", size=size)
-    rel = render_mesh(*rb.surface, view="z", light="raking:20", size=size)
-    obl = render_mesh(*rb.surface, view=(0.6, -0.3, -1.0), light="raking:20", size=size)
+    inp = render_mesh(Vb @ rb.rotation.T, Fb, view="z", light="raking:20", size=size, **ao)
+    rel = render_mesh(*rb.surface, view="z", light="raking:20", size=size, **ao)
+    # a view vector points from the object toward the eye (spectral_relief.camera)
+    obl = render_mesh(*rb.surface, view=(0.6, -0.3, 1.0), light="raking:20", size=size, **ao)
     save_png(render_sheet([inp, rel, obl], ["input (bunny)", "high relief, raking 20 deg",
                                             "relief, oblique view"], columns=3),
              out / "bunny-high-relief.png")
@@ -56,7 +59,8 @@ def main() -> int:
     # The bunny's bas relief.
     br = bas_relief(Vb, Fb, params=BasReliefParams(resolution=512, height=5.0, width=100.0))
     Vh, Fh = heightfield_mesh(br.height, pixel_size=br.pixel_size)
-    save_png(render_mesh(Vh, Fh, view="z", light="raking:25", size=size), out / "bunny-bas-relief.png")
+    save_png(render_mesh(Vh, Fh, view="z", light="raking:25", size=size, **ao),
+             out / "bunny-bas-relief.png")
 
     # The horse's eigenvectors (the seed's Figure 6).
     Vh, Fh = sr.load(MESHES / "horse.ply")
