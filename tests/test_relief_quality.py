@@ -144,6 +144,12 @@ def test_width_and_view_mean_the_same_in_relief_and_basrelief():
     inv = np.flatnonzero(rel.vertex_map == top)
     assert inv.size and V[inv[0], 0] > 1.7
     assert bas.metrics["view"] == "1,0,0"
+    # render reads the vector the same way: its camera looks from +x toward -x.
+    from spectral_relief.camera import fit_camera
+
+    cam = fit_camera(V, view="1,0,0")
+    assert cam.forward == pytest.approx([-1.0, 0.0, 0.0])
+    assert rel.rotation[2] == pytest.approx(-cam.forward)
 
 
 # -- needles, dimples, part order ------------------------------------------
