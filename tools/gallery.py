@@ -62,6 +62,22 @@ def main() -> int:
     save_png(render_mesh(Vh, Fh, view="z", light="raking:25", size=size, **ao),
              out / "bunny-bas-relief.png")
 
+    # Three shared scans with the defaults of both commands (view auto,
+    # 120 mm, 8 mm deep): input, high relief, bas relief.
+    panels, labels = [], []
+    small = (400, 300)
+    for name in ("stanford-bunny.obj", "homer.obj", "cheburashka.obj"):
+        Vs, Fs = repair(sr.load(MESHES / name))[0]
+        hr = high_relief(Vs, Fs, params=ReliefParams(width=120.0, depth=8.0))
+        bs = bas_relief(Vs, Fs, params=BasReliefParams(width=120.0, height=8.0))
+        Vq, Fq = heightfield_mesh(bs.height, pixel_size=bs.pixel_size)
+        panels += [render_mesh(Vs @ hr.rotation.T, Fs, view="z", light="raking:25", size=small, **ao),
+                   render_mesh(*hr.surface, view="z", light="raking:25", size=small, **ao),
+                   render_mesh(Vq, Fq, view="z", light="raking:25", size=small, **ao)]
+        stem = name.split(".")[0]
+        labels += [f"{stem} (view {hr.metrics['view']})", "high relief", "bas relief"]
+    save_png(render_sheet(panels, labels, columns=3), out / "scans-relief.png")
+
     # The horse's eigenvectors (the seed's Figure 6).
     Vh, Fh = sr.load(MESHES / "horse.ply")
     basis = compute_basis(Vh, Fh, 12)
