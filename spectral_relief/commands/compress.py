@@ -1,4 +1,4 @@
-"""``spectral-relief compress``: Karni-Gotsman spectral geometry compression."""
+"""``spectral-relief compress``: Karni-Gotsman spectral compression into a .srz file."""
 
 from __future__ import annotations
 
@@ -13,24 +13,33 @@ from ._common import emit, json_option
               help="The .srz file to write.")
 @click.option("-k", "k", type=click.IntRange(min=1), required=True,
               help="Spectral coefficients kept per coordinate (over all patches).")
-@click.option("--bits", type=click.IntRange(2, 24), default=10, show_default=True,
-              help="Bits per quantised coefficient.")
-@click.option("--patch-size", type=click.IntRange(min=16), default=1000, show_default=True,
-              help="Target vertices per patch.")
+@click.option("--bits", type=click.IntRange(4, 24), default=12, show_default=True,
+              help="Quantisation step: bounding-box diagonal / 2**bits.")
+@click.option("--patch-size", type=click.IntRange(16, 4096), default=300, show_default=True,
+              help="Largest patch, vertices.")
 @click.option("--no-connectivity", is_flag=True,
-              help="Do not embed the faces (the file references them by SHA-256).")
+              help="Do not embed the faces (the file references them by SHA-256; vertex order kept).")
+@click.option("--permutation", type=click.Path(dir_okay=False, path_type=str), default=None,
+              help="Write the input vertex of every decoded vertex here (.npy): the decoded "
+                   "vertex order is Draco's, not the input's.")
 @json_option
-def command(mesh, output, k, bits, patch_size, no_connectivity, as_json):
-    """Encode the geometry of MESH into OUTPUT (.srz)."""
+def command(mesh, output, k, bits, patch_size, no_connectivity, permutation, as_json):
+    """Encode MESH into OUTPUT (.srz)."""
     import time
+
+    import numpy as np
 
     from ..compression import compress
     from ..io import load
 
     m = load(mesh)
     t0 = time.perf_counter()
-    rep = compress(m.vertices, m.faces, output, k=min(k, m.n_vertices), bits=bits,
-                   patch_size=patch_size, embed_faces=not no_connectivity)
-    rep.pop("reconstruction")
-    emit({"mesh": mesh, "output": output, "vertices": m.n_vertices, **rep,
-          "seconds": round(time.perf_counter() - t0, 3)}, as_json=as_json)
+    rep = compress(m.vertices, m.faces, output, k=k, bits=bits, patch_size=patch_size,
+                   connectivity="external" if no_connectivity else "draco")
+    seconds = time.perf_counter() - t0
+    perm = rep.pop("permutation")
+    for key in ("reconstruction", "faces"):
+        rep.pop(key)
+    if permutation:
+        np.save(permutation, perm)
+    emit({"mesh": mesh, "output": output, **rep, "seconds": round(seconds, 3)}, as_json=as_json)

@@ -1,4 +1,4 @@
-"""Benchmark of the spectral applications: smoothing and compression.
+"""Benchmark of the spectral applications: smoothing (compression: tools/bench compression).
 
 (The eigenbasis timings are ``tools/bench eigen``, tools/benchmarks/eigen.py.)
 
@@ -110,44 +110,10 @@ def _smoothing_section(quick: bool) -> str:
 
 
 def _compression_section(scratch: Path, quick: bool) -> str:
-    from spectral_relief import compression as C
-
-    V, F = _meshes.load_arrays(_meshes.shared("horse.ply"))
-    n = V.shape[0]
-    t = time.perf_counter()
-    bases = C.patch_bases(n, F, patch_size=1000)
-    t_bases = time.perf_counter() - t
-    ks = [n // 50, n // 20, n // 10] if quick else [n // 100, n // 50, n // 20, n // 10, n // 5]
-    bits_list = [8] if quick else [6, 8, 10, 12]
-    rows = []
-    out_path = scratch / "horse-bench.srz"
-    for k in ks:
-        for bits in bits_list:
-            t = time.perf_counter()
-            r = C.compress(V, F, out_path, k=k, bits=bits, bases=bases)
-            rows.append((k, bits, r["bits_per_vertex"], 8.0 * r["bytes"] / n, r["rms_error"] * 100,
-                         r["kg_error"], time.perf_counter() - t))
-    # exactness of one full decode (it recomputes the patch bases)
-    r = C.compress(V, F, out_path, k=n // 10, bits=8, bases=bases)
-    t = time.perf_counter()
-    V2, F2 = C.decompress(out_path)
-    t_dec = time.perf_counter() - t
-    exact = bool(np.array_equal(V2, r["reconstruction"]) and np.array_equal(F2, F))
-    out = ["### Compression: Karni-Gotsman rate-distortion on the horse\n",
-           f"Horse, {n:,} vertices, {F.shape[0]:,} faces, {bases.n_patches} patches of ~1000 "
-           f"vertices (partition and patch bases from the connectivity: {t_bases:.1f} s, shared "
-           "by all rows). k: coefficients per coordinate over all patches; bits per quantised "
-           "coefficient. Geometry bpv: header + DC + scales + codes (zlib) in bits per vertex; "
-           "file bpv adds the embedded connectivity (zlib of int32 faces). RMS: vertex distance / "
-           "bounding-box diagonal. KG: Karni-Gotsman error (|V - V'| + |GL(V) - GL(V')|) / (2n). "
-           f"A full decode (k = n/10, 8 bits, patch bases recomputed) took {t_dec:.1f} s and "
-           f"{'equals' if exact else 'DIFFERS FROM'} the encoder's quantised reconstruction "
-           "bit for bit.\n",
-           "| k | k / n | bits | geometry bpv | file bpv | RMS (% diag) | KG error | encode (s) |",
-           "|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for k, bits, bpv, fbpv, rms, kg, dt in rows:
-        out.append(f"| {k} | {k / n:.3f} | {bits} | {bpv:.3f} | {fbpv:.2f} | {rms:.3f} | {kg:.3g} | {dt:.2f} |")
-    return "\n".join(out) + "\n"
+    # The rate-distortion benchmark of the .srz coder, against Draco, is its own
+    # benchmark since issue 18: tools/bench compression.
+    return ("### Compression\n\nMoved to `tools/bench compression` (docs/benchmarks/compression.md): "
+            "the .srz coder against Draco on several meshes.\n")
 
 
 def run(scratch: Path, quick: bool) -> str:

@@ -1,0 +1,90 @@
+"""Connectivity coding through Draco's Edgebreaker (the DracoPy adapter).
+
+The faces are coded by Draco (compression level 10: its valence-driven
+Edgebreaker) with one-bit positions; the spectral coder carries the
+geometry.  Draco renumbers the vertices in its traversal order, and that
+order is the order of the spectral coefficients: the decoder's mesh is
+Draco's.  Measured on the horse (48,485 vertices): the whole Draco blob with
+one-bit positions is 9,733 bytes (1.61 bits per vertex), against 23,831 at
+6 bits; the traversal does not depend on the position bits.
+
+To learn the renumbering, the encoder codes the mesh a second time with
+20-bit positions, decodes it and matches the decoded positions to the input
+(nearest neighbour); it checks that both codings give the same faces.
+Draco also merges vertices with identical coordinates, splits non-manifold
+vertices and drops vertices no face uses, so the decoded mesh may have a
+different vertex count; the permutation says where each decoded vertex came
+from.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import DependencyError, MeshError, MeshFileError
+
+__all__ = ["encode_connectivity", "decode_connectivity"]
+
+LEVEL = 10
+_MAP_BITS = 20
+
+
+def _draco():
+    try:
+        import DracoPy
+    except ImportError as exc:  # pragma: no cover - a declared dependency
+        raise DependencyError("the .srz connectivity coder needs DracoPy (pip install DracoPy)") from exc
+    return DracoPy
+
+
+def encode_connectivity(V: np.ndarray, F: np.ndarray) -> tuple[bytes, np.ndarray, np.ndarray]:
+    """Draco-code the faces.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    blob : bytes
+        The Draco bitstream (one-bit positions).
+    perm : (n', ) int64 array
+        Input vertex of each decoded vertex.
+    faces : (m', 3) int64 array
+        The decoded faces (what the decoder will see).
+
+    Raises
+    ------
+    MeshError
+        When Draco cannot code the mesh.
+    """
+    D = _draco()
+    from scipy.spatial import cKDTree
+
+    try:
+        blob = D.encode(V, F, quantization_bits=1, compression_level=LEVEL)
+        fine = D.decode(D.encode(V, F, quantization_bits=_MAP_BITS, compression_level=LEVEL))
+    except Exception as exc:  # DracoPy raises its own EncodingFailedException and others
+        raise MeshError(f"Draco cannot code this connectivity ({exc})") from exc
+    faces = decode_connectivity(blob)[1]
+    if not np.array_equal(faces, np.asarray(fine.faces, dtype=np.int64)):
+        raise MeshError("Draco's vertex order depends on the position bits for this mesh; "
+                        "use connectivity='external'")
+    P = np.asarray(fine.points, dtype=np.float64)
+    d, perm = cKDTree(V).query(P)
+    tol = 4.0 * float(np.ptp(V, axis=0).max()) * 2.0 ** -_MAP_BITS
+    if P.shape[0] and float(d.max()) > tol:
+        raise MeshError("cannot match Draco's decoded vertices to the input")
+    return bytes(blob), perm.astype(np.int64), faces
+
+
+def decode_connectivity(blob: bytes) -> tuple[int, np.ndarray]:
+    """``(n_vertices, faces)`` of a Draco blob written by :func:`encode_connectivity`."""
+    D = _draco()
+    try:
+        mesh = D.decode(bytes(blob))
+    except Exception as exc:
+        raise MeshFileError(f"corrupt connectivity block ({exc})") from exc
+    faces = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
+    return int(len(mesh.points)), faces
