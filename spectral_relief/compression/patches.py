@@ -46,32 +46,26 @@ def unique_edges(F: np.ndarray) -> np.ndarray:
 
 
 def _graph(size: int, E: np.ndarray) -> sp.csr_matrix:
-    return sp.csr_matrix((np.ones(E.shape[0]), (E[:, 0], E[:, 1])), shape=(size, size))
+    return sp.csr_matrix((np.ones(2 * E.shape[0]), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                         shape=(size, size))
 
 
-def _components(idx: np.ndarray, E: np.ndarray, loc: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Split a vertex set (ascending global ids, its edges ``E``) into connected parts."""
-    from scipy.sparse.csgraph import connected_components
-
-    if idx.size <= 1:
-        return [(idx, E)]
-    loc[idx] = np.arange(idx.size)
-    c, lab = connected_components(_graph(idx.size, loc[E]), directed=False)
-    if c == 1:
-        return [(idx, E)]
-    elab = lab[loc[E[:, 0]]]
-    out = []
-    vorder = np.argsort(lab, kind="stable")
-    vcut = np.searchsorted(lab[vorder], np.arange(c + 1))
-    eorder = np.argsort(elab, kind="stable")
-    ecut = np.searchsorted(elab[eorder], np.arange(c + 1))
-    for q in range(c):
-        out.append((idx[vorder[vcut[q]:vcut[q + 1]]], E[eorder[ecut[q]:ecut[q + 1]]]))
-    return out
+def _farthest(d: np.ndarray, comp: np.ndarray, c: int) -> np.ndarray:
+    # Per component, the vertex of largest d (lowest index on ties).
+    o = np.lexsort((np.arange(d.size), -d, comp))
+    return o[np.searchsorted(comp[o], np.arange(c))]
 
 
 def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = None) -> np.ndarray:
     """Patch label per vertex, from connectivity only (deterministic).
+
+    Each vertex gets three coordinates: its hop distances to three landmarks
+    of its connected component (farthest-point picks).  Each component is
+    cut recursively at the median of its widest coordinate until no part
+    exceeds ``patch_size`` (cuts along level sets of graph distances:
+    compact, mostly connected parts), then parts that are not connected are
+    split into their connected pieces.  Seven graph searches in all; the
+    recursion itself is numpy on the coordinates.
 
     Parameters
     ----------
@@ -86,41 +80,52 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
     Returns
     -------
     (n,) int64 array
-        Labels in ``[0, n_patches)``, numbered in the order the bisection
-        emits them (neighbouring patches get near numbers); every patch is
-        connected and has at most ``patch_size`` vertices.
+        Labels in ``[0, n_patches)``; every patch is connected and has at
+        most ``patch_size`` vertices.
     """
-    from scipy.sparse.csgraph import breadth_first_order
+    from scipy.sparse.csgraph import connected_components, dijkstra
 
     if not 16 <= int(patch_size) <= MAX_PATCH_SIZE:
         raise ParameterError(f"patch_size must be in [16, {MAX_PATCH_SIZE}], got {patch_size}")
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
     E = unique_edges(F) if edges is None else edges
-    labels = np.full(n, -1, dtype=np.int64)
-    loc = np.zeros(n, dtype=np.int64)
-    stack = [(np.arange(n), E)]
+    G = _graph(n, E)
+    c, comp = connected_components(G, directed=False)
+    order = np.argsort(comp, kind="stable")
+    starts = np.searchsorted(comp[order], np.arange(c))
+    d = dijkstra(G, indices=order[starts], unweighted=True, min_only=True)
+    X = np.empty((n, 3))
+    acc = np.full(n, np.inf)
+    for i in range(3):
+        marks = _farthest(d if i == 0 else acc, comp, c)
+        X[:, i] = dijkstra(G, indices=marks, unweighted=True, min_only=True)
+        acc = np.minimum(acc, X[:, i])
+    labels = np.empty(n, dtype=np.int64)
+    stack = np.split(order, starts[1:])[::-1]
     nxt = 0
     while stack:
-        idx, Ei = stack.pop()
+        idx = stack.pop()
         if idx.size <= patch_size:
-            for part, _ in _components(idx, Ei, loc):
-                labels[part] = nxt
-                nxt += 1
+            labels[idx] = nxt
+            nxt += 1
             continue
-        loc[idx] = np.arange(idx.size)
-        El = loc[Ei]
-        G = _graph(idx.size, El)
-        far = int(breadth_first_order(G, 0, directed=False, return_predecessors=False)[-1])
-        # BFS order is by hop distance: its first half is the near half.
-        order = breadth_first_order(G, far, directed=False, return_predecessors=False)
-        side = np.ones(idx.size, dtype=bool)
-        if order.size < idx.size:  # disconnected: split off what far reaches
-            side[order] = False
-        else:
-            side[order[: idx.size // 2]] = False
-        for s in (True, False):  # stack: the near half is processed first
-            keep = (side[El[:, 0]] == s) & (side[El[:, 1]] == s)
-            stack.append((idx[side == s], Ei[keep]))
-    return labels
+        Xi = X[idx]
+        axis = int(np.argmax(Xi.max(axis=0) - Xi.min(axis=0)))
+        o = np.lexsort((idx, Xi[:, axis]))  # by the coordinate, then vertex
+        half = idx.size // 2
+        stack.append(np.sort(idx[o[half:]]))
+        stack.append(np.sort(idx[o[:half]]))
+    # Split parts that are not connected: one search over the intra-part edges.
+    inner = E[labels[E[:, 0]] == labels[E[:, 1]]]
+    _, pieces = connected_components(_graph(n, inner), directed=False)
+    # Number the pieces by (part, lowest vertex), so neighbouring parts keep near numbers.
+    first = np.full(int(pieces.max()) + 1, n, dtype=np.int64)
+    np.minimum.at(first, pieces, np.arange(n))
+    part_of = labels[first]
+    rank = np.empty_like(first)
+    rank[np.lexsort((first, part_of))] = np.arange(first.size)
+    return rank[pieces]
 
 
 @dataclass(frozen=True, eq=False)
