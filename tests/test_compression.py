@@ -25,7 +25,9 @@ def test_partition_bounded_connected_and_deterministic():
     sizes = np.bincount(lab)
     assert sizes.max() <= 300 and sizes.size >= 2562 // 300
     assert np.array_equal(lab, C.partition(V.shape[0], F, patch_size=300))
-    E = C.patches.unique_edges(F)
+    from spectral_relief.topology import unique_edges
+
+    E = unique_edges(F)
     for p in range(sizes.size):
         idx = np.flatnonzero(lab == p)
         loc = -np.ones(V.shape[0], int)

@@ -25,24 +25,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ParameterError
+from ..topology import unique_edges
 
-__all__ = ["partition", "PatchBases", "patch_bases", "coefficients_per_patch", "unique_edges", "MAX_PATCH_SIZE"]
+__all__ = ["partition", "PatchBases", "patch_bases", "coefficients_per_patch", "MAX_PATCH_SIZE"]
 
 #: Largest allowed ``patch_size``: a dense patch Laplacian of 4096 vertices
 #: is 128 MB, its eigenvectors as much again.
 MAX_PATCH_SIZE = 4096
-
-
-def unique_edges(F: np.ndarray) -> np.ndarray:
-    """(e, 2) int64 array of the undirected edges of the faces, ``i < j``, sorted."""
-    F = np.asarray(F, dtype=np.int64)
-    E = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    E = np.sort(E, axis=1)
-    E = E[E[:, 0] != E[:, 1]]
-    n = int(F.max()) + 1 if F.size else 0
-    key = np.sort(E[:, 0] * n + E[:, 1])  # sort-based unique: numpy's hash unique is slower here
-    key = key[np.r_[True, key[1:] != key[:-1]]]
-    return np.stack([key // max(n, 1), key % max(n, 1)], axis=1)
 
 
 def _graph(size: int, E: np.ndarray) -> sp.csr_matrix:
@@ -75,7 +64,7 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
     patch_size : int
         Largest number of vertices in a patch, 16..4096.
     edges : (e, 2) int array, optional
-        :func:`unique_edges` of ``F``, when already computed.
+        :func:`spectral_relief.topology.unique_edges` of ``F``, when already computed.
 
     Returns
     -------
