@@ -127,7 +127,12 @@ def _ratio(ours, draco):
 
 
 def _cli_cost(mesh: Path, scratch: Path):
-    """Wall time and peak RSS of `compress` then `decompress`, each in its own process."""
+    """Wall time and peak RSS of `compress` then `decompress`, each in its own process.
+
+    Peak RSS by ``/usr/bin/time -f %M`` (a small parent): the rusage of a
+    child that Python spawns itself would count this process's own pages,
+    because the child borrows them until it execs (vfork).
+    """
     from spectral_relief.io import load
 
     n = load(mesh).n_vertices
@@ -135,17 +140,73 @@ def _cli_cost(mesh: Path, scratch: Path):
     out = []
     for args in (["compress", str(mesh), "-o", str(srz), "-k", str(max(1, n // 10)), "--bits", "12", "--json"],
                  ["decompress", str(srz), "-o", str(scratch / (mesh.stem + "-back.ply")), "--json"]):
-        t = time.perf_counter()
-        p = subprocess.Popen([sys.executable, "-m", "spectral_relief.cli", *args], stdout=subprocess.PIPE,
-                             stderr=subprocess.PIPE, cwd=ROOT, text=True)
-        _, status, ru = os.wait4(p.pid, 0)
-        wall = time.perf_counter() - t
-        stdout, stderr = p.stdout.read(), p.stderr.read()
-        if status != 0:
-            out.append(dict(ok=False, wall=wall, rss=ru.ru_maxrss / 2 ** 20, msg=stderr.strip()[-200:]))
+        with tempfile.NamedTemporaryFile("r", suffix=".rss") as rss:
+            t = time.perf_counter()
+            p = subprocess.run(["/usr/bin/time", "-f", "%M", "-o", rss.name, sys.executable, "-m",
+                                "spectral_relief.cli", *args], capture_output=True, cwd=ROOT, text=True)
+            wall = time.perf_counter() - t
+            peak = int(rss.read().split()[-1]) / 2 ** 20  # KiB -> GiB
+        if p.returncode != 0:
+            out.append(dict(ok=False, wall=wall, rss=peak, msg=p.stderr.strip()[-200:]))
             break
-        out.append(dict(ok=True, wall=wall, rss=ru.ru_maxrss / 2 ** 20, rep=json.loads(stdout)))
+        out.append(dict(ok=True, wall=wall, rss=peak, rep=json.loads(p.stdout)))
     return n, out
+
+
+def cost_section(meshes: list, scratch: Path) -> str:
+    """The `compress`-on-every-mesh table (markdown)."""
+    cost = []
+    for mesh in meshes:
+        n, res = _cli_cost(mesh, scratch)
+        c = res[0]
+        if not c["ok"]:
+            cost.append(f"| {mesh.name} | {n:,} | failed: {c['msg']} | {c['wall']:.2f} | {c['rss']:.2f} | - | - |")
+            continue
+        rep = c["rep"]
+        dcol = (f"{res[1]['wall']:.2f} | {res[1]['rss']:.2f}" if len(res) > 1 and res[1]["ok"]
+                else "failed | -")
+        cost.append(f"| {mesh.name} | {n:,} | {rep['bits_per_vertex']:.2f} bpv, {100 * rep['rms_error']:.3f}% "
+                    f"({rep['decoded_vertices']:,} decoded v, {rep['n_patches']} patches) | {c['wall']:.2f} | "
+                    f"{c['rss']:.2f} | {dcol} |")
+    return "\n".join([
+        "### `compress` on every shared mesh\n",
+        "`python -m spectral_relief.cli compress MESH -o X.srz -k n/10 --bits 12`, then "
+        "`decompress X.srz -o back.ply`, each in its own process: wall time of the whole command "
+        "(Python start, imports, loading and saving the mesh included) and the peak resident "
+        "memory of that process (`/usr/bin/time -f %M`). Error: RMS vertex distance over the "
+        "diagonal (each decoded vertex against the input vertex it came from).\n",
+        "| mesh | vertices | result | compress wall (s) | compress peak (GiB) | decompress wall (s) | "
+        "decompress peak (GiB) |",
+        "|---|---:|---|---:|---:|---:|---:|", *cost, ""])
+
+
+def ratio_section(results: dict) -> str:
+    """Ratios of our bpv to Draco's at fixed errors (markdown)."""
+    lines = []
+    marks = (0.1, 0.2, 0.3, 0.5, 1.0)
+    for name, rows in results.items():
+        ours = _front([r for r in rows if r["coder"] == "ours"])
+        dr = _front([r for r in rows if r["coder"] == "Draco"])
+        ratio, cov = _ratio(ours, dr)
+        cells = []
+        for e in marks:
+            a, b = _bpv_at(ours, e), _bpv_at(dr, e)
+            cells.append("-" if a is None or b is None else f"{a:.2f} / {b:.2f} = {a / b:.2f}")
+        es = np.geomspace(*BAND, 200)
+        ok = [e for e in es if (_bpv_at(ours, e) is not None and _bpv_at(dr, e) is not None
+                                and _bpv_at(ours, e) <= 0.6 * _bpv_at(dr, e))]
+        ok_s = f"{min(ok):.2f}-{max(ok):.2f}%" if ok else "nowhere"
+        cov_s = f"{cov[0]:.2f}-{cov[1]:.2f}%" if cov else "no overlap"
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {'-' if ratio is None else f'{ratio:.2f}'} | "
+                     f"{cov_s} | {ok_s} |")
+    return "\n".join([
+        "### Ratio to Draco\n",
+        "Our bits per vertex / Draco's at equal error (each coder's Pareto front, linear "
+        f"interpolation in log error; '-' where a front does not reach). The issue's target is "
+        f"<= 0.6 over {BAND[0]}-{BAND[1]}% of the diagonal.\n",
+        "| mesh | " + " | ".join(f"at {e:g}%" for e in marks) + " | max over the band | band covered "
+        "by both | where <= 0.6 |",
+        "|---|" + "---:|" * len(marks) + "---:|---|---|", *lines, ""])
 
 
 def _plot(results):
@@ -203,36 +264,19 @@ def run(scratch: Path, quick: bool) -> str:
         rows = _draco_points(V, F, qs) + _our_points(V, F, big_grid if big else grid, scratch)
         results[f"{name}"] = rows
         print(f"bench compression: {name} done at {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
-    lines = []
     for name, rows in results.items():
-        ours = _front([r for r in rows if r["coder"] == "ours"])
-        dr = _front([r for r in rows if r["coder"] == "Draco"])
-        ratio, cov = _ratio(ours, dr)
-        cov_s = f"{cov[0]:.2f}-{cov[1]:.2f}%" if cov else "no overlap"
-        lines.append(f"| {name} | {'-' if ratio is None else f'{ratio:.2f}'} | {cov_s} |")
         for r in rows:
             extra = (f"{r['conn']:.2f} | {r['patches']} | {'yes' if r['exact'] else 'NO'}"
                      if r["coder"] == "ours" else "- | - | -")
             rows_md.append(f"| {name} | {r['coder']} | {r['setting']} | {r['bpv']:.3f} | {r['err']:.4f} | "
                            f"{r['enc']:.2f} | {r['dec']:.3f} | {extra} |")
+    (scratch / "compression-points.json").write_text(json.dumps(results))
     plot_line = _plot(results)
-    cost = []
     cost_meshes = [m for m in sorted(_meshes.SHARED_MESHES.glob("*.*"))
                    if m.suffix.lower() in (".obj", ".ply", ".off", ".stl")]
     if not quick:
         cost_meshes.append(meshes["bunny Loop x2 (~0.56M v)"])
-    for mesh in cost_meshes:
-        n, res = _cli_cost(mesh, scratch)
-        c = res[0]
-        if not c["ok"]:
-            cost.append(f"| {mesh.name} | {n:,} | failed: {c['msg']} | {c['wall']:.2f} | {c['rss']:.2f} | - | - |")
-            continue
-        rep = c["rep"]
-        dcol = (f"{res[1]['wall']:.2f} | {res[1]['rss']:.2f}" if len(res) > 1 and res[1]["ok"]
-                else "failed | -")
-        cost.append(f"| {mesh.name} | {n:,} | {rep['bits_per_vertex']:.2f} bpv, {100 * rep['rms_error']:.3f}% "
-                    f"({rep['decoded_vertices']:,} decoded v, {rep['n_patches']} patches) | {c['wall']:.2f} | "
-                    f"{c['rss']:.2f} | {dcol} |")
+    cost = cost_section(cost_meshes, scratch)
     load1 = os.getloadavg()[0]
     out = ["## Compression: .srz against Draco (issue 18)\n",
            f"Machine: {machine_line()}. Written by `tools/bench compression` "
@@ -249,24 +293,12 @@ def run(scratch: Path, quick: bool) -> str:
            "bits q. Encode and decode: call time in this process (ours: including Draco's "
            "connectivity coding and the patch eigenproblems, which the decoder solves again); "
            "exact: the decoded vertices equal the encoder's quantised reconstruction bit for bit.\n",
-           "### Ratio to Draco\n",
-           f"Largest ratio of our bits per vertex to Draco's at equal error, over errors in "
-           f"{BAND[0]}-{BAND[1]}% of the diagonal where both Pareto fronts reach (linear "
-           "interpolation in log error); the issue's target is <= 0.6.\n",
-           "| mesh | max ratio ours / Draco | errors covered by both |", "|---|---:|---|", *lines, "",
+           ratio_section(results),
            plot_line + "\n",
            "### All points\n",
            "| mesh | coder | setting | bpv | error (% diag) | encode (s) | decode (s) | connectivity bpv | "
            "patches | exact |",
            "|---|---|---|---:|---:|---:|---:|---:|---:|---|", *rows_md, "",
-           "### `compress` on every shared mesh\n",
-           "`python -m spectral_relief.cli compress MESH -o X.srz -k n/10 --bits 12`, then "
-           "`decompress X.srz -o back.ply`, each in its own process: wall time of the whole command "
-           "(Python start, imports, loading and saving the mesh included) and the peak resident "
-           "memory of that process (`wait4` ru_maxrss). Error: RMS vertex distance over the "
-           "diagonal (each decoded vertex against the input vertex it came from).\n",
-           "| mesh | vertices | result | compress wall (s) | compress peak (GiB) | decompress wall (s) | "
-           "decompress peak (GiB) |",
-           "|---|---:|---|---:|---:|---:|---:|", *cost, "",
+           cost,
            f"Whole benchmark: {time.perf_counter() - t0:.0f} s.\n"]
     return "\n".join(out)
