@@ -191,15 +191,19 @@ def test_errors_reference_values():
 
 @pytest.mark.meshes
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["horse.ply", "stanford-bunny.obj", "suzanne.obj", "teapot.obj"])
-def test_shared_meshes_round_trip(tmp_path, name):
+@pytest.mark.parametrize("name, frac, bound", [("horse.ply", 0.1, 0.005), ("stanford-bunny.obj", 0.1, 0.005),
+                                               ("suzanne.obj", 2.0, 0.001), ("teapot.obj", 0.5, 0.005)])
+def test_shared_meshes_round_trip(tmp_path, name, frac, bound):
+    # suzanne (non-manifold, 3 parts) and teapot (19 parts, duplicate vertices):
+    # Draco splits and merges vertices; all coefficients (k clamped to the decoded
+    # count) must then be near lossless.
     from spectral_relief.io import load
 
     m = load(shared_mesh(name))
-    rep = C.compress(m.vertices, m.faces, tmp_path / "h.srz", k=m.n_vertices // 10, bits=12)
+    rep = C.compress(m.vertices, m.faces, tmp_path / "h.srz", k=int(frac * m.n_vertices), bits=12)
     d = C.decode_srz(tmp_path / "h.srz")
     assert np.array_equal(d.vertices, rep["reconstruction"])
-    assert rep["rms_error"] < 0.01
+    assert rep["rms_error"] < bound
 
 
 def test_cli_compress_decompress(tmp_path, capsys):
