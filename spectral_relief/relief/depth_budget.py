@@ -116,9 +116,13 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
 
     proxy = build_proxy(V, F, target_vertices=proxy_vertices, method="clustering")
     P = prolongation_matrix(V, proxy.vertices, proxy.faces)
-    used = np.flatnonzero(np.diff(P.tocsc().indptr) > 0)
+    # Proxy vertices that carry (almost) no fine vertex make P rank-deficient:
+    # drop them, and shift by a trace-relative epsilon against round-off.
+    weight = np.asarray(P.sum(axis=0)).ravel()
+    used = np.flatnonzero(weight > 1e-6 * weight.max())
     P = sp.csr_matrix(P[:, used])
     Ac = sp.csr_matrix(P.T @ (A @ P))
+    Ac = Ac + (1e-12 * float(Ac.diagonal().mean())) * sp.identity(Ac.shape[0], format="csr")
     bc = factorize(Ac, backend=backend).solve(P.T @ rhs)
     return P @ bc, {"method": "proxy", "proxy_vertices": int(used.size)}
 
