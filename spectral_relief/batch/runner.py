@@ -288,7 +288,10 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
             cluster = local_cluster(n_workers, memory=job.memory, retries=job.retries)
             client = Client(cluster)
         n_workers = n_workers or len(client.scheduler_info().get("workers", {}))
-        from .worker import process_input
+        from .worker import MainThreadImports, process_input
+
+        # before any task: pymeshlab imported in a task thread corrupts the heap at exit
+        client.register_plugin(MainThreadImports())
 
         for i, (inp, task) in enumerate(todo):
             fut = client.submit(process_input, task, key=f"spectral-relief-batch-{i}-{task['job']}-"

@@ -23,10 +23,50 @@ import os
 import time
 from pathlib import Path
 
-__all__ = ["process_input", "part_name", "is_partial", "sha256_of"]
+__all__ = ["process_input", "part_name", "is_partial", "sha256_of", "main_thread_setup",
+           "MainThreadImports"]
 
 #: Inputs this worker process has run (for recycling after ``tasks_per_worker``).
 _TASKS_DONE = 0
+
+
+def main_thread_setup() -> None:
+    """Import pymeshlab in the calling thread, which must be the process's main thread.
+
+    pymeshlab's plugin manager is a static object whose Qt objects belong to
+    the thread that first imported pymeshlab.  Dask runs tasks in a worker
+    thread; when that thread ends, Qt frees its thread data, and at process
+    exit the plugin manager's destructor writes into the freed block
+    (``QThreadData::deref``): the heap corruption behind ``malloc_consolidate():
+    unaligned fastbin chunk detected`` (docs/architecture.md, "Native libraries
+    in threads").  Importing pymeshlab in the main thread first gives those
+    objects a thread that lives as long as the process.
+    """
+    from .. import _meshlab
+
+    _meshlab.pymeshlab()
+
+
+def _worker_plugin_base():
+    try:
+        from distributed.diagnostics.plugin import WorkerPlugin
+    except ImportError:  # pragma: no cover - distributed is a dependency of batch
+        return object
+    return WorkerPlugin
+
+
+class MainThreadImports(_worker_plugin_base()):
+    """Dask worker plugin: :func:`main_thread_setup` on each worker, before any task.
+
+    A worker plugin's ``setup`` runs on the worker's event loop, which is the
+    worker process's main thread; registered with the client, it also runs on
+    every worker that joins later (a nanny's restart after recycling).
+    """
+
+    name = "spectral-relief-main-thread-imports"
+
+    def setup(self, worker) -> None:  # noqa: D102 - see the class docstring
+        main_thread_setup()
 
 
 def part_name(final: Path) -> Path:
@@ -243,9 +283,11 @@ def _recycle_if_used_up(task: dict) -> None:
 async def _retire_and_exit(w, reason: str) -> None:
     """Stop getting tasks, move finished results away, then end the process.
 
-    ``os._exit`` skips interpreter finalisation on purpose: pymeshlab's static
-    destructors can abort at exit (``malloc_consolidate(): unaligned fastbin
-    chunk``, seen here), which Dask would count against the next task.
+    ``os._exit`` ends the process once its results are safe: Dask's own
+    close would cancel work.  It no longer hides a crash at exit: the heap
+    corruption that used to abort pymeshlab workers at exit is removed at its
+    cause (:func:`main_thread_setup`); the tests check that workers exit
+    without a glibc message.
     """
     import asyncio
     import logging
