@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from . import _meshlab
+from ._objcheck import precheck_obj
 from .errors import MeshError, MeshFileError
 from .mesh import Mesh
 
@@ -91,7 +92,11 @@ def load(path, *, name: str | None = None) -> Mesh:
     size = path.stat().st_size
     if size == 0:
         raise MeshFileError(f"{path}: the file is empty")
-    if fmt == "off":
+    if fmt == "obj":
+        # pymeshlab's OBJ reader reads out of bounds for out-of-range face
+        # indices (a segmentation fault later): check them before it reads.
+        precheck_obj(path)
+    elif fmt == "off":
         # pymeshlab's OFF reader keeps out-of-range face indices as dangling
         # pointers, which corrupt memory later: check them before it reads.
         _precheck_off(path)

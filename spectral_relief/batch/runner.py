@@ -336,6 +336,7 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
             if client is not None:
                 client.close()
             if cluster is not None:
+                _close_workers(cluster)
                 cluster.close()
                 # a worker hit by the same Ctrl-C may still be finishing its task
                 # (renaming outputs); it must be gone before the clean-up below
@@ -354,6 +355,25 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
             if old_handler is not None:
                 signal.signal(signal.SIGINT, old_handler)
     return interrupted, n_workers, n_ok + n_failed
+
+
+def _close_workers(cluster, timeout: float = 60.0) -> None:
+    """Close the local cluster's worker processes, giving each ``timeout`` s to exit.
+
+    ``cluster.close()`` gives a worker 4 s before it kills the process; on a
+    loaded machine a clean exit can take longer, and a killed worker's exit
+    status hides whether it would have exited cleanly (tests check it).
+    """
+    import asyncio
+
+    async def close_all(nannies):
+        await asyncio.gather(*(n.close(timeout=timeout) for n in nannies),
+                             return_exceptions=True)
+
+    try:
+        cluster.sync(close_all, list(cluster.workers.values()))
+    except Exception:  # noqa: BLE001 - cluster.close() below still ends them
+        pass
 
 
 def _child_pids() -> set[int]:
