@@ -31,6 +31,7 @@ import numpy as np
 
 from . import _meshlab
 from ._objcheck import precheck_obj
+from ._plycheck import precheck_ply
 from .errors import MeshError, MeshFileError
 from .mesh import Mesh
 
@@ -96,6 +97,9 @@ def load(path, *, name: str | None = None) -> Mesh:
         # pymeshlab's OBJ reader reads out of bounds for out-of-range face
         # indices (a segmentation fault later): check them before it reads.
         precheck_obj(path)
+    elif fmt == "ply":
+        # pymeshlab's PLY reader crashes on some broken headers (fuzzer, issue 17)
+        precheck_ply(path)
     elif fmt == "off":
         # pymeshlab's OFF reader keeps out-of-range face indices as dangling
         # pointers, which corrupt memory later: check them before it reads.
@@ -231,6 +235,10 @@ def _precheck_stl(path: Path) -> None:
     if head.lstrip()[:5].lower() == b"solid":
         text = path.read_bytes()
         if re.search(rb"(?i)\bfacet\b", text) and re.search(rb"(?i)\bvertex\b", text):
+            if re.search(rb"\r(?!\n)", text):
+                # pymeshlab's ascii STL reader never returns on such a file
+                raise MeshFileError(f"{path}: an ascii STL file with carriage returns (CR) as "
+                                    "line ends; convert its line ends to LF or CRLF")
             return
         raise MeshFileError(f"{path}: an ascii STL file with no facets")
     raise MeshFileError(
@@ -257,6 +265,11 @@ def _precheck_off(path: Path) -> None:
             return  # malformed header: pymeshlab reports it
         if nv < 0 or nf < 0:
             return
+        size = path.stat().st_size
+        if nv + nf > size:  # each element needs a line of at least 2 bytes
+            raise MeshFileError(
+                f"{path}: the OFF header declares {nv} vertices and {nf} faces, more than its "
+                f"{size} bytes can hold; the file is truncated or its header is wrong")
         # Skip the vertex lines, then check all face indices at once.
         if sum(1 for _ in itertools.islice(lines, nv)) < nv:
             return
@@ -267,6 +280,13 @@ def _precheck_off(path: Path) -> None:
                            dtype=np.int64)
     except ValueError:
         raise MeshFileError(f"{path}: a face line holds non-integer indices") from None
+    short = [i for i, (r, k) in enumerate(zip(rows, counts)) if k < 3 or len(r) < 1 + k]
+    if short:
+        r = rows[short[0]]
+        # pymeshlab reads a face's corners across lines, past the end of the data
+        raise MeshFileError(
+            f"{path}: face {short[0] + 1} declares {int(r[0])} corners but its line lists "
+            f"{len(r) - 1}; a face line is 'k i1 ... ik' with k >= 3")
     bad = (flat < 0) | (flat >= nv)
     if bad.any():
         raise MeshFileError(
@@ -321,7 +341,13 @@ def _stl_has_nonfinite(path: Path) -> bool:
             rec = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
             arr = np.frombuffer(data, dtype=rec, count=n, offset=84)
             return not np.isfinite(arr["v"]).all()
-    return re.search(rb"(?i)\b(nan|inf)", data) is not None
+    # every coordinate parsed: '1e999' overflows to inf as it does in the reader
+    coords = re.findall(rb"(?i)\bvertex\s+(\S+)\s+(\S+)\s+(\S+)", data)
+    try:
+        values = np.array(coords, dtype=np.bytes_).astype(np.float64)
+    except ValueError:
+        return re.search(rb"(?i)\b(nan|inf)", data) is not None
+    return not np.isfinite(values).all()
 
 
 # ---------------------------------------------------------------------------

@@ -1,0 +1,94 @@
+"""Pre-check of PLY headers, before pymeshlab reads the file.
+
+pymeshlab's PLY reader crashes (segmentation fault, found by the file fuzzer
+of issue 17) on a header cut short, on an ``element`` line without a count,
+and reads far beyond the data for counts larger than the file holds.
+:func:`precheck_ply` parses the header strictly and checks that the body is
+at least as long as the declared elements need.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from .errors import MeshFileError
+
+__all__ = ["precheck_ply"]
+
+_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2,
+          "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4,
+          "double": 8, "float64": 8}
+_FORMATS = ("ascii", "binary_little_endian", "binary_big_endian")
+
+
+def precheck_ply(path: Path) -> None:
+    """Raise MeshFileError unless the PLY header is complete and the body long enough.
+
+    Parameters
+    ----------
+    path : Path
+        A PLY file.
+
+    Raises
+    ------
+    MeshFileError
+        Missing ``end_header``, an unknown format or property type, an
+        element line without a non-negative count, or a body shorter than
+        the declared vertices and faces need.
+    """
+    with path.open("rb") as fh:
+        head = fh.read(64 * 1024)
+    m = re.search(rb"end_header[ \t]*\r?\n", head)
+    if not head.startswith(b"ply") or m is None:
+        raise MeshFileError(f"{path}: cannot read as PLY (no complete header: it must start "
+                            "with 'ply' and end with an 'end_header' line)")
+    lines = head[:m.start()].decode("latin-1").splitlines()
+    fmt, elements = None, []  # elements: [name, count, fixed bytes, list props]
+    for lineno, line in enumerate(lines[1:], start=2):
+        words = line.split()
+        if not words or words[0] in ("comment", "obj_info"):
+            continue
+        if words[0] == "format":
+            if len(words) < 2 or words[1] not in _FORMATS:
+                _fail(path, lineno, "an unknown PLY format")
+            fmt = words[1]
+        elif words[0] == "element":
+            if len(words) != 3 or not re.fullmatch(r"[0-9]+", words[2]):
+                _fail(path, lineno, "an 'element' line needs a name and a count >= 0")
+            elements.append([words[1], int(words[2]), 0, 0])
+        elif words[0] == "property":
+            if not elements:
+                _fail(path, lineno, "a property before any element")
+            if len(words) == 5 and words[1] == "list":
+                if words[2] not in _SIZES or words[3] not in _SIZES:
+                    _fail(path, lineno, "an unknown property type")
+                elements[-1][2] += _SIZES[words[2]]  # at least the list's length
+                elements[-1][3] += 1
+            elif len(words) == 3 and words[1] in _SIZES:
+                elements[-1][2] += _SIZES[words[1]]
+            else:
+                _fail(path, lineno, "a malformed property line")
+        else:
+            _fail(path, lineno, f"an unknown header keyword {words[0]!r}")
+    if fmt is None:
+        raise MeshFileError(f"{path}: the PLY header has no 'format' line")
+    body = path.stat().st_size - m.end()
+    if fmt == "ascii":
+        # one line per element at least (a line holds at least 2 bytes)
+        need = sum(e[1] for e in elements)
+        have = body // 2 + 1
+        what = "lines"
+    else:
+        need = sum(e[1] * e[2] for e in elements)
+        have = body
+        what = "bytes"
+    if need > have:
+        counts = ", ".join(f"{e[1]} {e[0]}" for e in elements)
+        raise MeshFileError(f"{path}: the PLY header declares {counts}, more than the file's "
+                            f"{body} bytes of data can hold (at least {need} {what}); the file "
+                            "is truncated or its header is wrong")
+
+
+def _fail(path: Path, lineno: int, what: str) -> None:
+    raise MeshFileError(f"{path}: line {lineno} of the PLY header: {what}")
