@@ -2,9 +2,10 @@
 
 Each sub-command lives in its own module under :mod:`spectral_relief.commands`
 and exposes a ``click`` command named ``command``; this module finds them, so
-adding a sub-command means adding one module.  Errors of the package become a
-one-line message on stderr and exit code 1 (2 for bad usage); ``--debug``
-shows the traceback instead.
+adding a sub-command means adding one module.  Errors become a one-line
+message on stderr; the exit code is 1 when the command failed on the data and
+2 for bad usage or bad parameters (``EXIT_*`` below); ``--debug`` shows the
+traceback instead.
 """
 
 from __future__ import annotations
@@ -17,9 +18,16 @@ import warnings
 import click
 
 from . import __version__
-from .errors import SpectralReliefError
+from .errors import ParameterError, SpectralReliefError
 
-__all__ = ["main", "cli"]
+__all__ = ["main", "cli", "EXIT_OK", "EXIT_FAILED", "EXIT_USAGE", "EXIT_INTERRUPTED"]
+
+#: The exit-code rule (README, "Exit codes"): 0 done; 1 failed on the data
+#: (the input cannot be read or processed, a result failed its self-check,
+#: not enough memory); 2 bad usage or bad parameters (an unknown option, a
+#: value out of range, an unknown output format or a missing output folder:
+#: click's usage errors and every ParameterError); 130 interrupted.
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def _command_modules() -> list[str]:
@@ -87,6 +95,13 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.Abort:
         click.echo("spectral-relief: interrupted", err=True)
         return 130
+    except click.UsageError as exc:
+        if debug:
+            raise
+        click.echo(f"spectral-relief: error: {_one_line(exc.format_message()).rstrip('.')}"
+                   f"{_help_hint(exc)}",
+                   err=True)
+        return EXIT_USAGE
     except click.ClickException as exc:
         if debug:
             raise
@@ -97,17 +112,22 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         click.echo("spectral-relief: interrupted", err=True)
         return 130
+    except ParameterError as exc:
+        if debug:
+            raise
+        click.echo(f"spectral-relief: error: {_one_line(exc)}", err=True)
+        return EXIT_USAGE
     except SpectralReliefError as exc:
         if debug:
             raise
         click.echo(f"spectral-relief: error: {_one_line(exc)}", err=True)
-        return 1
+        return EXIT_FAILED
     except MemoryError:
         if debug:
             raise
         click.echo("spectral-relief: error: out of memory; try a smaller mesh "
                    "(clean --decimate) or fewer eigenpairs", err=True)
-        return 1
+        return EXIT_FAILED
     except Exception as exc:  # noqa: BLE001 - the last line of defence
         if debug:
             raise
@@ -116,6 +136,13 @@ def main(argv: list[str] | None = None) -> int:
             "(run with --debug for the traceback and report it)", err=True)
         return 1
     return 0
+
+
+def _help_hint(exc: click.UsageError) -> str:
+    ctx = getattr(exc, "ctx", None)
+    if ctx is None:
+        return "; see 'spectral-relief --help'"
+    return f"; see '{ctx.command_path} --help'"
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):

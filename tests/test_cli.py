@@ -62,9 +62,10 @@ def test_usage_errors_exit_2(sphere_file, capsys):
     assert main(["frobnicate"]) == 2
 
 
-def test_conflicting_options_exit_1(sphere_file, tmp_path, capsys):
+def test_conflicting_options_exit_2(sphere_file, tmp_path, capsys):
+    # bad parameters exit 2 like bad usage (README, "Exit codes")
     rc = main(["clean", str(sphere_file), "-o", str(tmp_path / "x.ply"), "--decimate", "10", "--ratio", "0.5"])
-    assert rc == 1 and "not both" in capsys.readouterr().err
+    assert rc == 2 and "not both" in capsys.readouterr().err
 
 
 def test_console_script_no_traceback_unless_debug(tmp_path):

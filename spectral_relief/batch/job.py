@@ -55,6 +55,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError
+from ..outputs import check_output_folder
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -323,6 +324,10 @@ class _Parser:
         if "folder" not in out:
             self.fail("output", None, "missing 'folder'")
         folder = self.typed("output", "folder", out["folder"], (str,), "a folder path")
+        try:  # before any work: the batch creates the folder, its parent must allow it
+            check_output_folder(self.base / folder, option="folder", create=True)
+        except ParameterError as exc:
+            self.fail("output", "folder", str(exc).removeprefix("folder: "))
         pattern = self.typed("output", "pattern", out.get("pattern", DEFAULT_PATTERN), (str,), "a string")
         fmt = out.get("format")
         if fmt is not None:

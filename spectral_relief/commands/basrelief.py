@@ -117,6 +117,7 @@ def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolut
 
     from ..basrelief import BasReliefParams, bas_relief, bas_relief_from_depth
     from ..errors import ParameterError
+    from ..outputs import check_output
 
     suffix = output.suffix.lower()
     if suffix != ".png" and suffix not in _MESH_SUFFIXES:
@@ -125,6 +126,9 @@ def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolut
         raise ParameterError("give either a MESH or --from-depth IMAGE (exactly one)")
     if suffix == ".png" and (base is not None or max_triangles is not None):
         raise ParameterError("--base and --max-triangles apply to mesh outputs (.stl/.ply/.obj)")
+    check_output(output, (".png",) + tuple(_MESH_SUFFIXES))
+    if render_png:
+        check_output(render_png, (".png",), option="--render")
     if fov is not None:
         projection = "perspective"
     params = BasReliefParams(

@@ -28,10 +28,12 @@ def command(mesh, output, target_faces, ratio, method, min_component, close_hole
     decimate it, and write the result to OUTPUT."""
     from ..cleanup import decimate, describe, repair
     from ..errors import ParameterError
+    from ..outputs import MESH_EXTS, check_output
     from ..io import load, save
 
     if target_faces is not None and ratio is not None:
         raise ParameterError("give either --decimate FACES or --ratio R, not both")
+    check_output(output, MESH_EXTS)
     src = load(mesh)
     fixed, report = repair(src, min_component=min_component, close_holes=close_holes)
     out = fixed

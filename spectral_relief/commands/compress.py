@@ -26,7 +26,9 @@ def command(mesh, output, k, bits, patch_size, no_connectivity, as_json):
 
     from ..compression import compress
     from ..io import load
+    from ..outputs import check_output
 
+    check_output(output, (".srz",))
     m = load(mesh)
     t0 = time.perf_counter()
     rep = compress(m.vertices, m.faces, output, k=min(k, m.n_vertices), bits=bits,

@@ -22,6 +22,8 @@ def command(srz, output, connectivity, as_json):
     from ..io import load, save
     from ..mesh import Mesh
 
+    from ..outputs import MESH_EXTS, check_output
+    check_output(output, MESH_EXTS)
     faces = load(connectivity).faces if connectivity else None
     t0 = time.perf_counter()
     V, F = decompress(srz, faces=faces)

@@ -37,9 +37,14 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     import numpy as np
 
     from ..io import load
+    from ..outputs import IMAGE_EXTS, check_output
     from ..laplacian import laplacian as operators
     from ..spectral import compute_basis, orthonormality_error, residuals
 
+    if output:
+        check_output(output, (".npz",))
+    if render:
+        check_output(render, IMAGE_EXTS, option="--render")
     m = load(mesh)
     t0 = time.perf_counter()
     B = compute_basis(m.vertices, m.faces, k, laplacian=laplacian, sigma=sigma, tol=tol, seed=seed,

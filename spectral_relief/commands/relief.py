@@ -105,6 +105,7 @@ def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
     """Turn the 3D scene MESH into a high relief and write it to OUTPUT."""
     from ..cleanup import repair
     from ..io import _format_of, load, save
+    from ..outputs import IMAGE_EXTS, MESH_EXTS, check_outputs
     from ..relief import ReliefParams, high_relief
     from pathlib import Path
 
@@ -118,6 +119,8 @@ def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
         proxy_vertices=proxy_vertices, proxy_method=proxy_method, refine=refine,
         refine_patch=refine_patch, reseat=not no_reseat).validate()
     # Check the outputs' formats before any work, so nothing is written on bad input.
+    check_outputs(("-o", output, MESH_EXTS), ("--surface", surface_out, MESH_EXTS),
+                  ("--render", render_png, IMAGE_EXTS))
     _format_of(Path(output))
     if surface_out:
         _format_of(Path(surface_out))

@@ -103,10 +103,12 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
     import time
 
     from ..io import load
+    from ..outputs import IMAGE_EXTS, check_output
     from ..render import parse_light, render_mesh, render_sheet, save_png
 
     t0 = time.perf_counter()
     parse_light(light)  # bad options fail before the mesh is loaded
+    check_output(output, IMAGE_EXTS)
     m = load(mesh)
     views = [_view(v) for v in _split_views(sheet)] if sheet else [_view(view)]
     sc = _scalars(m, color, views[0])

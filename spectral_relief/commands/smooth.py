@@ -38,6 +38,8 @@ def command(mesh, output, lowpass, heat, bandpass, k, laplacian, keep_residual, 
 
     if sum(x is not None for x in (lowpass, heat, bandpass)) != 1:
         raise ParameterError("give exactly one of --lowpass, --heat, --bandpass")
+    from ..outputs import MESH_EXTS, check_output
+    check_output(output, MESH_EXTS)
     m = load(mesh)
     t0 = time.perf_counter()
     if basis_path:

@@ -109,6 +109,7 @@ def command(mesh, output, k, view, no_perspective, perspective_strength, laplaci
     from ..cleanup import repair
     from ..errors import SpectralReliefError
     from ..io import _format_of, load, save
+    from ..outputs import MESH_EXTS, check_output
     from ..reduced import _SESSION_FIELDS, ReliefSession
     from ..relief import ReliefParams
     from ._common import to_jsonable
@@ -118,7 +119,7 @@ def command(mesh, output, k, view, no_perspective, perspective_strength, laplaci
                           weight=weight, solver="reduced", basis_size=basis_size,
                           basis=basis_kind, proxy_vertices=proxy_vertices,
                           proxy_method=proxy_method).validate()
-    _format_of(Path(output.replace("{i}", "0")))
+    check_output(output.replace("{i}", "0"), MESH_EXTS)
     t0 = time.perf_counter()
     src = load(mesh)
     if not no_repair:
