@@ -39,6 +39,7 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     from ..io import load
     from ..outputs import IMAGE_EXTS, check_output
     from ..laplacian import laplacian as operators
+    from ..selfcheck import check_eigenpairs, check_foreground
     from ..spectral import compute_basis, orthonormality_error, residuals
 
     if output:
@@ -58,10 +59,12 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     sub = type(B)(B.eigenvalues, B.eigenvectors[used], B.mass[used][:, used], B.laplacian_kind,
                   B.mesh_hash, B.info)
     res = residuals(sub, L)
+    orth = orthonormality_error(sub)
+    check_eigenpairs(res, orth, name=mesh)  # before anything is written
     report = {"mesh": mesh, "vertices": m.n_vertices, "k": B.k, "laplacian": laplacian,
               "method": B.info.get("method"), "backend": B.info.get("backend"),
               "seconds": round(seconds, 3), "max_residual": float(res.max()),
-              "orthonormality_error": orthonormality_error(sub),
+              "orthonormality_error": orth,
               "eigenvalues": [float(f"{x:.10g}") for x in B.eigenvalues]}
     if output:
         report["output"] = str(B.save(output))
@@ -76,5 +79,6 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
         idx = list(range(1 if B.k > 1 else 0, min(B.k, 9)))
         img = eigenvector_sheet(m.vertices, m.faces, B.eigenvectors, idx, eigenvalues=B.eigenvalues,
                                 title=f"{mesh}: {laplacian} eigenvectors")
+        check_foreground(img, name=mesh)
         report["render"] = str(save_png(img, render))
     emit(report, as_json=as_json, title=None)

@@ -106,6 +106,7 @@ def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
     from ..cleanup import repair
     from ..io import _format_of, load, save
     from ..outputs import IMAGE_EXTS, MESH_EXTS, check_outputs
+    from ..selfcheck import check_relief
     from ..relief import ReliefParams, high_relief
     from pathlib import Path
 
@@ -133,6 +134,8 @@ def command(mesh, output, k, beta, view, viewpoint, vanishing, no_perspective,
     progress = (lambda stage: click.echo(f"relief: {stage} ...", err=True)) if show else None
     res = high_relief(src.vertices, src.faces, params=params, progress=progress)
     main = res.solid if res.solid is not None else res.surface
+    check_relief(res.surface.vertices, depth=params.depth, name=mesh,
+                 solid_vertices=None if res.solid is None else res.solid.vertices)
     save(main, output)
     if surface_out:
         save(res.surface, surface_out)

@@ -104,6 +104,7 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
 
     from ..io import load
     from ..outputs import IMAGE_EXTS, check_output
+    from ..selfcheck import check_foreground
     from ..render import parse_light, render_mesh, render_sheet, save_png
 
     t0 = time.perf_counter()
@@ -129,6 +130,8 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
             d, _ = _parse_view(v)
             kwargs["scalars"] = m.V @ d
         images.append(render_mesh(m.V, m.F, view=v, **kwargs))
+        # an empty image is an error, not a result (each panel: a sheet's titles are not a mesh)
+        check_foreground(images[-1], name=f"{mesh} (view {v})")
     if len(images) == 1:
         image = images[0]
     else:
