@@ -15,6 +15,7 @@ __all__ = [
     "SolverError",
     "RenderError",
     "DependencyError",
+    "MemoryLimitError",
 ]
 
 
@@ -53,3 +54,8 @@ class RenderError(SpectralReliefError, RuntimeError):
 
 class DependencyError(SpectralReliefError, ImportError):
     """An optional dependency needed for this operation is not installed."""
+
+
+class MemoryLimitError(SpectralReliefError, MemoryError):
+    """A run would need more memory than the machine (or the worker's limit) has;
+    raised before the allocation, with the estimate and what is available."""

@@ -68,7 +68,7 @@ __all__ = ["Job", "Step", "load_job", "parse_job", "parse_size", "MESH_EXTENSION
 MESH_EXTENSIONS = (".obj", ".ply", ".stl", ".off")
 DEFAULT_PATTERN = "{stem}.{step}.{ext}"
 #: Outputs of these commands are not meshes; the default extension of their -o file.
-_NON_MESH_OUTPUT = {"render": "png"}
+_NON_MESH_OUTPUT = {"render": "png", "compress": "srz"}
 #: Sub-commands that cannot be a step (the batch itself would recurse).
 _NOT_STEPS = {"batch"}
 _PLACEHOLDERS = {"stem", "name", "step", "n", "ext"}
@@ -444,6 +444,8 @@ class _Parser:
                 if o.startswith("--"):
                     by_key.setdefault(o[2:], p)
                     by_key.setdefault(o[2:].replace("-", "_"), p)
+            if p.name and not any(o.startswith("--") for o in p.opts):
+                by_key.setdefault(p.name, p)  # a short-only option (eigen's and compress's -k)
         if json_opt is None:
             self.fail("step", "run", f"{where}: the command has no --json report, so it cannot be a step", i)
         reserved = {"run", "suffix"}

@@ -83,7 +83,7 @@ def _task(job: Job, inp: Input, names: list[str | None]) -> dict:
     return {"input": str(inp.path), "key": inp.key, "out": str(job.output_folder),
             "steps": steps, "job": job.signature(), "input_stat": inp.stat(),
             "thumbnail": thumb, "tasks_per_worker": job.tasks_per_worker,
-            "recycle_memory": recycle}
+            "recycle_memory": recycle, "memory_limit": job.memory}
 
 
 def _expected(job: Job, inp: Input) -> list[str]:

@@ -150,6 +150,11 @@ def process_input(task: dict) -> dict:
     """
     global _TASKS_DONE
     _recycle_if_used_up(task)
+    if task.get("memory_limit"):
+        from ..memory import LIMIT_ENV
+
+        # the commands' memory guards compare their estimates with this limit
+        os.environ[LIMIT_ENV] = str(int(task["memory_limit"]))
     t_start = time.perf_counter()
     from threadpoolctl import threadpool_limits
 

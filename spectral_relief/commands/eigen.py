@@ -39,6 +39,7 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     from ..io import load
     from ..outputs import IMAGE_EXTS, check_output
     from ..laplacian import laplacian as operators
+    from ..memory import estimate_eigen, require
     from ..selfcheck import check_eigenpairs, check_foreground
     from ..spectral import compute_basis, orthonormality_error, residuals
 
@@ -47,6 +48,8 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     if render:
         check_output(render, IMAGE_EXTS, option="--render")
     m = load(mesh)
+    require(estimate_eigen(m.n_vertices, k=k, method=method), what=f"{mesh}: eigen -k {k}",
+            hint="ask for fewer eigenpairs or decimate the mesh (spectral-relief clean --decimate)")
     t0 = time.perf_counter()
     B = compute_basis(m.vertices, m.faces, k, laplacian=laplacian, sigma=sigma, tol=tol, seed=seed,
                       backend=backend, method=method, cache=True if cache else None)

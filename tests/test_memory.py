@@ -1,0 +1,82 @@
+"""Memory guard (issue 17): estimate before allocating, fail with a clear message."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+
+import numpy as np
+import pytest
+
+from conftest import grid, icosphere
+from spectral_relief import Mesh, save
+from spectral_relief.cli import main
+from spectral_relief.errors import MemoryLimitError
+from spectral_relief.memory import (LIMIT_ENV, available_memory, estimate_compress,
+                                    estimate_eigen, estimate_relief, require)
+
+
+def test_estimates_grow_with_the_problem():
+    assert estimate_eigen(10_000, k=50) < estimate_eigen(100_000, k=50) < estimate_eigen(100_000, k=200)
+    assert estimate_eigen(1000, k=10) == 4 * 8 * 1000 ** 2  # dense
+    assert estimate_relief(10_000) < estimate_relief(10_000, basis_size=300)
+    # the bunny's partition: one patch of 35,912 vertices -> far beyond 24 GiB
+    bunny = np.r_[35912, np.ones(35, int)]
+    assert estimate_compress(bunny, k=100) > 24 * 2**30
+    assert estimate_compress(np.full(36, 1000), k=100) < 2**30
+
+
+def test_require_uses_the_process_limit(monkeypatch):
+    monkeypatch.setenv(LIMIT_ENV, str(2**40))
+    avail, source = available_memory()
+    assert avail > 0 and "machine" in source
+    monkeypatch.setenv(LIMIT_ENV, "1")  # below what this process holds already
+    assert available_memory() == (0, "left under the worker memory limit")
+    with pytest.raises(MemoryLimitError, match=r"x: needs about 1\.0 GiB .* worker memory limit; y"):
+        require(2**30, what="x", hint="y")
+
+
+def test_compress_too_large_fails_before_allocating(tmp_path, capsys, monkeypatch):
+    V, F = grid(80, 80)  # one patch of 6400 vertices: about 1.9 GiB
+    p = save(Mesh(V, F), tmp_path / "g.ply")
+    monkeypatch.setenv(LIMIT_ENV, str(2**30))
+    out = tmp_path / "g.srz"
+    rc = main(["compress", str(p), "-k", "20", "--patch-size", "8000", "-o", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1 and len(err) == 1
+    assert "needs about" in err[0] and "largest patch has 6400 vertices" in err[0]
+    assert not out.exists()
+
+
+def test_batch_records_a_too_large_mesh_as_failed_and_goes_on(tmp_path):
+    from spectral_relief.batch import load_job, read_manifest, run_batch
+
+    (tmp_path / "in").mkdir()
+    V, F = grid(150, 150)  # 22,500 vertices in one patch: about 19 GiB
+    save(Mesh(V, F), tmp_path / "in" / "big.ply")
+    V, F = icosphere(2)
+    save(Mesh(V, F), tmp_path / "in" / "small.ply")
+    (tmp_path / "job.toml").write_text(textwrap.dedent("""\
+        [input]
+        paths = ["in/"]
+
+        [output]
+        folder = "out/"
+
+        [[step]]
+        run = "compress"
+        k = 20
+        patch_size = 30000
+
+        [cluster]
+        workers = 1
+        memory = "1.5GiB"
+        """))
+    summary = run_batch(load_job(tmp_path / "job.toml"), progress=False)
+    records = read_manifest(tmp_path / "out" / "manifest.jsonl")
+    big = next(r for k, r in records.items() if "big" in k)
+    small = next(r for k, r in records.items() if "small" in k)
+    assert big["status"] == "failed" and big["error_type"] == "MemoryLimitError", big["error"]
+    assert "needs about" in big["error"] and "worker memory limit" in big["error"]
+    assert small["status"] == "ok"
+    assert summary.failed == 1
