@@ -43,7 +43,13 @@ def precheck_ply(path: Path) -> None:
     if not head.startswith(b"ply") or m is None:
         raise MeshFileError(f"{path}: cannot read as PLY (no complete header: it must start "
                             "with 'ply' and end with an 'end_header' line)")
-    lines = head[:m.start()].decode("latin-1").splitlines()
+    header = head[:m.start()]
+    odd = re.search(rb"[^\x20-\x7e\t\r\n]", header)
+    if odd:
+        # pymeshlab crashed on an element whose name held binary bytes (fuzzer)
+        line = header[:odd.start()].count(b"\n") + 1
+        _fail(path, line, f"a byte that is not printable text (0x{header[odd.start()]:02x})")
+    lines = header.decode("ascii").split("\n")
     fmt, elements = None, []  # elements: [name, count, fixed bytes, list props]
     for lineno, line in enumerate(lines[1:], start=2):
         words = line.split()
@@ -73,6 +79,9 @@ def precheck_ply(path: Path) -> None:
             _fail(path, lineno, f"an unknown header keyword {words[0]!r}")
     if fmt is None:
         raise MeshFileError(f"{path}: the PLY header has no 'format' line")
+    names = [e[0] for e in elements]
+    if "vertex" not in names:
+        raise MeshFileError(f"{path}: the PLY header declares no 'element vertex'")
     body = path.stat().st_size - m.end()
     if fmt == "ascii":
         # one line per element at least (a line holds at least 2 bytes)

@@ -11,7 +11,8 @@ out-of-range index, a NaN coordinate, no faces, a count larger than the data).
 JSON line per mutant before and after (so the parent that runs it in a
 subprocess can tell which mutant a crash belongs to);
 :func:`fuzz` is that parent: groups of mutants per driver subprocess, a crashed
-or hung group re-run one mutant per process to name the culprit.  Run it with
+or hung driver's running mutant re-run in a process of its own to confirm it, the
+rest of its group queued again.  Run it with
 ``python3 tools/fuzz --count 5000 --seed 17``; ``tests/test_fuzz_io.py`` runs
 a few hundred in the default suite and 5,000 under ``-m slow``.
 """
@@ -423,9 +424,10 @@ def fuzz(count: int, *, seed: int, commands=("info", "relief"), group: int = 50,
          timeout_per_mutant: float = 20.0, log=None) -> FuzzResult:
     """Generate ``count`` mutants with ``seed`` and run ``commands`` on each.
 
-    Mutants go to driver subprocesses ``group`` at a time.  A driver that dies
-    with a signal or exit status >= 128, or runs out of time, has its
-    unfinished mutants re-run one per process, so every crash is named.
+    Mutants go to driver subprocesses ``group`` at a time.  When a driver dies
+    (a signal, exit status >= 128) or hangs, the mutant it was running is run
+    again alone to confirm the crash, and the group's unfinished mutants are
+    queued again, so every crash is named.
 
     Returns
     -------
@@ -453,17 +455,21 @@ def fuzz(count: int, *, seed: int, commands=("info", "relief"), group: int = 50,
             rest = [n for n in chunk if n not in got]
             if rc == 0 and not rest:
                 continue
-            for name in rest:  # one per process: which mutant crashed?
-                rc1, got1, _, err1 = _run_driver(folder, [name], list(commands), timeout_per_mutant)
-                results.update(got1)
-                if name not in got1 or rc1 != 0:
-                    crashes.append({"name": name, "status": rc1,
-                                    "stderr": (err1.strip().splitlines() or [""])[-1][-300:]})
             if rc != 0 and not rest:
                 crashes.append({"name": chunk[-1], "status": rc, "note": "driver died at exit",
                                 "stderr": (err.strip().splitlines() or [""])[-1][-300:]})
+                continue
+            # the mutant that was running when the driver died is the suspect: confirm it
+            # in a process of its own; the others go back to the queue
+            suspect = started if started in rest else rest[0]
+            rc1, got1, _, err1 = _run_driver(folder, [suspect], list(commands), timeout_per_mutant)
+            results.update(got1)
+            if suspect not in got1 or rc1 != 0:
+                crashes.append({"name": suspect, "status": rc1,
+                                "stderr": (err1.strip().splitlines() or [""])[-1][-300:]})
+            pending = [n for n in rest if n != suspect] + pending
             if log:
-                log(f"group ending {chunk[-1]}: driver status {rc}, {len(rest)} re-run singly")
+                log(f"driver status {rc} at {suspect}: alone {rc1}; {len(rest) - 1} re-queued")
         for name, res in results.items():
             for cmd, code in res["rc"].items():
                 codes.setdefault(cmd, {}).setdefault(str(code), 0)
