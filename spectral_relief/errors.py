@@ -2,7 +2,8 @@
 
 Every error that the package raises on purpose derives from
 :class:`SpectralReliefError`, so a caller can catch one type.  The command
-line turns these into a one-line message and exit code 1.
+line turns these into a one-line message and exit code 1 (2 for
+:class:`ParameterError`: bad parameters count as bad usage).
 """
 
 from __future__ import annotations

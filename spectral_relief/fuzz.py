@@ -318,6 +318,12 @@ def run_group(folder: Path, names: list[str], commands: list[str]) -> None:
     from .cli import main
     from .io import load
 
+    # the heavy imports before the first mutant: on a loaded machine importing
+    # scikit-learn and open3d took 10-20 s, which the parent read as a hang
+    import open3d  # noqa: F401
+    import pymeshlab  # noqa: F401
+    import sklearn.cluster  # noqa: F401
+
     for name in names:
         src = folder / name
         print(json.dumps({"start": name}), flush=True)
@@ -395,7 +401,7 @@ def _run_driver(folder: Path, files: list[str], commands: list[str], timeout: fl
         threading.Thread(target=pump, daemon=True).start()
         results, started, status = {}, None, None
         # start-up (imports) gets a longer allowance than one mutant
-        wait = timeout + 30
+        wait = timeout + 60
         while True:
             try:
                 ln = lines.get(timeout=wait)
@@ -421,7 +427,7 @@ def _run_driver(folder: Path, files: list[str], commands: list[str], timeout: fl
 
 
 def fuzz(count: int, *, seed: int, commands=("info", "relief"), group: int = 50,
-         timeout_per_mutant: float = 20.0, log=None) -> FuzzResult:
+         timeout_per_mutant: float = 60.0, log=None) -> FuzzResult:
     """Generate ``count`` mutants with ``seed`` and run ``commands`` on each.
 
     Mutants go to driver subprocesses ``group`` at a time.  When a driver dies
