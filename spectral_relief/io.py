@@ -261,8 +261,12 @@ def _precheck_off(path: Path) -> None:
             first = first[1:] or next(lines, [])
         try:
             nv, nf = int(first[0]), int(first[1])
-        except (IndexError, ValueError):
+        except IndexError:
             return  # malformed header: pymeshlab reports it
+        except ValueError:
+            # pymeshlab would read "6\xff" as 6 and go on (fuzzer: a segfault later)
+            raise MeshFileError(f"{path}: the OFF header's counts are not integers "
+                                f"({b' '.join(first[:3]).decode('latin-1')!r})") from None
         if nv < 0 or nf < 0:
             return
         size = path.stat().st_size
@@ -280,6 +284,16 @@ def _precheck_off(path: Path) -> None:
                            dtype=np.int64)
     except ValueError:
         raise MeshFileError(f"{path}: a face line holds non-integer indices") from None
+    # after its k indices a face line may hold a colour (3 or 4 values >= 0); other
+    # extra values made pymeshlab's reader crash (fuzzer: "3 0 2 4 -0.6")
+    extra = [i for i, (r, k) in enumerate(zip(rows, counts))
+             if len(r) > 1 + k and (len(r) - 1 - k not in (3, 4)
+                                    or any(t.startswith(b"-") for t in r[1 + k:]))]
+    if extra:
+        r = rows[extra[0]]
+        raise MeshFileError(
+            f"{path}: face {extra[0] + 1} has {len(r) - 1 - int(r[0])} value(s) after its "
+            f"{int(r[0])} indices; OFF allows only a colour there (3 or 4 values >= 0)")
     short = [i for i, (r, k) in enumerate(zip(rows, counts)) if k < 3 or len(r) < 1 + k]
     if short:
         r = rows[short[0]]

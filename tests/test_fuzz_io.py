@@ -57,3 +57,22 @@ def test_fuzz_five_thousand_no_crash():
     r = fuzz(5000, seed=SEED)
     assert r.ok, _report(r)
     assert sum(r.exit_codes["info"].values()) == 5000
+
+
+# mutants that crashed (segfault) or hung pymeshlab before their pre-checks: (seed, index)
+KNOWN_CRASHERS = [(2, 149), (2, 163), (2, 198), (17, 676), (17, 3519), (17, 4298), (1, 41)]
+
+
+def test_known_crashers_are_rejected_cleanly(tmp_path):
+    from spectral_relief.fuzz import _run_driver
+
+    files = []
+    for seed, i in KNOWN_CRASHERS:
+        m = mutants(i + 1, seed=seed)[i]
+        name = f"s{seed}-{m.name}.{m.ext}"
+        (tmp_path / name).write_bytes(m.data)
+        files.append(name)
+    status, results, _, err = _run_driver(tmp_path, files, ["info"], timeout=60)
+    assert status == 0, err[-2000:]
+    assert sorted(results) == sorted(files)
+    assert all(r["rc"]["info"] == 1 for r in results.values()), results
