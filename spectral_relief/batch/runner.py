@@ -127,7 +127,13 @@ def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2
         "distributed.worker.memory.pause": False,
         "distributed.worker.memory.terminate": 0.95,
     }):
+        from .worker import MainThreadImports
+
+        # each worker process imports pymeshlab in its main thread when it starts
+        # (restarts included), before any task: imported in a task thread it
+        # corrupts the heap at exit (docs/architecture.md, "Reliability")
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               plugins={MainThreadImports()},
                                memory_limit=memory if memory else "auto",
                                dashboard_address=None, silence_logs=logging.ERROR,
                                env=dict(WORKER_ENV))
@@ -288,10 +294,7 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
             cluster = local_cluster(n_workers, memory=job.memory, retries=job.retries)
             client = Client(cluster)
         n_workers = n_workers or len(client.scheduler_info().get("workers", {}))
-        from .worker import MainThreadImports, process_input
-
-        # before any task: pymeshlab imported in a task thread corrupts the heap at exit
-        client.register_plugin(MainThreadImports())
+        from .worker import process_input
 
         for i, (inp, task) in enumerate(todo):
             fut = client.submit(process_input, task, key=f"spectral-relief-batch-{i}-{task['job']}-"
@@ -336,7 +339,6 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
             if client is not None:
                 client.close()
             if cluster is not None:
-                _close_workers(cluster)
                 cluster.close()
                 # a worker hit by the same Ctrl-C may still be finishing its task
                 # (renaming outputs); it must be gone before the clean-up below
@@ -355,25 +357,6 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
             if old_handler is not None:
                 signal.signal(signal.SIGINT, old_handler)
     return interrupted, n_workers, n_ok + n_failed
-
-
-def _close_workers(cluster, timeout: float = 60.0) -> None:
-    """Close the local cluster's worker processes, giving each ``timeout`` s to exit.
-
-    ``cluster.close()`` gives a worker 4 s before it kills the process; on a
-    loaded machine a clean exit can take longer, and a killed worker's exit
-    status hides whether it would have exited cleanly (tests check it).
-    """
-    import asyncio
-
-    async def close_all(nannies):
-        await asyncio.gather(*(n.close(timeout=timeout) for n in nannies),
-                             return_exceptions=True)
-
-    try:
-        cluster.sync(close_all, list(cluster.workers.values()))
-    except Exception:  # noqa: BLE001 - cluster.close() below still ends them
-        pass
 
 
 def _child_pids() -> set[int]:

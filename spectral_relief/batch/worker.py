@@ -59,8 +59,10 @@ class MainThreadImports(_worker_plugin_base()):
     """Dask worker plugin: :func:`main_thread_setup` on each worker, before any task.
 
     A worker plugin's ``setup`` runs on the worker's event loop, which is the
-    worker process's main thread; registered with the client, it also runs on
-    every worker that joins later (a nanny's restart after recycling).
+    worker process's main thread.  :func:`..runner.local_cluster` gives it to
+    every worker it starts (``Worker(plugins=...)``, restarts included).  For
+    workers of an external scheduler, start them with this plugin, or
+    ``client.register_plugin(MainThreadImports())``.
     """
 
     name = "spectral-relief-main-thread-imports"
