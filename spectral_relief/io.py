@@ -265,8 +265,8 @@ def _precheck_off(path: Path) -> None:
             return  # malformed header: pymeshlab reports it
         except ValueError:
             # pymeshlab would read "6\xff" as 6 and go on (fuzzer: a segfault later)
-            raise MeshFileError(f"{path}: the OFF header's counts are not integers "
-                                f"({b' '.join(first[:3]).decode('latin-1')!r})") from None
+            raise MeshFileError(f"{path}: cannot read as OFF (the header's counts are not "
+                                f"integers: {b' '.join(first[:3]).decode('latin-1')!r})") from None
         if nv < 0 or nf < 0:
             return
         size = path.stat().st_size

@@ -281,7 +281,7 @@ def test_cli_mesh_to_solid_and_depth_to_png(tmp_path):
     # Bad usage is one line and exit code 1 through main().
     from spectral_relief.cli import main
 
-    assert main(["basrelief", "-o", str(tmp_path / "x.png")]) == 1
+    assert main(["basrelief", "-o", str(tmp_path / "x.png")]) == 2
 
 
 def test_cli_render_writes_a_raking_light_view(tmp_path):

@@ -179,7 +179,7 @@ def test_cli_reduced_relief_and_tune(tmp_path, scene, capsys, monkeypatch):
              "k=0\n")
     monkeypatch.setattr("sys.stdin", io.StringIO(lines))
     pattern = str(tmp_path / "t{i}.ply")
-    assert main(["tune", str(src), "-o", pattern, "--k", "8", "--basis-size", "80"]) == 1
+    assert main(["tune", str(src), "-o", pattern, "--k", "8", "--basis-size", "80"]) == 2  # a bad parameter line (README, "Exit codes")
     recs = [json.loads(x) for x in capsys.readouterr().out.strip().splitlines()]
     assert len(recs) == 3
     assert recs[0]["output_depth_range"] <= 0.4 + 1e-9 and recs[0]["solve_seconds"] > 0

@@ -128,11 +128,11 @@ def test_cli_bad_parameters_write_nothing(tmp_path, scene, capsys):
     out = tmp_path / "out.stl"
     for args in (["--k", "0"], ["--beta", "-1"], ["--depth", "0"], ["--k", "100000"],
                  ["--viewpoint", "0,0,0.5"], ["--viewpoint", "0,0,9", "--vanishing", "0,0,9"]):
-        assert main(["relief", str(src), "-o", str(out), *args]) == 1
+        assert main(["relief", str(src), "-o", str(out), *args]) == 2  # bad parameters (README, "Exit codes")
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("spectral-relief: error:")
         assert not out.exists()
-    assert main(["relief", str(src), "-o", str(tmp_path / "o.xyz")]) == 1
+    assert main(["relief", str(src), "-o", str(tmp_path / "o.xyz")]) == 2
     assert main(["relief", str(src), "-o", str(out), "--k", "8", "--depth", "0.5", "--base", "0.1",
                  "--solid-resolution", "64", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)

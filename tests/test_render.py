@@ -366,8 +366,8 @@ def test_cli_render_and_sheet(tmp_path):
         assert load_png(out2).shape[1] >= 3 * 80
         assert main(["render", str(mesh), "-o", str(out), "--size", "80x60",
                      "--color", "curvature", "--up", "1,0,0"]) == 0
-        assert main(["render", str(mesh), "-o", str(out), "--light", "disco"]) == 1
-        assert main(["render", str(mesh), "-o", str(out), "--color", "eigen:x"]) == 1
+        assert main(["render", str(mesh), "-o", str(out), "--light", "disco"]) == 2
+        assert main(["render", str(mesh), "-o", str(out), "--color", "eigen:x"]) == 2
     finally:
         R.shared_renderer().close()
 

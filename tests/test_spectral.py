@@ -306,7 +306,7 @@ def test_cli_eigen_and_smooth(tmp_path, capsys):
                  "--basis", str(tmp_path / "b.npz")]) == 0
     s = sr.load(tmp_path / "s.ply")
     assert s.n_vertices == V.shape[0]
-    assert main(["smooth", str(tmp_path / "e.ply"), "-o", str(tmp_path / "t.ply")]) == 1  # no filter
+    assert main(["smooth", str(tmp_path / "e.ply"), "-o", str(tmp_path / "t.ply")]) == 2  # no filter: bad usage
 
 
 def test_arpack_basis_does_not_depend_on_backend():
