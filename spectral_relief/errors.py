@@ -2,7 +2,8 @@
 
 Every error that the package raises on purpose derives from
 :class:`SpectralReliefError`, so a caller can catch one type.  The command
-line turns these into a one-line message and exit code 1.
+line turns these into a one-line message and exit code 1 (2 for
+:class:`ParameterError`: bad parameters count as bad usage).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ __all__ = [
     "SolverError",
     "RenderError",
     "DependencyError",
+    "MemoryLimitError",
 ]
 
 
@@ -53,3 +55,8 @@ class RenderError(SpectralReliefError, RuntimeError):
 
 class DependencyError(SpectralReliefError, ImportError):
     """An optional dependency needed for this operation is not installed."""
+
+
+class MemoryLimitError(SpectralReliefError, MemoryError):
+    """A run would need more memory than the machine (or the worker's limit) has;
+    raised before the allocation, with the estimate and what is available."""

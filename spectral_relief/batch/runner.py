@@ -87,7 +87,7 @@ def _task(job: Job, inp: Input, names: list[str | None]) -> dict:
     return {"input": str(inp.path), "key": inp.key, "out": str(job.output_folder),
             "steps": steps, "job": job.signature(), "input_stat": inp.stat(),
             "thumbnail": thumb, "thumbnail_before": before, "tasks_per_worker": job.tasks_per_worker,
-            "recycle_memory": recycle}
+            "recycle_memory": recycle, "memory_limit": job.memory}
 
 
 def _expected(job: Job, inp: Input) -> list[str]:
@@ -131,7 +131,13 @@ def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2
         "distributed.worker.memory.pause": False,
         "distributed.worker.memory.terminate": 0.95,
     }):
+        from .worker import MainThreadImports
+
+        # each worker process imports pymeshlab in its main thread when it starts
+        # (restarts included), before any task: imported in a task thread it
+        # corrupts the heap at exit (docs/architecture.md, "Reliability")
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               plugins={MainThreadImports()},
                                memory_limit=memory if memory else "auto",
                                dashboard_address=None, silence_logs=logging.ERROR,
                                env=dict(WORKER_ENV))

@@ -31,9 +31,12 @@ def command(mesh, output, k, bits, patch_size, no_connectivity, permutation, as_
 
     from ..compression import compress
     from ..io import load
+    from ..outputs import check_output
 
+    check_output(output, (".srz",))
     m = load(mesh)
     t0 = time.perf_counter()
+    _memory_guard(mesh, m, k=k, patch_size=patch_size)
     rep = compress(m.vertices, m.faces, output, k=k, bits=bits, patch_size=patch_size,
                    connectivity="external" if no_connectivity else "draco")
     seconds = time.perf_counter() - t0
@@ -43,3 +46,16 @@ def command(mesh, output, k, bits, patch_size, no_connectivity, permutation, as_
     if permutation:
         np.save(permutation, perm)
     emit({"mesh": mesh, "output": output, **rep, "seconds": round(seconds, 3)}, as_json=as_json)
+
+
+def _memory_guard(name: str, m, *, k: int, patch_size: int) -> None:
+    """Fail before the coder allocates when its patches would not fit in memory."""
+    import numpy as np
+
+    from ..compression import partition
+    from ..memory import estimate_compress, require
+
+    sizes = np.bincount(partition(m.n_vertices, m.faces, patch_size=patch_size))
+    require(estimate_compress(sizes, k=k), what=f"{name}: compress",
+            hint=f"its largest patch has {int(sizes.max())} vertices (of {m.n_vertices}); "
+                 "give a smaller --patch-size")

@@ -25,6 +25,8 @@ def command(srz, output, connectivity, coefficients, as_json):
     from ..io import load, save
     from ..mesh import Mesh
 
+    from ..outputs import MESH_EXTS, check_output
+    check_output(output, MESH_EXTS)
     faces = load(connectivity).faces if connectivity else None
     t0 = time.perf_counter()
     d = decode_srz(srz, faces=faces, coefficients=coefficients)

@@ -37,10 +37,19 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     import numpy as np
 
     from ..io import load
+    from ..outputs import IMAGE_EXTS, check_output
     from ..laplacian import laplacian as operators
+    from ..memory import estimate_eigen, require
+    from ..selfcheck import check_eigenpairs, check_foreground
     from ..spectral import compute_basis, orthonormality_error, residuals
 
+    if output:
+        check_output(output, (".npz",))
+    if render:
+        check_output(render, IMAGE_EXTS, option="--render")
     m = load(mesh)
+    require(estimate_eigen(m.n_vertices, k=k, method=method), what=f"{mesh}: eigen -k {k}",
+            hint="ask for fewer eigenpairs or decimate the mesh (spectral-relief clean --decimate)")
     t0 = time.perf_counter()
     B = compute_basis(m.vertices, m.faces, k, laplacian=laplacian, sigma=sigma, tol=tol, seed=seed,
                       backend=backend, method=method, cache=True if cache else None)
@@ -53,10 +62,12 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     sub = type(B)(B.eigenvalues, B.eigenvectors[used], B.mass[used][:, used], B.laplacian_kind,
                   B.mesh_hash, B.info)
     res = residuals(sub, L)
+    orth = orthonormality_error(sub)
+    check_eigenpairs(res, orth, name=mesh)  # before anything is written
     report = {"mesh": mesh, "vertices": m.n_vertices, "k": B.k, "laplacian": laplacian,
               "method": B.info.get("method"), "backend": B.info.get("backend"),
               "seconds": round(seconds, 3), "max_residual": float(res.max()),
-              "orthonormality_error": orthonormality_error(sub),
+              "orthonormality_error": orth,
               "eigenvalues": [float(f"{x:.10g}") for x in B.eigenvalues]}
     if output:
         report["output"] = str(B.save(output))
@@ -71,5 +82,6 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
         idx = list(range(1 if B.k > 1 else 0, min(B.k, 9)))
         img = eigenvector_sheet(m.vertices, m.faces, B.eigenvectors, idx, eigenvalues=B.eigenvalues,
                                 title=f"{mesh}: {laplacian} eigenvectors")
+        check_foreground(img, name=mesh)
         report["render"] = str(save_png(img, render))
     emit(report, as_json=as_json, title=None)

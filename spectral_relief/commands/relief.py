@@ -10,22 +10,6 @@ from ._common import emit, json_option
 from ._relief_options import help_all_option, params_from_options, relief_options
 
 
-def _check_output(path: str, *, png: bool = False) -> None:
-    from pathlib import Path
-
-    from ..errors import MeshFileError
-    from ..io import _format_of
-
-    p = Path(path)
-    if png:
-        if p.suffix.lower() != ".png":
-            raise MeshFileError(f"{path}: a render is written as PNG; give a .png path")
-    else:
-        _format_of(p)
-    if not p.parent.is_dir():
-        raise MeshFileError(f"{path}: the folder {p.parent} does not exist; create it first")
-
-
 @click.command("relief")
 @click.argument("mesh", type=click.Path(dir_okay=False, path_type=str))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=str),
@@ -50,14 +34,15 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
     """
     from ..cleanup import repair
     from ..io import load, save
+    from ..outputs import IMAGE_EXTS, MESH_EXTS, check_outputs
     from ..relief import high_relief
+    from ..selfcheck import check_relief
 
     params = params_from_options(opts)
     # Check the outputs before any work, so nothing is computed for a file
     # that cannot be written.
-    for path in (output, surface_out, render_png):
-        if path:
-            _check_output(path, png=path == render_png)
+    check_outputs(("-o", output, MESH_EXTS), ("--surface", surface_out, MESH_EXTS),
+                  ("--render", render_png, IMAGE_EXTS))
     src = load(mesh)
     repair_report = None
     if not no_repair:
@@ -75,6 +60,8 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
         click.echo(f"relief: warning: the plane (offset {params.plane_offset:g}) cut off "
                    f"{100 * clipped:.0f}% of the visible vertices", err=True)
     main = res.solid if res.solid is not None else res.surface
+    check_relief(res.surface.vertices, depth=params.depth, name=mesh,
+                 solid_vertices=None if res.solid is None else res.solid.vertices)
     save(main, output)
     if surface_out:
         save(res.surface, surface_out)

@@ -104,10 +104,13 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
     import time
 
     from ..io import load
+    from ..outputs import IMAGE_EXTS, check_output
+    from ..selfcheck import check_foreground
     from ..render import parse_light, render_mesh, render_sheet, save_png
 
     t0 = time.perf_counter()
     parse_light(light)  # bad options fail before the mesh is loaded
+    check_output(output, IMAGE_EXTS)
     m = load(mesh)
     views = [_view(v) for v in _split_views(sheet)] if sheet else [_view(view)]
     sc = _scalars(m, color, views[0])
@@ -127,6 +130,8 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
 
             kwargs["scalars"] = m.V @ eye_direction(v)
         images.append(render_mesh(m.V, m.F, view=v, **kwargs))
+        # an empty image is an error, not a result (each panel: a sheet's titles are not a mesh)
+        check_foreground(images[-1], name=f"{mesh} (view {v})")
     if len(images) == 1:
         image = images[0]
     else:

@@ -109,12 +109,13 @@ def command(mesh, output, cache_dir, no_repair, light, **opts):
     from ..cleanup import repair
     from ..errors import ParameterError, SpectralReliefError
     from ..io import _format_of, load, save
+    from ..outputs import MESH_EXTS, check_output
     from ..relief import ReliefSession
     from ..relief.params import SESSION_FIELDS
     from ._common import to_jsonable
 
     params = params_from_options(opts)
-    _format_of(Path(output.replace("{i}", "0")))
+    check_output(output.replace("{i}", "0"), MESH_EXTS)
     t0 = time.perf_counter()
     src = load(mesh)
     if not no_repair:
