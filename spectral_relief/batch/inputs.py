@@ -22,7 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ParameterError
-from .job import Job, _find_line
+from .job import Job
+from .jobtext import find_line
 
 __all__ = ["Input", "discover", "output_names"]
 
@@ -61,7 +62,7 @@ def discover(job: Job) -> list[Input]:
         When an entry names a missing file or folder, a glob matches nothing, no
         input is found at all, or two inputs would write the same output.
     """
-    line = _find_line(job.lines.get("_text", ""), "input", "paths")
+    line = find_line(job.lines.get("_text", ""), "input", "paths")
     where = f"{job.path}:{line}: [input]" if line else f"{job.path}: [input]"
     out_root = job.output_folder
     found: dict[Path, Input] = {}
@@ -114,7 +115,7 @@ def output_names(job: Job, inp: Input) -> list[str | None]:
 
 
 def _check_collisions(job: Job, inputs: list[Input]) -> None:
-    line = _find_line(job.lines.get("_text", ""), "output", "pattern")
+    line = find_line(job.lines.get("_text", ""), "output", "pattern")
     where = f"{job.path}:{line}: [output]" if line else f"{job.path}: [output]"
     owner: dict[str, str] = {}
     input_paths = {i.path for i in inputs}

@@ -55,6 +55,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError
+from .jobtext import find_line, parse_size
 from ..outputs import check_output_folder
 
 if sys.version_info >= (3, 11):
@@ -141,75 +142,7 @@ class Job:
 
     def line_of(self, table: str, key: str | None = None, index: int = 0) -> int:
         """Line (1-based) of ``key`` in ``[table]`` (the table header when ``key`` is None)."""
-        return _find_line(self.lines.get("_text", ""), table, key, index)
-
-
-# ---------------------------------------------------------------------------
-# Sizes
-
-
-_SIZE_RE = re.compile(r"^\s*([0-9]*\.?[0-9]+)\s*([KMGT]i?B|B)?\s*$", re.IGNORECASE)
-_UNITS = {"b": 1, "kb": 10**3, "mb": 10**6, "gb": 10**9, "tb": 10**12,
-          "kib": 2**10, "mib": 2**20, "gib": 2**30, "tib": 2**40}
-
-
-def parse_size(value: Any) -> int:
-    """Bytes from ``"4GiB"``, ``"500MB"``, ``"2.5 GiB"`` or a plain number of bytes.
-
-    Raises
-    ------
-    ParameterError
-        When the text is not a size.
-    """
-    if isinstance(value, bool):
-        raise ParameterError(f"not a size: {value!r} (write e.g. \"4GiB\")")
-    if isinstance(value, (int, float)):
-        if value <= 0:
-            raise ParameterError(f"a size must be positive, got {value!r}")
-        return int(value)
-    m = _SIZE_RE.match(str(value))
-    if not m:
-        raise ParameterError(f"not a size: {value!r} (write e.g. \"4GiB\" or \"500MB\")")
-    n = float(m.group(1)) * _UNITS[(m.group(2) or "b").lower()]
-    if n <= 0:
-        raise ParameterError(f"a size must be positive, got {value!r}")
-    return int(n)
-
-
-# ---------------------------------------------------------------------------
-# Finding the line of a key (tomllib does not report positions)
-
-
-_HEADER_RE = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-\" ]+?)\s*\]\]?\s*(#.*)?$")
-_KEY_RE = re.compile(r"^\s*(\"[^\"]*\"|'[^']*'|[A-Za-z0-9_\-]+)\s*=")
-
-
-def _find_line(text: str, table: str | None, key: str | None, index: int = 0) -> int:
-    """Line of ``key`` in the ``index``-th ``[table]``/``[[table]]`` (0 when not found).
-
-    ``table=None`` means the top level (before any header).  A scan of the text
-    is enough here: job files are small and keys are simple.
-    """
-    current, count = None, {}
-    header_line = 0
-    for no, raw in enumerate(text.splitlines(), start=1):
-        h = _HEADER_RE.match(raw)
-        if h:
-            name = h.group(2).strip().strip('"')
-            count[name] = count.get(name, -1) + 1
-            current = (name, count[name])
-            if key is None and current == (table, index):
-                return no
-            if current == (table, index):
-                header_line = no
-            continue
-        if key is None:
-            continue
-        k = _KEY_RE.match(raw)
-        if k and k.group(1).strip("\"'") == key:
-            if (table is None and current is None) or current == (table, index):
-                return no
-    return header_line
+        return find_line(self.lines.get("_text", ""), table, key, index)
 
 
 # ---------------------------------------------------------------------------
@@ -266,7 +199,7 @@ class _Parser:
         self.base = path.resolve().parent
 
     def fail(self, table: str | None, key: str | None, message: str, index: int = 0):
-        line = _find_line(self.text, table, key, index)
+        line = find_line(self.text, table, key, index)
         where = f"[[{table}]] {index + 1}" if table == "step" else (f"[{table}]" if table else "")
         prefix = f"{self.path}:{line}: " if line else f"{self.path}: "
         sep = " " if message.startswith("(") else ": "
@@ -297,7 +230,7 @@ class _Parser:
                 known = sorted(set(_TABLE_KEYS) | {"step"})
                 close = difflib.get_close_matches(k, known, n=1)
                 hint = f" (did you mean '{close[0]}'?)" if close else ""
-                line = _find_line(self.text, k, None) or _find_line(self.text, None, k)
+                line = find_line(self.text, k, None) or find_line(self.text, None, k)
                 raise ParameterError(f"{self.path}:{line}: unknown table '{k}'{hint}; "
                                      f"known: {', '.join(known)}")
         inp = data.get("input")
@@ -411,7 +344,7 @@ class _Parser:
     def step(self, i: int, raw: Any) -> Step:
         if not isinstance(raw, dict):
             self.fail(None, "step", "each step must be a table: write [[step]]")
-        line = _find_line(self.text, "step", None, i)
+        line = find_line(self.text, "step", None, i)
         run = raw.get("run")
         if run is None:
             self.fail("step", None, "missing 'run' (the sub-command to run, e.g. run = \"clean\")", i)
