@@ -37,14 +37,14 @@ def test_require_uses_the_process_limit(monkeypatch):
 
 
 def test_compress_too_large_fails_before_allocating(tmp_path, capsys, monkeypatch):
-    V, F = grid(80, 80)  # one patch of 6400 vertices: about 1.9 GiB
+    V, F = grid(64, 64)  # one patch of 4096 vertices (the largest --patch-size): about 0.8 GiB
     p = save(Mesh(V, F), tmp_path / "g.ply")
-    monkeypatch.setenv(LIMIT_ENV, str(2**30))
+    monkeypatch.setenv(LIMIT_ENV, str(2**28))
     out = tmp_path / "g.srz"
-    rc = main(["compress", str(p), "-k", "20", "--patch-size", "8000", "-o", str(out)])
+    rc = main(["compress", str(p), "-k", "20", "--patch-size", "4096", "-o", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 1 and len(err) == 1
-    assert "needs about" in err[0] and "largest patch has 6400 vertices" in err[0]
+    assert "needs about" in err[0] and "largest patch has 4096 vertices" in err[0]
     assert not out.exists()
 
 
@@ -52,7 +52,7 @@ def test_batch_records_a_too_large_mesh_as_failed_and_goes_on(tmp_path):
     from spectral_relief.batch import load_job, read_manifest, run_batch
 
     (tmp_path / "in").mkdir()
-    V, F = grid(150, 150)  # 22,500 vertices in one patch: about 19 GiB
+    V, F = grid(64, 64)  # 4,096 vertices in one patch: about 0.75 GiB
     save(Mesh(V, F), tmp_path / "in" / "big.ply")
     V, F = icosphere(2)
     save(Mesh(V, F), tmp_path / "in" / "small.ply")
@@ -66,11 +66,11 @@ def test_batch_records_a_too_large_mesh_as_failed_and_goes_on(tmp_path):
         [[step]]
         run = "compress"
         k = 20
-        patch_size = 30000
+        patch_size = 4096
 
         [cluster]
         workers = 1
-        memory = "1.5GiB"
+        memory = "0.6GiB"
         """))
     summary = run_batch(load_job(tmp_path / "job.toml"), progress=False)
     records = read_manifest(tmp_path / "out" / "manifest.jsonl")
