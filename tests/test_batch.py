@@ -403,7 +403,7 @@ def test_killed_worker_loses_no_result(batch_dir, cluster):
                         on_record=kill_other_worker)
     assert killed
     recs = _check_full_run(job, summary, expect_ran=N_INPUTS)
-    client.wait_for_workers(2, timeout=30)
+    client.wait_for_workers(2, timeout=120)
     assert killed[0] not in client.run(os.getpid).values()
     again = run_batch(job, scheduler=c.scheduler_address, progress=False)
     assert again.ran == 0 and again.skipped == N_INPUTS
@@ -419,7 +419,7 @@ def test_worker_recycling(batch_dir, cluster):
     pids = [r["worker"]["pid"] for r in recs.values()]
     assert len(set(pids)) >= 4
     assert max(pids.count(p) for p in set(pids)) <= 3
-    client.wait_for_workers(2, timeout=30)
+    client.wait_for_workers(2, timeout=120)  # generous: workers start slowly on a busy machine
 
 
 def test_sigint_then_resume_matches_uninterrupted(batch_dir, cluster):

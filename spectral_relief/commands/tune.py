@@ -164,4 +164,5 @@ def command(mesh, output, cache_dir, no_repair, light, **opts):
         sys.stdout.flush()
         i += 1
     if failed:
-        raise SpectralReliefError(f"{failed} of {i} parameter lines failed (see their JSON lines)")
+        # bad parameter lines are bad usage: exit code 2 (README, "Exit codes")
+        raise ParameterError(f"{failed} of {i} parameter lines failed (see their JSON lines)")
