@@ -10,7 +10,7 @@ from typing import Any
 import click
 import numpy as np
 
-__all__ = ["emit", "json_option", "to_jsonable", "progress_enabled", "parse_vector"]
+__all__ = ["emit", "json_option", "to_jsonable", "progress_enabled", "parse_vector", "parse_view"]
 
 json_option = click.option("--json", "as_json", is_flag=True,
                            help="Print the result as JSON on stdout.")
@@ -84,3 +84,10 @@ def parse_vector(ctx, param, value):
     if len(v) != 3:
         raise click.BadParameter("give three numbers x,y,z")
     return v
+
+
+def parse_view(ctx, param, value):
+    """click callback for ``--view``: a name stays a name, ``"x,y,z"`` becomes a vector."""
+    if value is None or "," not in value:
+        return value
+    return parse_vector(ctx, param, value)

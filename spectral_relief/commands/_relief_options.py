@@ -12,7 +12,7 @@ from dataclasses import fields
 
 import click
 
-from ._common import parse_vector
+from ._common import parse_vector, parse_view
 
 __all__ = ["relief_options", "help_all_option", "params_from_options", "DEFAULTS"]
 
@@ -24,12 +24,6 @@ def _defaults() -> dict:
 
 
 DEFAULTS = _defaults()
-
-
-def _view(ctx, param, value):
-    if value is None or "," not in value:
-        return value
-    return parse_vector(ctx, param, value)
 
 
 def _beta(ctx, param, value):
@@ -67,7 +61,7 @@ _OPTIONS = [
     (("--base",), dict(type=float, default=None,
                        help="Write a printable solid on a backing plate this thick (output units)."),
      False),
-    (("--view",), dict(default=D["view"], show_default=True, callback=_view,
+    (("--view",), dict(default=D["view"], show_default=True, callback=parse_view,
                        help="The side the viewer stands on: auto (the axis of least extent, the side "
                             "showing more surface), front|back|left|right|top|bottom, or X,Y,Z "
                             "pointing from the object toward the eye (as in render --view)."), False),

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ._common import emit, json_option, parse_vector
+from ._common import emit, json_option, parse_vector, parse_view
 
 _MESH_SUFFIXES = (".stl", ".ply", ".obj")
 
@@ -58,12 +58,6 @@ def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
     return depth, mask, float(size)
 
 
-def _view(ctx, param, value):
-    if value is None or "," not in value:
-        return value
-    return parse_vector(ctx, param, value)
-
-
 @click.command("basrelief")
 @click.argument("mesh", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path),
@@ -76,7 +70,7 @@ def _view(ctx, param, value):
 @click.option("--pixel-size", type=click.FloatRange(min=0, min_open=True), default=None,
               help="--from-depth: pixel size in depth units (default: from the PNG's metadata, "
                    "1 for .npy, else 1 / long side).")
-@click.option("--view", default="auto", show_default=True, callback=_view,
+@click.option("--view", default="auto", show_default=True, callback=parse_view,
               help="The side the viewer stands on: auto (the axis of least extent, the side "
                    "showing more surface), front|back|left|right|top|bottom, or X,Y,Z pointing "
                    "from the object toward the eye (as in relief and render).")
