@@ -3,7 +3,6 @@ flat views refused, a default view that faces the object, one convention
 for width and view, and a tuned line equal to the command."""
 
 import io
-import json
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ import spectral_relief as sr
 from spectral_relief import MeshError
 from spectral_relief.basrelief import BasReliefParams, bas_relief
 from spectral_relief.cleanup import repair
-from spectral_relief.relief import ReliefParams, ReliefSession, auto_view, high_relief
+from spectral_relief.relief import ReliefParams, auto_view, high_relief
 from spectral_relief.relief.quality import dimple_depths, needle_count, roughness
 from conftest import grid, icosphere, shared_mesh, shared_mesh_paths
 

@@ -87,7 +87,8 @@ def grid_of(V, F, resolution=512):
 
 def figures(d) -> dict:
     from spectral_relief import metrics as M
-    from spectral_relief.relief.quality import dimple_depths, needle_count, roughness, still_visible
+    from spectral_relief.relief.attenuation import visible_vertices
+    from spectral_relief.relief.quality import dimple_depths, needle_count, roughness
     from spectral_relief.topology import unique_edges
 
     V, F = d["V"], d["F"]
@@ -105,7 +106,7 @@ def figures(d) -> dict:
     nd = M.normal_deviation(N_in, N_out, kept & vis & used)["mean_deg"]
     E = unique_edges(F)
     order = M.depth_order_preserved(E, Vin[:, 2], Xn[:, 2], kept)
-    seen = still_visible(S, SF, d["viewpoint"])
+    seen = visible_vertices(S, SF, d["viewpoint"])
     idx = vm[vis & kept]
     still = float(np.count_nonzero(seen[idx])) / max(int(vis.sum()), 1)
     h = float(np.median(np.linalg.norm(Vin[E[:, 0]] - Vin[E[:, 1]], axis=1)))

@@ -6,7 +6,6 @@
   above all 8 neighbours;
 - :func:`dimple_depths`: each attenuation point's depth minus the mean of its
   2-ring, in median edge lengths;
-- :func:`still_visible`: which vertices a viewer still sees, by ray casting.
 """
 
 from __future__ import annotations
@@ -14,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["roughness", "needle_count", "dimple_depths", "still_visible", "height_grid_figures"]
+__all__ = ["roughness", "needle_count", "dimple_depths", "height_grid_figures"]
 
 
 def roughness(height: np.ndarray, mask: np.ndarray, *, blur: float = 0.01) -> float:
@@ -88,14 +87,6 @@ def dimple_depths(z: np.ndarray, F: np.ndarray, points: np.ndarray, edge_length:
     cnt = np.asarray(R2.sum(axis=1)).ravel()
     mean = (R2 @ z) / np.maximum(cnt, 1)
     return (z[points] - mean) / edge_length
-
-
-def still_visible(V: np.ndarray, F: np.ndarray, viewpoint: np.ndarray, *, tol: float = 1e-4
-                  ) -> np.ndarray:
-    """Per-vertex visibility of a mesh from a viewpoint (a ray cast per vertex)."""
-    from .attenuation import visible_vertices
-
-    return visible_vertices(V, F, viewpoint, tol=tol)
 
 
 def height_grid_figures(surface_V: np.ndarray, surface_F: np.ndarray, input_V: np.ndarray,

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from .. import metrics as _m
-from .quality import dimple_depths, height_grid_figures, still_visible
+from .attenuation import visible_vertices
+from .quality import dimple_depths, height_grid_figures
 
 __all__ = ["relief_metrics"]
 
@@ -39,7 +40,7 @@ def relief_metrics(sc, p, *, Xc, Vin, shift, scale, clip, surface, solid, grid, 
         normal_dev = _m.normal_deviation(N_in, N_out, kept & vis_s)
         order = _m.depth_order_preserved(E, z_in, Xc[:, 2], kept)
         # Still visible: the input's visible vertices that the viewer sees on the relief.
-        seen = still_visible(clip.vertices, clip.faces, sc.viewpoint - shift)
+        seen = visible_vertices(clip.vertices, clip.faces, sc.viewpoint - shift)
         idx = clip.vertex_map[vis_s & kept]
         still = float(np.count_nonzero(seen[idx[idx >= 0]])) / nvis
         att = cons.attenuation.vertices

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validate import check_mesh_arrays
-from ..camera import eye_direction, view_basis
+from ..camera import view_basis
 from ..errors import MeshError, ParameterError
 from .attenuation import visible_vertices
 from .perspective import _point, forced_perspective, vanishing_point_for_strength

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -255,11 +256,8 @@ class ReliefSession:
         scale = physical_scale(X, p.width)
         split, s_max = None, 1.0
         if self.solver.name == "spectral":
-            t_smooth = (p.detail_scale * sc.diag) ** 2
-            solver, m = self.solver, p.basis_size
-
-            def split(z):
-                return solver.depth_split(z, t_smooth, m)
+            split = partial(self.solver.depth_split, t=(p.detail_scale * sc.diag) ** 2,
+                            basis_size=p.basis_size)
             s_max = 1.0 - float(p.spectral_compression)
         Xc, clip, surface, solid, grid, budget = cut_and_close(
             X, sc.faces, scale=scale, depth=p.depth, detail_scale=p.detail_scale, detail=p.detail,
