@@ -410,11 +410,17 @@ def test_killed_worker_loses_no_result(batch_dir, cluster):
 
 
 def test_worker_recycling(batch_dir, cluster):
-    """tasks_per_worker = 3: workers are replaced as they go, no input is lost or run twice."""
+    """tasks_per_worker = 3: workers are replaced as they go, no input is lost or
+    run twice, and the cluster keeps its two workers.  A lost-worker timeout of
+    10 ms makes certain what load made likely in CI: SpecCluster's timer, which
+    closes the nanny of a worker gone that long, firing while the nanny restarts it."""
+    import dask
+
     c, client = cluster
     job = load_job(_write_job(batch_dir, out="out_recycle", name="recycle.toml",
                               cluster="[cluster]\ntasks_per_worker = 3\n"))
-    summary = run_batch(job, scheduler=c.scheduler_address, progress=False)
+    with dask.config.set({"distributed.deploy.lost-worker-timeout": "10ms"}):
+        summary = run_batch(job, scheduler=c.scheduler_address, progress=False)
     recs = _check_full_run(job, summary, expect_ran=N_INPUTS)
     pids = [r["worker"]["pid"] for r in recs.values()]
     assert len(set(pids)) >= 4

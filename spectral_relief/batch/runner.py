@@ -136,12 +136,33 @@ def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2
         # each worker process imports pymeshlab in its main thread when it starts
         # (restarts included), before any task: imported in a task thread it
         # corrupts the heap at exit (docs/architecture.md, "Reliability")
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                               plugins={MainThreadImports()},
-                               memory_limit=memory if memory else "auto",
-                               dashboard_address=None, silence_logs=logging.ERROR,
-                               env=dict(WORKER_ENV))
+        cluster = _recycling_cluster_class(LocalCluster)(
+            n_workers=n_workers, threads_per_worker=1, processes=True,
+            plugins={MainThreadImports()}, memory_limit=memory if memory else "auto",
+            dashboard_address=None, silence_logs=logging.ERROR, env=dict(WORKER_ENV))
     return cluster
+
+
+def _recycling_cluster_class(LocalCluster):
+    """``LocalCluster`` whose nannies are not closed when their worker goes away.
+
+    A recycled worker (:func:`.worker._recycle_if_used_up`) exits, and its
+    nanny starts a fresh process under the same name.  ``SpecCluster`` also
+    starts a timer per removed worker (``distributed.deploy.lost-worker-timeout``,
+    15 s) that closes the *nanny* for good when no worker of that name is
+    registered when it fires.  With recycling every few inputs, a timer from
+    an earlier removal fired during a later restart gap and closed a nanny:
+    the cluster shrank to one worker (seen in CI on a loaded machine,
+    ``test_worker_recycling``).  Here a removed worker is only dropped from
+    the cluster's view; the nanny, which restarts it, stays.
+    """
+    from distributed.deploy.cluster import Cluster
+
+    class BatchCluster(LocalCluster):
+        def _update_worker_status(self, op, msg):
+            Cluster._update_worker_status(self, op, msg)
+
+    return BatchCluster
 
 
 def _default_workers(job: Job, n_inputs: int) -> int:
