@@ -207,6 +207,50 @@ class RepairReport:
         return asdict(self)
 
 
+def _duplicate_rows(A: np.ndarray) -> bool:
+    """Whether two rows of ``A`` are equal (a lexsort: no (n, 3) unique copy)."""
+    if A.shape[0] < 2:
+        return False
+    order = np.lexsort(A.T[::-1])
+    S = A[order]
+    return bool(np.any(np.all(S[1:] == S[:-1], axis=1)))
+
+
+def repair_needed(V: np.ndarray, F: np.ndarray) -> list[str]:
+    """The steps of :func:`repair` that would change the mesh, found in numpy.
+
+    Checks what each pymeshlab step of the repair acts on: vertices at the
+    same position, faces on the same three vertices, faces of zero area
+    (repeated indices included), unreferenced vertices, edges with more than
+    two faces and vertices whose faces form more than one fan.  An empty list
+    means the repair would return the mesh unchanged, so :func:`repair`
+    skips pymeshlab (on a clean 556k-vertex mesh the checks take about half
+    of what the pymeshlab passes took).
+
+    Returns
+    -------
+    list of str
+        Names of the steps with something to do (``[]``: none).
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    n = V.shape[0]
+    needed = []
+    if _duplicate_rows(V):
+        needed.append("merge_duplicate_vertices")
+    if _duplicate_rows(np.sort(F, axis=1)):
+        needed.append("remove_duplicate_faces")
+    if F.size and np.any(face_areas(V, F) == 0.0):
+        needed.append("remove_zero_area_faces")
+    if np.count_nonzero(np.bincount(F.reshape(-1), minlength=n)) < n:
+        needed.append("remove_unreferenced_vertices")
+    if F.size and topology.edge_face_counts(F)[1].max() > 2:
+        needed.append("repair_non_manifold_edges")
+    elif topology.non_manifold_vertex_count(n, F):
+        needed.append("repair_non_manifold_vertices")
+    return needed
+
+
 def repair(
     mesh: Mesh,
     *,
@@ -249,6 +293,12 @@ def repair(
         raise ParameterError(f"min_component must be >= 0, got {min_component}")
     if close_holes is not None and close_holes < 0:
         raise ParameterError(f"close_holes must be >= 0, got {close_holes}")
+    if not min_component and not close_holes and not repair_needed(mesh.vertices, mesh.faces):
+        # nothing for pymeshlab to change: skip its copies and passes
+        out = Mesh(np.array(mesh.vertices, dtype=np.float64), np.array(mesh.faces),
+                   name=mesh.name)
+        return out, RepairReport(vertices_before=mesh.n_vertices, faces_before=mesh.n_faces,
+                                 vertices_after=out.n_vertices, faces_after=out.n_faces)
     ms = _meshlab.meshset_from_arrays(mesh.vertices, mesh.faces)
     steps: dict[str, dict[str, int]] = {}
 

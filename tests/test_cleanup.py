@@ -147,3 +147,41 @@ def test_cluster_vertices_ignores_unreferenced_vertices():
     b = cluster_vertices(Vx, F, 0.3)
     np.testing.assert_array_equal(a[1], b[1])
     np.testing.assert_allclose(a[0], b[0])
+
+
+@pytest.mark.parametrize("path", shared_mesh_paths(), ids=lambda p: p.name)
+def test_repair_skips_pymeshlab_only_when_it_would_change_nothing(path, monkeypatch):
+    """The numpy checks (repair_needed) against pymeshlab's passes: where they
+    find nothing, pymeshlab's repair returns the mesh unchanged; where pymeshlab
+    changes something, they found it."""
+    import spectral_relief.cleanup as cleanup
+
+    m = load(path)
+    needed = cleanup.repair_needed(m.vertices, m.faces)
+    fast, rep_fast = repair(m)
+    monkeypatch.setattr(cleanup, "repair_needed", lambda V, F: ["forced"])
+    slow, rep_slow = repair(m)
+    changed = bool(rep_slow.steps)
+    assert changed <= bool(needed), (path.name, rep_slow.steps)
+    if not needed:
+        assert not changed
+        np.testing.assert_array_equal(fast.vertices, slow.vertices)
+        np.testing.assert_array_equal(fast.faces, slow.faces)
+        assert rep_fast.steps == {}
+
+
+def test_repair_needed_finds_each_defect():
+    from spectral_relief.cleanup import repair_needed
+
+    V, F = icosphere(1)
+    assert repair_needed(V, F) == []
+    assert "merge_duplicate_vertices" in repair_needed(np.vstack([V, V[:1]]), F)
+    assert "remove_unreferenced_vertices" in repair_needed(np.vstack([V, [[9.0, 9, 9]]]), F)
+    assert "remove_duplicate_faces" in repair_needed(V, np.vstack([F, F[:1, ::-1]]))
+    assert "remove_zero_area_faces" in repair_needed(V, np.vstack([F, [[0, 0, 1]]]))
+    assert "repair_non_manifold_edges" in repair_needed(
+        np.vstack([V, [[5.0, 5, 5]]]), np.vstack([F, [[F[0, 0], F[0, 1], len(V)]]]))
+    # a second sphere sharing vertex 0 with the first: a vertex with two fans
+    F2 = np.where(F == 0, 0, F + len(V) - 1)
+    pinch = repair_needed(np.vstack([V, V[1:] + 3.0]), np.vstack([F, F2]))
+    assert "repair_non_manifold_vertices" in pinch
