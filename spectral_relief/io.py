@@ -457,6 +457,18 @@ def save(mesh: Mesh, path, *, binary: bool = True) -> Path:
         mesh = Mesh(V, F)
     path = Path(path)
     fmt = _format_of(path)
+    if binary and fmt in ("ply", "stl"):
+        from ._meshwrite import write_ply_binary, write_stl_binary
+
+        writer = write_ply_binary if fmt == "ply" else write_stl_binary
+        try:
+            with atomic_path(path) as tmp:
+                writer(tmp, mesh.vertices, mesh.faces)
+        except MeshFileError:
+            raise
+        except OSError as exc:
+            raise MeshFileError(f"{path}: cannot write ({exc.strerror or exc})") from exc
+        return path
     ms = _meshlab.meshset_from_arrays(mesh.vertices, mesh.faces)
     kwargs: dict = {}
     if fmt in ("ply", "stl"):

@@ -128,3 +128,22 @@ def test_save_errors(tmp_path, sphere):
         save(sphere, tmp_path / "x.abc")
     with pytest.raises(MeshFileError, match="does not exist"):
         save(sphere, tmp_path / "no" / "x.ply")
+
+
+@pytest.mark.parametrize("ext", [".ply", ".stl"])
+def test_numpy_binary_writers_match_pymeshlabs(tmp_path, ext):
+    """save's numpy writers (binary PLY, STL) against pymeshlab's writer: the
+    same mesh when read back."""
+    from spectral_relief import _meshlab
+    from spectral_relief.io import load, save
+
+    V, F = icosphere(2)
+    V = V * 3.7 + 0.25
+    ours = save((V, F), tmp_path / f"ours{ext}")
+    ms = _meshlab.meshset_from_arrays(V, F)
+    ms.save_current_mesh(str(tmp_path / f"ref{ext}"), binary=True)
+    a, b = load(ours), load(tmp_path / f"ref{ext}")
+    np.testing.assert_array_equal(a.faces, b.faces)
+    np.testing.assert_allclose(a.vertices, b.vertices, rtol=0, atol=0 if ext == ".ply" else 1e-6)
+    if ext == ".ply":
+        np.testing.assert_array_equal(a.vertices, V)  # doubles: exact
