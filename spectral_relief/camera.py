@@ -237,6 +237,34 @@ class Camera:
             return o + x * r + y * u, np.broadcast_to(f, (x.shape[0], 3))
         return np.broadcast_to(o, (x.shape[0], 3)), f + x * r + y * u
 
+    def ray_block(self, rows, cols, *, shift=None) -> np.ndarray:
+        """Float32 rays ``(len(rows) * len(cols), 6)`` (origin, then direction) through the
+        centres of a block of pixels, row-major: the same values as :meth:`rays_at`
+        with ``dtype=np.float32`` on that grid, without its per-ray temporaries.
+
+        Parameters
+        ----------
+        rows, cols : (r,) and (c,) int arrays
+            The block's pixel rows and columns.
+        shift : (3,) float array, optional
+            Subtracted from the origins before the float32 conversion.
+        """
+        H, W = self.shape
+        x = self.offset[0] + (np.asarray(cols, dtype=np.float64).reshape(-1) - (W - 1) / 2.0) * self.step
+        y = self.offset[1] - (np.asarray(rows, dtype=np.float64).reshape(-1) - (H - 1) / 2.0) * self.step
+        x, y = x.astype(np.float32)[:, None], y.astype(np.float32)[:, None]
+        o = np.asarray(self.origin, dtype=np.float64) - (0.0 if shift is None else np.asarray(shift))
+        o, f = o.astype(np.float32), np.asarray(self.forward, dtype=np.float32)
+        r, u = np.asarray(self.right, dtype=np.float32), np.asarray(self.up, dtype=np.float32)
+        out = np.empty((y.shape[0], x.shape[0], 6), dtype=np.float32)
+        # (o + x r) + y u, as rays_at adds them, broadcast over the block
+        varying, fixed = (out[..., :3], out[..., 3:]) if self.projection == "orthographic" \
+            else (out[..., 3:], out[..., :3])
+        np.add((o if self.projection == "orthographic" else f) + x * r, (y * u)[:, None, :],
+               out=varying)
+        fixed[:] = f if self.projection == "orthographic" else o
+        return out.reshape(-1, 6)
+
     def rays(self) -> tuple[np.ndarray, np.ndarray]:
         """Origins and directions of one ray per pixel centre, row-major, each ``(H * W, 3)``."""
         H, W = self.shape

@@ -15,7 +15,7 @@ import numpy as np
 from ..camera import Camera
 from .shading import _Light, _light_dir, parse_light
 
-__all__ = ["LightRig", "light_rig", "ao_directions", "onb", "modulate"]
+__all__ = ["LightRig", "light_rig", "ao_directions", "onb", "ambient_occlusion", "modulate"]
 
 #: Blinn-Phong exponent and weight of the small specular term.
 SPEC_EXPONENT = 40.0
@@ -104,6 +104,51 @@ def pixel_rotation(pixel: np.ndarray, width: int) -> np.ndarray:
     x = (pixel % width).astype(np.float64)
     y = (pixel // width).astype(np.float64)
     return 2.0 * math.pi * np.modf(52.9829189 * np.modf(0.06711056 * x + 0.00583715 * y)[0])[0]
+
+
+def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, width: int,
+                      count: int, reach: float, *, max_rays: int = 1 << 22) -> np.ndarray:
+    """Share of a fixed cosine-weighted pattern of ``count`` rays that escape, ``(r,)`` float32.
+
+    Parameters
+    ----------
+    caster : spectral_relief.raycast.RayCaster
+    P, Ng : (r, 3) float32 arrays
+        Ray origins (just off the surface, relative to the caster's centre) and
+        the unit face normals the pattern's hemisphere turns around.
+    pixel : (r,) int array
+        Flat pixel index of each sample: the pattern turns by a fixed angle per
+        pixel (:func:`pixel_rotation`).
+    width : int
+        Image width in pixels.
+    count : int
+        Rays per sample (:func:`ao_directions`).
+    reach : float
+        Length of the rays (world units).
+    max_rays : int
+        Directions go to Embree together, as many as fit in ``max_rays`` rays per batch.
+    """
+    t1, t2 = onb(Ng)
+    a = pixel_rotation(pixel, width)
+    ca, sa = np.cos(a).astype(np.float32)[:, None], np.sin(a).astype(np.float32)[:, None]
+    T1, T2 = ca * t1 + sa * t2, ca * t2 - sa * t1  # the tangent frame turned per pixel
+    n = len(P)
+    chunk = max(1, min(count, max_rays // max(n, 1)))
+    rays = np.empty((chunk, n, 6), dtype=np.float32)
+    rays[:, :, :3] = P
+    tmp = np.empty_like(T1)
+    blocked = np.zeros(n, dtype=np.int64)
+    dirs = ao_directions(count).astype(np.float32)
+    for s in range(0, count, chunk):
+        part = dirs[s:s + chunk]
+        for j, (x, y, z) in enumerate(part):
+            D = rays[j, :, 3:]
+            np.multiply(T1, x, out=D)
+            D += np.multiply(T2, y, out=tmp)
+            D += np.multiply(Ng, z, out=tmp)
+        hit = caster.occluded_block(rays[:len(part)].reshape(-1, 6), tfar=reach)
+        blocked += hit.reshape(len(part), n).sum(axis=0)
+    return (count - blocked).astype(np.float32) / count
 
 
 def modulate(base: np.ndarray, intensity: np.ndarray, spec: np.ndarray, *,

@@ -24,7 +24,7 @@ import numpy as np
 from .._validate import check_mesh_arrays
 from ..camera import Camera, fit_camera, image_size
 from ..errors import ParameterError
-from .lighting import ao_directions, light_rig, modulate, onb, pixel_rotation
+from .lighting import ambient_occlusion, light_rig, modulate
 from .lighting import SPEC_EXPONENT, SPEC_WEIGHT
 from .shading import vertex_normals
 
@@ -45,9 +45,10 @@ class _Scene:
     V: np.ndarray
     F: np.ndarray
     caster: object
-    face_normals: np.ndarray
-    vertex_normals: np.ndarray
+    faces: np.ndarray  # (m, 12) float32: face normal, then its three vertex normals
     radius: float
+    lo: np.ndarray  # bounding box
+    hi: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -76,8 +77,10 @@ def _build_scene(V: np.ndarray, F: np.ndarray, key: tuple) -> _Scene:
     fn = np.where(ln > 0, fn / np.where(ln > 0, ln, 1.0), (0.0, 0.0, 1.0))
     c = 0.5 * (V.min(axis=0) + V.max(axis=0))
     radius = float(np.max(np.linalg.norm(V - c, axis=1))) or 1.0
-    return _Scene(key, V, F, RayCaster(V, F), fn.astype(np.float32),
-                  vertex_normals(V, F).astype(np.float32), radius)
+    faces = np.empty((F.shape[0], 12), dtype=np.float32)
+    faces[:, :3] = fn
+    faces[:, 3:] = vertex_normals(V, F).astype(np.float32)[F].reshape(-1, 9)
+    return _Scene(key, V, F, RayCaster(V, F), faces, radius, V.min(axis=0), V.max(axis=0))
 
 
 class Renderer:
@@ -131,15 +134,12 @@ class Renderer:
         return self._scene
 
     # ------------------------------------------------------------------ shading
-    def _shade(self, sc: _Scene, camera: Camera, rows, cols, rig, mat: _Material, normals: str,
-               ao: int, background: np.ndarray, pixel: np.ndarray):
+    def _shade(self, sc: _Scene, camera: Camera, rays: np.ndarray, rig, mat: _Material,
+               normals: str, ao: int, background: np.ndarray, pixel: np.ndarray):
         """Colours ``(p, 3)`` float32, coverage, first-light shadow flags and an edge signal
         (the colour's channel sum lit without AO, so AO's grain does not mark edges) of
-        rays through pixel coordinates.  Works in float32, relative to the caster's centre."""
-        O, D = camera.rays_at(rows, cols, shift=sc.caster.center, dtype=np.float32)
-        rays = np.empty((O.shape[0], 6), dtype=np.float32)
-        rays[:, :3] = O
-        rays[:, 3:] = D
+        float32 ``rays`` ``(p, 6)`` relative to the caster's centre.  Only the rays that
+        hit are shaded, and only their shadow and AO rays are cast."""
         t, ids, uv = sc.caster.cast_block(rays)
         hit = ids >= 0
         out = np.empty((len(t), 3), dtype=np.float32)
@@ -149,30 +149,36 @@ class Renderer:
         h = np.flatnonzero(hit)
         if h.size == 0:
             return out, hit, shadow, signal
-        fid = ids[h]
-        u, v = uv[h, 0], uv[h, 1]
-        w = np.stack([1.0 - u - v, u, v], axis=1)
-        tri = sc.F[fid]
-        Dh = rays[h, 3:]
-        if camera.projection == "orthographic":
-            to_eye = np.broadcast_to(-Dh[0] / np.linalg.norm(Dh[0]), Dh.shape)
+        fid, rh = ids[h], rays[h]
+        w = np.empty((h.size, 3), dtype=np.float32)
+        w[:, 1:] = uv[h]
+        np.subtract(np.subtract(1.0, w[:, 1], dtype=np.float32), w[:, 2], out=w[:, 0])
+        ortho = camera.projection == "orthographic"
+        if ortho:  # one direction for all rays
+            D = rays[0, 3:]
+            to_eye = np.broadcast_to(-D / np.linalg.norm(D), (h.size, 3))
         else:
-            to_eye = Dh * (-1.0 / np.sqrt(_dot(Dh, Dh)))[:, None]
-        Ng = sc.face_normals[fid]
-        flip = _dot(Ng, to_eye) < 0  # two-sided: turn faces toward the eye
-        Ng[flip] *= -1.0
+            D = rh[:, 3:]
+            to_eye = D * (-1.0 / np.sqrt(_dot(D, D)))[:, None]
+        ft = sc.faces[fid]  # face normal and its corners' vertex normals: one gather
+        Ng = ft[:, :3]
+        sign = np.where(_dot(Ng, to_eye) < 0, np.float32(-1.0), np.float32(1.0))[:, None]
+        Ng *= sign  # two-sided: turn faces toward the eye
         if normals == "face":
             N = Ng
         else:
-            N = np.einsum("ij,ijk->ik", w, sc.vertex_normals[tri])
-            N[flip] *= -1.0
+            N = ft[:, 3:6] * w[:, :1]
+            N += ft[:, 6:9] * w[:, 1:2]
+            N += ft[:, 9:12] * w[:, 2:]
+            N *= sign
             N *= (1.0 / np.maximum(np.sqrt(_dot(N, N)), 1e-12))[:, None]
-        base = self._base(sc, mat, tri, w)
+        base = self._base(sc, mat, fid, w)
         if rig.flat:
             out[h] = base
             signal[h] = base.sum(axis=1)
             return out, hit, shadow, signal
-        P = rays[h, :3] + t[h, None] * Dh
+        P = np.multiply(t[h, None], D, dtype=np.float32)
+        P += rh[:, :3]
         P += np.float32(2e-5 * sc.radius) * Ng  # shadow and AO rays start just off the surface
         head = np.clip(_dot(N, to_eye), 0.0, 1.0)
         direct = float(rig.head) * head
@@ -191,51 +197,37 @@ class Renderer:
             contrib = float(rig.weights[k]) * np.minimum(float(rig.gains[k]) * np.maximum(lam, 0.0), 1.0)
             direct = direct + np.where(lit, contrib, 0.0)
             if k == 0:
-                hv = L + to_eye
+                hv = L + (to_eye[:1] if ortho else to_eye)  # orthographic: one half vector
                 hv *= (1.0 / np.maximum(np.sqrt(_dot(hv, hv)), 1e-12))[:, None]
+                hv = np.broadcast_to(hv, N.shape)
                 spec = np.where(lit, SPEC_WEIGHT * np.maximum(_dot(N, hv), 0.0) ** SPEC_EXPONENT, 0.0)
-        occl = self._ambient_occlusion(sc, P, Ng, pixel[h], camera.width, ao) if ao else 1.0
+        occl = ambient_occlusion(sc.caster, P, Ng, pixel[h], camera.width, ao,
+                                 0.2 * sc.radius) if ao else 1.0
         intensity = float(rig.ambient) * occl + direct * (0.75 + 0.25 * occl)
         out[h] = modulate(base, intensity, spec, colormap=mat.scalars is not None)
         signal[h] = base.sum(axis=1) * np.minimum(float(rig.ambient) + direct, 1.0) + 3.0 * spec
         return out, hit, shadow, signal
 
     @staticmethod
-    def _base(sc: _Scene, mat: _Material, tri: np.ndarray, w: np.ndarray) -> np.ndarray:
+    def _base(sc: _Scene, mat: _Material, fid: np.ndarray, w: np.ndarray) -> np.ndarray:
         from ..colormap import apply_cmap
 
+        if mat.scalars is None and mat.colors.ndim == 1:
+            return np.broadcast_to(mat.colors, (len(fid), 3))
+        tri = sc.F[fid]
         if mat.scalars is not None:
             s = np.einsum("ij,ij->i", w, mat.scalars[tri])
             return apply_cmap(s, cmap=mat.cmap, vmin=mat.vmin, vmax=mat.vmax)
-        if mat.colors.ndim == 1:
-            return np.broadcast_to(mat.colors, (len(tri), 3))
         return np.einsum("ij,ijk->ik", w, mat.colors[tri])
-
-    @staticmethod
-    def _ambient_occlusion(sc: _Scene, P, Ng, pixel, width: int, count: int) -> np.ndarray:
-        """Share of a fixed cosine-weighted pattern of rays (length 0.2 x the mesh's
-        radius) that escape; the pattern turns by a fixed angle per pixel.  One
-        batch of rays per pattern direction, so the buffers stay small."""
-        t1, t2 = onb(Ng)
-        a = pixel_rotation(pixel, width)
-        ca, sa = np.cos(a).astype(np.float32)[:, None], np.sin(a).astype(np.float32)[:, None]
-        T1, T2 = ca * t1 + sa * t2, ca * t2 - sa * t1  # the tangent frame turned per pixel
-        free = np.zeros(len(P), dtype=np.float32)
-        rays = np.empty((len(P), 6), dtype=np.float32)
-        rays[:, :3] = P
-        D, tmp = rays[:, 3:], np.empty_like(T1)
-        for x, y, z in ao_directions(count).astype(np.float32):
-            np.multiply(T1, x, out=D)
-            D += np.multiply(T2, y, out=tmp)
-            D += np.multiply(Ng, z, out=tmp)
-            free += ~sc.caster.occluded_block(rays, tfar=0.2 * sc.radius)
-        return free / count
 
     # ------------------------------------------------------------------ images
     def render_image(self, V, F, camera: Camera, *, light="raking:25", material: _Material,
                      background=(1.0, 1.0, 1.0), normals: str | None = None,
                      ao_samples: int | None = None, supersample: int | None = None) -> np.ndarray:
-        """Render ``(V, F)`` through ``camera`` to an ``(h, w, 3)`` uint8 image."""
+        """Render ``(V, F)`` through ``camera`` to an ``(h, w, 3)`` uint8 image.
+
+        Primary rays are cast only through the pixels that the mesh's bounding box
+        covers; the others are background."""
         normals = self.normals if normals is None else _check_normals(normals)
         ao = self.ao_samples if ao_samples is None else _check_int(ao_samples, "ao_samples", 0, 256)
         ss = self.supersample if supersample is None else _check_int(supersample, "supersample", 1, 8)
@@ -243,27 +235,53 @@ class Renderer:
         rig = light_rig(light, camera)
         sc = self.scene(V, F)
         H, W = camera.shape
-        pix = np.arange(H * W)
-        rows, cols = np.divmod(pix, W)
-        rgb, hit, shadow, signal = self._shade(sc, camera, rows, cols, rig, material, normals, ao,
-                                               bg, pix)
+        r0, r1, c0, c1 = _footprint(camera, sc.lo, sc.hi)
+        br, bc = np.arange(r0, r1), np.arange(c0, c1)
+        bpix = (br[:, None] * W + bc[None, :]).reshape(-1)
+        block = self._shade(sc, camera, camera.ray_block(br, bc, shift=sc.caster.center), rig,
+                            material, normals, ao, bg, bpix)
+        rgb = np.empty((H, W, 3), dtype=np.float32)
+        rgb[:] = bg
+        hit, shadow = np.zeros((H, W), dtype=bool), np.zeros((H, W), dtype=bool)
+        signal = np.zeros((H, W), dtype=np.float32)
+        for full, part in zip((rgb, hit, shadow, signal), block):
+            full[r0:r1, c0:c1] = part.reshape((r1 - r0, c1 - c0) + full.shape[2:])
+        rgb = rgb.reshape(-1, 3)
         if ss > 1:
-            edge = _edges(signal.reshape(H, W), hit.reshape(H, W), shadow.reshape(H, W)).reshape(-1)
-            e = np.flatnonzero(edge)
+            e = np.flatnonzero(_edges(signal, hit, shadow))
             if e.size:
-                offs = (np.arange(ss) + 0.5) / ss - 0.5
-                oy, ox = (a.reshape(-1) for a in np.meshgrid(offs, offs, indexing="ij"))
-                er, ec = rows[e], cols[e]
-                sr = (er[:, None] + oy[None, :]).reshape(-1)
-                scol = (ec[:, None] + ox[None, :]).reshape(-1)
-                sub_ao = -(-ao // (ss * ss)) if ao else 0  # the pixel's AO rays, shared out
-                # each sub-sample turns the AO pattern its own way (index within the pixel)
-                turn = np.repeat(e, ss * ss) * (ss * ss) + np.tile(np.arange(ss * ss), e.size)
-                sub = self._shade(sc, camera, sr, scol, rig, material, normals, sub_ao, bg, turn)[0]
-                rgb[e] = sub.reshape(e.size, ss * ss, 3).mean(axis=1)
+                rgb[e] = self._supersample(sc, camera, e, rgb[e], rig, material, normals, ao, ss, bg)
         self.stats["renders"] += 1
         return (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8).reshape(H, W, 3)
 
+    def _supersample(self, sc: _Scene, camera: Camera, e: np.ndarray, centre: np.ndarray, rig,
+                     material: _Material, normals: str, ao: int, ss: int,
+                     bg: np.ndarray) -> np.ndarray:
+        """Mean colours ``(e, 3)`` of ``ss x ss`` rays in each pixel ``e`` (flat indices).
+        Without AO, an odd grid's centre ray is the pixel's own primary ray: its colour
+        ``centre`` is reused rather than cast again."""
+        offs = (np.arange(ss) + 0.5) / ss - 0.5
+        oy, ox = (a.reshape(-1) for a in np.meshgrid(offs, offs, indexing="ij"))
+        n = ss * ss
+        keep = np.arange(n)
+        if not ao and ss % 2:
+            keep = keep[keep != n // 2]
+        er, ec = np.divmod(e, camera.width)
+        sr = (er[:, None] + oy[None, keep]).reshape(-1)
+        scol = (ec[:, None] + ox[None, keep]).reshape(-1)
+        O, D = camera.rays_at(sr, scol, shift=sc.caster.center, dtype=np.float32)
+        rays = np.empty((O.shape[0], 6), dtype=np.float32)
+        rays[:, :3] = O
+        rays[:, 3:] = D
+        sub_ao = -(-ao // n) if ao else 0  # the pixel's AO rays, shared out
+        # each sub-sample turns the AO pattern its own way (index within the pixel)
+        turn = (e[:, None] * n + keep[None, :]).reshape(-1)
+        sub = np.empty((e.size, n, 3), dtype=np.float32)
+        sub[:, keep] = self._shade(sc, camera, rays, rig, material, normals, sub_ao, bg,
+                                   turn)[0].reshape(e.size, keep.size, 3)
+        if keep.size < n:
+            sub[:, n // 2] = centre
+        return sub.mean(axis=1)
     def render_mesh(self, V, F, *, view="z", projection: str = "orthographic", size=(800, 600),
                     light="raking:25", color=None, vertex_colors=None, scalars=None,
                     cmap: str = "viridis", colorbar: bool = False, background=(1.0, 1.0, 1.0),
@@ -328,6 +346,21 @@ def material(n: int, *, color=None, vertex_colors=None, scalars=None, cmap: str 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", a, b)
+
+
+def _footprint(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
+    """Pixel rows ``[r0, r1)`` and columns ``[c0, c1)`` that can see the box ``[lo, hi]``:
+    its eight corners projected, with a pixel's margin (the whole image when a
+    corner lies behind a perspective eye)."""
+    H, W = camera.shape
+    corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), axis=-1).reshape(-1, 3)
+    rows, cols, depth = camera.project(corners)
+    if (camera.projection != "orthographic" and not np.all(depth > 0)) or \
+            not (np.isfinite(rows).all() and np.isfinite(cols).all()):
+        return 0, H, 0, W
+    r0, c0 = (int(np.clip(np.floor(a.min()) - 1, 0, n)) for a, n in ((rows, H), (cols, W)))
+    r1, c1 = (int(np.clip(np.ceil(a.max()) + 2, 0, n)) for a, n in ((rows, H), (cols, W)))
+    return r0, max(r0, r1), c0, max(c0, c1)
 
 
 def _edges(signal: np.ndarray, hit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
