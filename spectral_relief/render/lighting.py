@@ -79,8 +79,9 @@ def light_rig(light, camera: Camera) -> LightRig:
 
 def onb(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit tangents ``(t, b)`` completing unit normals ``n`` (r, 3) to orthonormal frames
-    (Duff et al. 2017, branchless)."""
-    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
+    (Duff et al. 2017, branchless), in ``n``'s floating dtype."""
+    one = np.ones(1, dtype=n.dtype)
+    sign = np.where(n[:, 2] >= 0, one, -one)
     a = -1.0 / (sign + n[:, 2])
     b = n[:, 0] * n[:, 1] * a
     t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=1)
@@ -129,25 +130,28 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
         Directions go to Embree together, as many as fit in ``max_rays`` rays per batch.
     """
     t1, t2 = onb(Ng)
+    n = len(P)
     a = pixel_rotation(pixel, width)
     ca, sa = np.cos(a).astype(np.float32)[:, None], np.sin(a).astype(np.float32)[:, None]
-    T1, T2 = ca * t1 + sa * t2, ca * t2 - sa * t1  # the tangent frame turned per pixel
-    n = len(P)
+    # the tangent frame turned per pixel, rows T1, T2, Ng: a pattern direction (x, y, z)
+    # is x T1 + y T2 + z Ng, so a batch of directions is one (k, 3) x (3, 3n) product
+    M = np.empty((3, n, 3), dtype=np.float32)
+    np.multiply(ca, t1, out=M[0])
+    M[0] += sa * t2
+    np.multiply(ca, t2, out=M[1])
+    M[1] -= sa * t1
+    M[2] = Ng
+    M = M.reshape(3, -1)
     chunk = max(1, min(count, max_rays // max(n, 1)))
     rays = np.empty((chunk, n, 6), dtype=np.float32)
     rays[:, :, :3] = P
-    tmp = np.empty_like(T1)
     blocked = np.zeros(n, dtype=np.int64)
     dirs = ao_directions(count).astype(np.float32)
     for s in range(0, count, chunk):
-        part = dirs[s:s + chunk]
-        for j, (x, y, z) in enumerate(part):
-            D = rays[j, :, 3:]
-            np.multiply(T1, x, out=D)
-            D += np.multiply(T2, y, out=tmp)
-            D += np.multiply(Ng, z, out=tmp)
-        hit = caster.occluded_block(rays[:len(part)].reshape(-1, 6), tfar=reach)
-        blocked += hit.reshape(len(part), n).sum(axis=0)
+        k = len(dirs[s:s + chunk])
+        rays[:k, :, 3:] = (dirs[s:s + chunk] @ M).reshape(k, n, 3)
+        hit = caster.occluded_block(rays[:k].reshape(-1, 6), tfar=reach)
+        blocked += hit.reshape(k, n).sum(axis=0)
     return (count - blocked).astype(np.float32) / count
 
 

@@ -177,7 +177,9 @@ class Renderer:
             out[h] = base
             signal[h] = base.sum(axis=1)
             return out, hit, shadow, signal
-        P = np.multiply(t[h, None], D, dtype=np.float32)
+        S = np.empty((h.size, 6), dtype=np.float32)  # shadow rays: P, then the light
+        P = S[:, :3]
+        np.multiply(t[h, None], D, out=P)
         P += rh[:, :3]
         P += np.float32(2e-5 * sc.radius) * Ng  # shadow and AO rays start just off the surface
         head = np.clip(_dot(N, to_eye), 0.0, 1.0)
@@ -187,11 +189,12 @@ class Renderer:
             lam = N @ L
             lit = (lam > 0) & (Ng @ L > -0.2)
             if rig.shadows[k]:
-                idx = np.flatnonzero(lit)
-                srays = np.empty((idx.size, 6), dtype=np.float32)
-                srays[:, :3] = P[idx]
-                srays[:, 3:] = L
-                lit[idx[sc.caster.occluded_block(srays)]] = False
+                S[:, 3:] = L
+                if lit.all():
+                    lit &= ~sc.caster.occluded_block(S)
+                else:
+                    idx = np.flatnonzero(lit)
+                    lit[idx[sc.caster.occluded_block(S[idx])]] = False
                 if k == 0:
                     shadow[h] = ~lit
             contrib = float(rig.weights[k]) * np.minimum(float(rig.gains[k]) * np.maximum(lam, 0.0), 1.0)
