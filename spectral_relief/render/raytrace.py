@@ -1,16 +1,18 @@
 """The ray-cast renderer: per-pixel shading, shadow rays, ambient occlusion, on the CPU.
 
 Each image is cast through open3d's ``RaycastingScene`` (Embree) via
-:class:`spectral_relief.raycast.RayCaster`: one primary ray per pixel centre,
+:class:`spectral_relief.raycast.RayCaster`: one primary ray per pixel centre
+(only where the mesh's bounding box projects; the rest is background),
 then, for the pixels on an edge (silhouette, shadow border, any jump in
 colour), a regular grid of ``supersample x supersample`` rays whose mean is
 the pixel.  At each hit the normal is interpolated from the vertex normals
 with the hit's barycentric coordinates (or the face normal), lit by the
 preset's lights (Lambert, a small Blinn-Phong highlight), with a shadow ray
-per light and, optionally, a fixed pattern of ambient-occlusion rays.  All
-rays of a kind go to Embree in one batch (AO: one batch per pattern
-direction); everything else is vectorised numpy, so an image is the same on
-every run and in every process.
+per light and, optionally, a fixed pattern of ambient-occlusion rays; shadow and
+AO rays are cast only from hits, with Embree's cheaper occlusion test.  All
+rays of a kind go to Embree in one batch (AO: as many pattern directions as fit
+in 4M rays); everything else is vectorised float32 numpy, so an image is the
+same on every run and in every process.
 """
 
 from __future__ import annotations
