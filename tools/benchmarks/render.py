@@ -128,9 +128,9 @@ def run(scratch: Path, quick: bool) -> str:
     return "\n".join([
         "## Rendering: ray cast (CPU, Embree) against Filament (Mesa lavapipe)",
         "",
-        f"Machine: {machine}. **Measured while three other developers' sessions shared the "
-        f"machine** (5-minute load average {load0:.1f} at the start, {load1:.1f} at the end, on 2 "
-        "cores): absolute times are pessimistic and noisy; compare columns within a row.",
+        f"Machine: {machine}. **Measured while other sessions shared the machine** (5-minute load "
+        f"average {load0:.1f} at the start, {load1:.1f} at the end, on {os.cpu_count()} cores): "
+        "absolute times are pessimistic and noisy; compare columns within a row.",
         f"Image {size[0]}x{size[1]}, light raking:25, view z, orthographic. One fresh Python process "
         "per mesh, mesh loaded before timing. Ray cast: first image includes building the Embree "
         "scene and normals; warm = scene cached, median of 3 (no AO) or 2 (16 AO samples per "
