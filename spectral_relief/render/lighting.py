@@ -15,7 +15,7 @@ import numpy as np
 from ..camera import Camera
 from .shading import _Light, _light_dir, parse_light
 
-__all__ = ["LightRig", "light_rig", "ao_directions", "onb", "modulate"]
+__all__ = ["LightRig", "light_rig", "ao_directions", "onb", "ambient_occlusion", "modulate"]
 
 #: Blinn-Phong exponent and weight of the small specular term.
 SPEC_EXPONENT = 40.0
@@ -79,8 +79,9 @@ def light_rig(light, camera: Camera) -> LightRig:
 
 def onb(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit tangents ``(t, b)`` completing unit normals ``n`` (r, 3) to orthonormal frames
-    (Duff et al. 2017, branchless)."""
-    sign = np.where(n[:, 2] >= 0, 1.0, -1.0)
+    (Duff et al. 2017, branchless), in ``n``'s floating dtype."""
+    one = np.ones(1, dtype=n.dtype)
+    sign = np.where(n[:, 2] >= 0, one, -one)
     a = -1.0 / (sign + n[:, 2])
     b = n[:, 0] * n[:, 1] * a
     t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=1)
@@ -104,6 +105,54 @@ def pixel_rotation(pixel: np.ndarray, width: int) -> np.ndarray:
     x = (pixel % width).astype(np.float64)
     y = (pixel // width).astype(np.float64)
     return 2.0 * math.pi * np.modf(52.9829189 * np.modf(0.06711056 * x + 0.00583715 * y)[0])[0]
+
+
+def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, width: int,
+                      count: int, reach: float, *, max_rays: int = 1 << 22) -> np.ndarray:
+    """Share of a fixed cosine-weighted pattern of ``count`` rays that escape, ``(r,)`` float32.
+
+    Parameters
+    ----------
+    caster : spectral_relief.raycast.RayCaster
+    P, Ng : (r, 3) float32 arrays
+        Ray origins (just off the surface, relative to the caster's centre) and
+        the unit face normals the pattern's hemisphere turns around.
+    pixel : (r,) int array
+        Flat pixel index of each sample: the pattern turns by a fixed angle per
+        pixel (:func:`pixel_rotation`).
+    width : int
+        Image width in pixels.
+    count : int
+        Rays per sample (:func:`ao_directions`).
+    reach : float
+        Length of the rays (world units).
+    max_rays : int
+        Directions go to Embree together, as many as fit in ``max_rays`` rays per batch.
+    """
+    t1, t2 = onb(Ng)
+    n = len(P)
+    a = pixel_rotation(pixel, width)
+    ca, sa = np.cos(a).astype(np.float32)[:, None], np.sin(a).astype(np.float32)[:, None]
+    # the tangent frame turned per pixel, rows T1, T2, Ng: a pattern direction (x, y, z)
+    # is x T1 + y T2 + z Ng, so a batch of directions is one (k, 3) x (3, 3n) product
+    M = np.empty((3, n, 3), dtype=np.float32)
+    np.multiply(ca, t1, out=M[0])
+    M[0] += sa * t2
+    np.multiply(ca, t2, out=M[1])
+    M[1] -= sa * t1
+    M[2] = Ng
+    M = M.reshape(3, -1)
+    chunk = max(1, min(count, max_rays // max(n, 1)))
+    rays = np.empty((chunk, n, 6), dtype=np.float32)
+    rays[:, :, :3] = P
+    blocked = np.zeros(n, dtype=np.int64)
+    dirs = ao_directions(count).astype(np.float32)
+    for s in range(0, count, chunk):
+        k = len(dirs[s:s + chunk])
+        rays[:k, :, 3:] = (dirs[s:s + chunk] @ M).reshape(k, n, 3)
+        hit = caster.occluded_block(rays[:k].reshape(-1, 6), tfar=reach)
+        blocked += hit.reshape(k, n).sum(axis=0)
+    return (count - blocked).astype(np.float32) / count
 
 
 def modulate(base: np.ndarray, intensity: np.ndarray, spec: np.ndarray, *,
