@@ -68,14 +68,79 @@ def estimate_eigen(n_vertices: int, *, k: int, method: str = "auto") -> int:
     return int(1024 * n + 2 * _F8 * n * (4 * k + 40))
 
 
-def estimate_relief(n_vertices: int, *, basis_size: int = 0) -> int:
-    """Bytes for a high relief of an ``n``-vertex scene.
+#: The relief's model (bytes): a fixed part (the imports a relief makes after
+#: the guard: open3d, scikit-learn; the scene's small arrays) and, per vertex,
+#: the scene, operator and solver.  Fitted to ``/usr/bin/time -v`` peaks of
+#: ``relief`` on the Stanford bunny and its midpoint subdivisions (see
+#: :func:`estimate_relief`).
+_RELIEF_FIXED = 128 * 2**20
+_RELIEF_PER_VERTEX_FACTORED = 3500   # exact / direct: scene, operator, CHOLMOD factor
+_RELIEF_PER_VERTEX_SPECTRAL = 1500   # spectral, own basis: scene and operator, besides it
+_BASIS_WORK = 4                      # ... and the eigensolver's work, in n x m blocks
+_RELIEF_PER_VERTEX_LIFTED = 700      # spectral, lifted basis (never formed): per vertex
+_PROXY_WORK = 13                     # ... and the proxy's eigenproblem, in n_b x m blocks
 
-    The full solve keeps a few sparse factorisations (about 4 kB per vertex
-    with fill); the reduced solver adds an ``n x basis_size`` basis, twice.
+
+def estimate_relief(n_vertices: int, *, solver: str = "exact", basis_size: int = 300,
+                    proxy_vertices: int = 20000) -> int:
+    """Bytes a high relief of an ``n``-vertex scene needs beyond the loaded mesh.
+
+    ``exact`` and ``direct`` (a CHOLMOD factor of the grounded, resp.
+    constrained, operator; its fill grows about linearly on surface meshes):
+    ``128 MiB + 3,500 n``.  ``spectral`` with ``m = basis_size``: up to 60,000
+    vertices the mesh's own eigenbasis, a dense ``n x m`` matrix, ``128 MiB +
+    n (1,500 + 8 m) + 4 * 8 n m``; beyond, a basis lifted from a proxy of
+    ``n_b = proxy_vertices`` (the lifted basis is applied, never formed):
+    ``128 MiB + 700 n + 13 * 8 n_b m``.  The constants are fitted, not derived.
+
+    Parameters
+    ----------
+    n_vertices : int
+        Vertices of the scene (an upper bound on the vertices the solver keeps).
+    solver : {"exact", "direct", "spectral"}
+        The solver that runs (``auto`` resolved, see
+        :func:`~spectral_relief.relief.solvers.relief_solver_for`).
+    basis_size, proxy_vertices : int
+        The spectral solver's basis size and proxy size.
+
+    Returns
+    -------
+    int
+        Bytes: compare with :func:`available_memory` (:func:`require`).
+
+    Notes
+    -----
+    Calibration (peak RSS from ``/usr/bin/time -v`` minus the 153 MB of a
+    process that imported the package and loaded the bunny, i.e. what the
+    guard's process holds already; default parameters; 2 cores):
+
+    ========================  ========  ===========  ==========
+    mesh (vertices)           solver    measured     estimate
+    ========================  ========  ===========  ==========
+    bunny (35,947)            exact     246 MB       260 MB
+    bunny x4 (139,122)        exact     545 MB       621 MB
+    bunny x16 (556,051)       exact     1,815 MB     2,080 MB
+    bunny (35,947)            spectral  591 MB       619 MB
+    bunny x4 (139,122)        spectral  827 MB       855 MB
+    bunny x16 (556,051)       spectral  1,046 MB     1,147 MB
+    ========================  ========  ===========  ==========
+
+    (peaks: 399, 698, 1,968, 744, 980 and 1,199 MB; "bunny x4" and "x16" are
+    one and two midpoint subdivisions.)  Every estimate is above its
+    measured peak, by 3-15 %.  ``direct`` was not measured; it factors a
+    system of the same pattern as ``exact``'s and takes its model.
     """
     n = int(n_vertices)
-    return int(4096 * n + 2 * _F8 * n * int(basis_size))
+    if solver == "spectral":
+        from .relief.spectral_solver import EXACT_BASIS_MAX_N
+
+        m = int(basis_size)
+        if n <= EXACT_BASIS_MAX_N:
+            return int(_RELIEF_FIXED + n * (_RELIEF_PER_VERTEX_SPECTRAL + _F8 * m)
+                       + _BASIS_WORK * _F8 * n * m)
+        n_b = min(n, int(proxy_vertices))
+        return int(_RELIEF_FIXED + _RELIEF_PER_VERTEX_LIFTED * n + _PROXY_WORK * _F8 * n_b * m)
+    return int(_RELIEF_FIXED + _RELIEF_PER_VERTEX_FACTORED * n)
 
 
 def available_memory() -> tuple[int, str]:

@@ -19,7 +19,13 @@ from spectral_relief.memory import (LIMIT_ENV, available_memory, estimate_compre
 def test_estimates_grow_with_the_problem():
     assert estimate_eigen(10_000, k=50) < estimate_eigen(100_000, k=50) < estimate_eigen(100_000, k=200)
     assert estimate_eigen(1000, k=10) == 4 * 8 * 1000 ** 2  # dense
-    assert estimate_relief(10_000) < estimate_relief(10_000, basis_size=300)
+    assert estimate_relief(10_000) < estimate_relief(100_000)
+    assert estimate_relief(100_000, solver="spectral", basis_size=100) < \
+        estimate_relief(100_000, solver="spectral", basis_size=300)
+    # above every calibration peak (memory.estimate_relief's table), by at most 20 %
+    for n, solver, measured in ((35_947, "exact", 246e6), (556_051, "exact", 1815e6),
+                                (35_947, "spectral", 591e6), (556_051, "spectral", 1046e6)):
+        assert measured <= estimate_relief(n, solver=solver) <= 1.2 * measured
     # the bunny's partition: one patch of 35,912 vertices -> far beyond 24 GiB
     bunny = np.r_[35912, np.ones(35, int)]
     assert estimate_compress(bunny, k=100) > 24 * 2**30
@@ -79,4 +85,74 @@ def test_batch_records_a_too_large_mesh_as_failed_and_goes_on(tmp_path):
     assert big["status"] == "failed" and big["error_type"] == "MemoryLimitError", big["error"]
     assert "needs about" in big["error"] and "worker memory limit" in big["error"]
     assert small["status"] == "ok"
+    assert summary.failed == 1
+
+
+def _limit_above_rss(extra: int) -> str:
+    import psutil
+
+    return str(int(psutil.Process().memory_info().rss) + extra)
+
+
+def test_relief_too_large_fails_before_allocating(tmp_path, capsys, monkeypatch):
+    V, F = grid(64, 64)  # 4,096 vertices: the exact solver's estimate is about 142 MiB
+    p = save(Mesh(V, F), tmp_path / "g.ply")
+    out = tmp_path / "g.stl"
+    monkeypatch.setenv(LIMIT_ENV, _limit_above_rss(32 * 2**20))
+    rc = main(["relief", str(p), "-o", str(out), "--solver", "exact"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 1 and len(err) == 1, err
+    assert "relief of 4096 vertices (solver exact): needs about 142 MiB" in err[0]
+    assert "worker memory limit; decimate the mesh" in err[0]
+    assert not out.exists()
+
+
+def test_relief_auto_falls_back_to_spectral_then_fails(monkeypatch):
+    from spectral_relief.commands.relief import memory_guard
+    from spectral_relief.relief import ReliefParams
+    from spectral_relief.relief.solvers import relief_solver_for
+
+    n = 100_000  # exact about 0.45 GiB, spectral about 0.77 GiB
+    monkeypatch.setenv(LIMIT_ENV, _limit_above_rss(2**29))
+    assert relief_solver_for(n, ReliefParams())[0] == "spectral"  # exact over 70 % of 0.5 GiB
+    with pytest.raises(MemoryLimitError, match=r"\(solver spectral\): needs about 0\.\d GiB"):
+        memory_guard("m", n, ReliefParams())
+    monkeypatch.setenv(LIMIT_ENV, _limit_above_rss(2**30))
+    assert relief_solver_for(n, ReliefParams())[0] == "exact"
+    memory_guard("m", n, ReliefParams())  # fits: no error
+
+
+def test_batch_records_a_too_large_relief_as_failed_and_goes_on(tmp_path):
+    from spectral_relief.batch import load_job, read_manifest, run_batch
+
+    (tmp_path / "in").mkdir()
+    # 360,000 vertices: exact about 1.3 GiB (over the limit), spectral about 0.94 GiB,
+    # more than the limit leaves beside the worker's own resident size
+    V, F = grid(600, 600)
+    save(Mesh(V, F), tmp_path / "in" / "big.ply")
+    V, F = icosphere(2)
+    save(Mesh(V, F), tmp_path / "in" / "small.ply")
+    (tmp_path / "job.toml").write_text(textwrap.dedent("""\
+        [input]
+        paths = ["in/"]
+
+        [output]
+        folder = "out/"
+
+        [[step]]
+        run = "relief"
+        k = 8
+
+        [cluster]
+        workers = 1
+        memory = "1GiB"
+        """))
+    summary = run_batch(load_job(tmp_path / "job.toml"), progress=False)
+    records = read_manifest(tmp_path / "out" / "manifest.jsonl")
+    big = next(r for k, r in records.items() if "big" in k)
+    small = next(r for k, r in records.items() if "small" in k)
+    assert big["status"] == "failed" and big["error_type"] == "MemoryLimitError", big["error"]
+    assert "relief of 360000 vertices (solver spectral): needs about" in big["error"]
+    assert "worker memory limit" in big["error"] and "\n" not in big["error"]
+    assert small["status"] == "ok", small["error"]
     assert summary.failed == 1

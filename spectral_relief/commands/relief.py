@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import sys
+from typing import TYPE_CHECKING
 
 import click
 
 from ._common import emit, json_option
 from ._relief_options import help_all_option, params_from_options, relief_options
+
+if TYPE_CHECKING:
+    from ..relief.params import ReliefParams
 
 
 @click.command("relief")
@@ -48,6 +52,7 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
     if not no_repair:
         src, rep = repair(src)
         repair_report = rep.as_dict()
+    memory_guard(mesh, src.n_vertices, params)
     show = sys.stderr.isatty()
     progress = (lambda stage: click.echo(f"relief: {stage} ...", err=True)) if show else None
     res = high_relief(src.vertices, src.faces, params=params, progress=progress)
@@ -75,3 +80,26 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
         save_png(render_sheet([before, after], ["input", "relief"], columns=2), render_png)
     report = {"input": mesh, "output": output, "repair": repair_report, **m}
     emit(report, as_json=as_json)
+
+
+def memory_guard(name: str, n: int, params: ReliefParams) -> None:
+    """Fail before the relief allocates when it would not fit in memory.
+
+    Estimates the run of the solver that will run (``auto`` resolved as the
+    session resolves it) with :func:`spectral_relief.memory.estimate_relief`
+    and raises :class:`~spectral_relief.errors.MemoryLimitError` (exit 1; in a
+    batch a failed record) when it exceeds what the machine, or the batch
+    worker's memory limit, leaves.
+    """
+    from ..memory import estimate_relief, require
+    from ..relief.solvers import relief_solver_for
+
+    solver, _ = relief_solver_for(n, params)
+    est = estimate_relief(n, solver=solver, basis_size=params.basis_size,
+                          proxy_vertices=params.proxy_vertices)
+    hint = "decimate the mesh (spectral-relief clean --decimate)"
+    if solver != "spectral" and estimate_relief(
+            n, solver="spectral", basis_size=params.basis_size,
+            proxy_vertices=params.proxy_vertices) < est:
+        hint = "use --solver spectral or " + hint
+    require(est, what=f"{name}: relief of {n} vertices (solver {solver})", hint=hint)

@@ -23,7 +23,7 @@ from .constraints import (anchor_lost_parts, attenuation_constraints, nearest_ps
 from .finish import ReliefResult, cut_and_close, physical_scale, reseat
 from .params import SESSION_FIELDS, ReliefParams
 from .scene import denoise_depth, place_plane, prepare_scene
-from .solvers import DirectSolver, ExactSolver, exact_fits_in_memory
+from .solvers import DirectSolver, ExactSolver, relief_solver_for
 
 __all__ = ["ReliefSession", "high_relief", "relief_laplacian"]
 
@@ -93,19 +93,8 @@ class ReliefSession:
         self.L = relief_laplacian(sc.deformed, sc.faces, p.laplacian)
         self.timings["operator"] = clock() - t0
 
-        name = p.solver
-        fits, est = exact_fits_in_memory(sc.sub.size, self.L.nnz)
-        if name == "auto":
-            if p.wants_spectral:
-                name, why = "spectral", "a spectral option was given"
-            elif fits:
-                name, why = "exact", f"its factorisation fits in memory (estimate {est / 2**30:.1f} GiB)"
-            else:
-                name, why = "spectral", (f"the exact factorisation would not fit in memory "
-                                         f"(estimate {est / 2**30:.1f} GiB)")
-            self.solver_choice = f"auto: {name} ({why})"
-        else:
-            self.solver_choice = name
+        name, why = relief_solver_for(sc.sub.size, p)
+        self.solver_choice = f"auto: {name} ({why})" if why else name
         t0 = clock()
         self._say(f"{name} solver")
         if name == "exact":

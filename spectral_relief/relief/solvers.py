@@ -51,8 +51,10 @@ from scipy.sparse.csgraph import connected_components
 from ..errors import ParameterError, SolverError
 from ..solve import ConstrainedSolver, factorize
 from .constraints import Constraints, PseudoEdges
+from .params import ReliefParams
 
-__all__ = ["DirectSolver", "ExactSolver", "exact_fits_in_memory", "operator_components"]
+__all__ = ["DirectSolver", "ExactSolver", "exact_fits_in_memory", "relief_solver_for",
+           "operator_components"]
 
 
 def operator_components(L: sp.csr_matrix) -> tuple[int, np.ndarray]:
@@ -63,18 +65,37 @@ def operator_components(L: sp.csr_matrix) -> tuple[int, np.ndarray]:
     return connected_components(G, directed=False)
 
 
-def exact_fits_in_memory(n: int, nnz: int, columns: int = 128) -> tuple[bool, float]:
-    """Whether the exact solver's factor and Green's functions fit in memory.
+def exact_fits_in_memory(n: int) -> tuple[bool, int]:
+    """Whether an exact-solver relief of ``n`` vertices fits in memory.
 
-    The estimate: about 40 factor entries per operator entry (measured 138M
-    for a 2.2M-vertex uniform Laplacian with 15M entries: 9x; 40x leaves
-    room for worse orderings), 12 bytes each, plus ``2 columns`` dense
-    columns.  Returns ``(fits, estimate in bytes)``.
+    The estimate is :func:`spectral_relief.memory.estimate_relief` (the CHOLMOD
+    factor of the grounded operator, the scene and the Green's functions);
+    it fits when it takes at most 70 % of
+    :func:`spectral_relief.memory.available_memory` (the machine, or a batch
+    worker's limit).  Returns ``(fits, estimate in bytes)``.
     """
-    import psutil
+    from ..memory import available_memory, estimate_relief
 
-    est = 12.0 * 40.0 * nnz / 4.0 + 8.0 * n * 2 * columns
-    return est < 0.7 * psutil.virtual_memory().available, est
+    est = estimate_relief(n, solver="exact")
+    return est <= 0.7 * available_memory()[0], est
+
+
+def relief_solver_for(n: int, params: ReliefParams) -> tuple[str, str]:
+    """The solver a relief of ``n`` vertices runs with ``params``, and why.
+
+    ``auto`` resolves to ``spectral`` when a spectral option was given or
+    the exact solver does not fit (:func:`exact_fits_in_memory`), else
+    ``exact``.  Returns ``(name, reason)``; the reason is empty unless ``auto``.
+    """
+    name = params.solver
+    if name != "auto":
+        return name, ""
+    if params.wants_spectral:
+        return "spectral", "a spectral option was given"
+    fits, est = exact_fits_in_memory(n)
+    if fits:
+        return "exact", f"it fits in memory (estimate {est / 2**30:.1f} GiB)"
+    return "spectral", f"the exact solver would not fit in memory (estimate {est / 2**30:.1f} GiB)"
 
 
 class DirectSolver:
