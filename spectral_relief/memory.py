@@ -79,10 +79,11 @@ _RELIEF_PER_VERTEX_SPECTRAL = 1500   # spectral, own basis: scene and operator, 
 _BASIS_WORK = 4                      # ... and the eigensolver's work, in n x m blocks
 _RELIEF_PER_VERTEX_LIFTED = 700      # spectral, lifted basis (never formed): per vertex
 _PROXY_WORK = 13                     # ... and the proxy's eigenproblem, in n_b x m blocks
+_OWN_BASIS_MAX_N = 60_000            # relief.spectral_solver.EXACT_BASIS_MAX_N
 
 
 def estimate_relief(n_vertices: int, *, solver: str = "exact", basis_size: int = 300,
-                    proxy_vertices: int = 20000) -> int:
+                    proxy_vertices: int = 20000, own_basis: bool | None = None) -> int:
     """Bytes a high relief of an ``n``-vertex scene needs beyond the loaded mesh.
 
     ``exact`` and ``direct`` (a CHOLMOD factor of the grounded, resp.
@@ -102,6 +103,11 @@ def estimate_relief(n_vertices: int, *, solver: str = "exact", basis_size: int =
         :func:`~spectral_relief.relief.solvers.relief_solver_for`).
     basis_size, proxy_vertices : int
         The spectral solver's basis size and proxy size.
+    own_basis : bool, optional
+        Spectral: whether the basis is the mesh's own eigenbasis (``basis``
+        resolved).  Default: ``n <= 60,000``, ``basis="auto"``'s rule
+        (:data:`~spectral_relief.relief.spectral_solver.EXACT_BASIS_MAX_N`,
+        which this layer cannot import; a test keeps the two equal).
 
     Returns
     -------
@@ -132,10 +138,8 @@ def estimate_relief(n_vertices: int, *, solver: str = "exact", basis_size: int =
     """
     n = int(n_vertices)
     if solver == "spectral":
-        from .relief.spectral_solver import EXACT_BASIS_MAX_N
-
         m = int(basis_size)
-        if n <= EXACT_BASIS_MAX_N:
+        if (n <= _OWN_BASIS_MAX_N) if own_basis is None else own_basis:
             return int(_RELIEF_FIXED + n * (_RELIEF_PER_VERTEX_SPECTRAL + _F8 * m)
                        + _BASIS_WORK * _F8 * n * m)
         n_b = min(n, int(proxy_vertices))

@@ -22,6 +22,12 @@ def test_estimates_grow_with_the_problem():
     assert estimate_relief(10_000) < estimate_relief(100_000)
     assert estimate_relief(100_000, solver="spectral", basis_size=100) < \
         estimate_relief(100_000, solver="spectral", basis_size=300)
+    from spectral_relief.memory import _OWN_BASIS_MAX_N
+    from spectral_relief.relief.spectral_solver import EXACT_BASIS_MAX_N
+
+    assert _OWN_BASIS_MAX_N == EXACT_BASIS_MAX_N  # the spectral basis rule, in both layers
+    assert estimate_relief(100_000, solver="spectral", own_basis=True) > \
+        estimate_relief(100_000, solver="spectral")
     # above every calibration peak (memory.estimate_relief's table), by at most 20 %
     for n, solver, measured in ((35_947, "exact", 246e6), (556_051, "exact", 1815e6),
                                 (35_947, "spectral", 591e6), (556_051, "spectral", 1046e6)):

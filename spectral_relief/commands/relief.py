@@ -93,13 +93,14 @@ def memory_guard(name: str, n: int, params: ReliefParams) -> None:
     """
     from ..memory import estimate_relief, require
     from ..relief.solvers import relief_solver_for
+    from ..relief.spectral_solver import EXACT_BASIS_MAX_N
 
     solver, _ = relief_solver_for(n, params)
-    est = estimate_relief(n, solver=solver, basis_size=params.basis_size,
-                          proxy_vertices=params.proxy_vertices)
+    own = params.basis == "exact" or (params.basis == "auto" and n <= EXACT_BASIS_MAX_N)
+    spectral = estimate_relief(n, solver="spectral", basis_size=params.basis_size,
+                               proxy_vertices=params.proxy_vertices, own_basis=own)
+    est = spectral if solver == "spectral" else estimate_relief(n, solver=solver)
     hint = "decimate the mesh (spectral-relief clean --decimate)"
-    if solver != "spectral" and estimate_relief(
-            n, solver="spectral", basis_size=params.basis_size,
-            proxy_vertices=params.proxy_vertices) < est:
+    if solver != "spectral" and spectral < est:
         hint = "use --solver spectral or " + hint
     require(est, what=f"{name}: relief of {n} vertices (solver {solver})", hint=hint)
