@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import textwrap
 
 import numpy as np
 import pytest
@@ -60,37 +58,39 @@ def test_compress_too_large_fails_before_allocating(tmp_path, capsys, monkeypatc
     assert not out.exists()
 
 
-def test_batch_records_a_too_large_mesh_as_failed_and_goes_on(tmp_path):
+def _batch_with_one_too_large_mesh(tmp_path, big, step: str, memory: str):
+    """Run a one-worker batch on a too large mesh and a small one; return the
+    summary and the two records."""
     from spectral_relief.batch import load_job, read_manifest, run_batch
 
     (tmp_path / "in").mkdir()
-    V, F = grid(64, 64)  # 4,096 vertices in one patch: about 0.75 GiB
-    save(Mesh(V, F), tmp_path / "in" / "big.ply")
-    V, F = icosphere(2)
-    save(Mesh(V, F), tmp_path / "in" / "small.ply")
-    (tmp_path / "job.toml").write_text(textwrap.dedent("""\
-        [input]
-        paths = ["in/"]
-
-        [output]
-        folder = "out/"
-
-        [[step]]
-        run = "compress"
-        k = 20
-        patch_size = 4096
-
-        [cluster]
-        workers = 1
-        memory = "0.6GiB"
-        """))
+    save(Mesh(*big), tmp_path / "in" / "big.ply")
+    save(Mesh(*icosphere(2)), tmp_path / "in" / "small.ply")
+    (tmp_path / "job.toml").write_text(
+        '[input]\npaths = ["in/"]\n\n[output]\nfolder = "out/"\n\n'
+        f'[[step]]\n{step}\n\n[cluster]\nworkers = 1\nmemory = "{memory}"\n')
     summary = run_batch(load_job(tmp_path / "job.toml"), progress=False)
     records = read_manifest(tmp_path / "out" / "manifest.jsonl")
-    big = next(r for k, r in records.items() if "big" in k)
-    small = next(r for k, r in records.items() if "small" in k)
+    big_rec = next(r for k, r in records.items() if "big" in k)
+    small_rec = next(r for k, r in records.items() if "small" in k)
+    return summary, big_rec, small_rec
+
+
+@pytest.mark.parametrize("big, step, memory, message", [
+    # 4,096 vertices in one patch: about 0.75 GiB
+    (grid(64, 64), 'run = "compress"\nk = 20\npatch_size = 4096', "0.6GiB", "needs about"),
+    # 360,000 vertices: exact about 1.3 GiB (over the limit), spectral about
+    # 0.94 GiB, more than the limit leaves beside the worker's own resident size
+    (grid(600, 600), 'run = "relief"\nk = 8', "1GiB",
+     "relief of 360000 vertices (solver spectral): needs about"),
+], ids=["compress", "relief"])
+def test_batch_records_a_too_large_mesh_as_failed_and_goes_on(tmp_path, big, step, memory,
+                                                              message):
+    summary, big, small = _batch_with_one_too_large_mesh(tmp_path, big, step, memory)
     assert big["status"] == "failed" and big["error_type"] == "MemoryLimitError", big["error"]
-    assert "needs about" in big["error"] and "worker memory limit" in big["error"]
-    assert small["status"] == "ok"
+    assert message in big["error"]
+    assert "worker memory limit" in big["error"] and "\n" not in big["error"]
+    assert small["status"] == "ok", small.get("error")
     assert summary.failed == 1
 
 
@@ -128,37 +128,3 @@ def test_relief_auto_falls_back_to_spectral_then_fails(monkeypatch):
     memory_guard("m", n, ReliefParams())  # fits: no error
 
 
-def test_batch_records_a_too_large_relief_as_failed_and_goes_on(tmp_path):
-    from spectral_relief.batch import load_job, read_manifest, run_batch
-
-    (tmp_path / "in").mkdir()
-    # 360,000 vertices: exact about 1.3 GiB (over the limit), spectral about 0.94 GiB,
-    # more than the limit leaves beside the worker's own resident size
-    V, F = grid(600, 600)
-    save(Mesh(V, F), tmp_path / "in" / "big.ply")
-    V, F = icosphere(2)
-    save(Mesh(V, F), tmp_path / "in" / "small.ply")
-    (tmp_path / "job.toml").write_text(textwrap.dedent("""\
-        [input]
-        paths = ["in/"]
-
-        [output]
-        folder = "out/"
-
-        [[step]]
-        run = "relief"
-        k = 8
-
-        [cluster]
-        workers = 1
-        memory = "1GiB"
-        """))
-    summary = run_batch(load_job(tmp_path / "job.toml"), progress=False)
-    records = read_manifest(tmp_path / "out" / "manifest.jsonl")
-    big = next(r for k, r in records.items() if "big" in k)
-    small = next(r for k, r in records.items() if "small" in k)
-    assert big["status"] == "failed" and big["error_type"] == "MemoryLimitError", big["error"]
-    assert "relief of 360000 vertices (solver spectral): needs about" in big["error"]
-    assert "worker memory limit" in big["error"] and "\n" not in big["error"]
-    assert small["status"] == "ok", small["error"]
-    assert summary.failed == 1
