@@ -97,6 +97,43 @@ def test_connect_nearest_adds_pseudo_edges(scene):
     assert pairs.shape[1] == 2 and np.all(labels[pairs[:, 0]] != labels[pairs[:, 1]])
 
 
+def test_push_parts_forward_translates_each_part_by_the_least_shift():
+    """Three parts: 1 in front of 0, 2 in front of 1; 1 starts 0.3 behind 0
+    where they overlap and 2 level with 1.  The least shifts with gap 0.1:
+    part 1 by 0.4, part 2 by 0.5 (it must clear part 1 after 1 moved), part 0
+    by nothing; each part moves as a whole."""
+    from spectral_relief.relief.constraints import push_parts_forward
+
+    part = np.array([0, 0, 1, 1, 2, 2])
+    X = np.zeros((6, 3))
+    X[:, 2] = [1.0, 0.5, 0.7, 0.2, 0.7, 0.0]
+    overlap = np.array([[2, 0], [4, 2]])  # (front, behind)
+    Y, shift = push_parts_forward(X, overlap, part, 3, min_gap=0.1)
+    np.testing.assert_allclose(shift, [0.0, 0.4, 0.5])
+    np.testing.assert_allclose(Y[:, 2] - X[:, 2], shift[part])
+    np.testing.assert_array_equal(Y[:, :2], X[:, :2])
+    assert np.all(Y[overlap[:, 0], 2] >= Y[overlap[:, 1], 2] + 0.1 - 1e-12)
+    # already in order: nothing moves
+    Y2, shift2 = push_parts_forward(Y, overlap, part, 3, min_gap=0.1)
+    np.testing.assert_allclose(shift2, 0.0, atol=1e-12)
+
+
+def test_default_push_keeps_overlapping_parts_in_front_on_the_demo_scene():
+    """data/scene.ply (a sphere, a torus and a box on a ground sheet): with
+    --connect none the sphere sank into the ground (still visible 0.921); the
+    default push keeps what was visible visible."""
+    from pathlib import Path
+
+    m = sr.load(Path(__file__).resolve().parents[1] / "data" / "scene.ply")
+    base = ReliefParams(width=120, depth=8, base=2)
+    pushed = high_relief(m.vertices, m.faces, params=base).metrics
+    plain = high_relief(m.vertices, m.faces,
+                        params=ReliefParams(width=120, depth=8, base=2, connect="none")).metrics
+    assert pushed["parts_pushed"] >= 1 and pushed["push_max"] > 0
+    assert pushed["visible_still_visible"] >= 0.99 > plain["visible_still_visible"]
+    assert pushed["depth_order_preserved"] >= plain["depth_order_preserved"]
+
+
 def test_hidden_part_is_dropped_and_counted(scene):
     V, F, n0 = scene
     Vh, Fh = icosphere(1, radius=0.1)

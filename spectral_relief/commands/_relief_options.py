@@ -86,11 +86,13 @@ _OPTIONS = [
     (("--denoise",), dict(type=float, default=D["denoise"], show_default=True,
                           help="Smooth scan noise out of the depth before the reconstruction, over "
                                "this many edge lengths (0: off)."), False),
-    (("--connect",), dict(type=click.Choice(["none", "nearest", "order"]), default=D["connect"],
-                          show_default=True,
-                          help="Separate parts: nearest ties each to its nearest parts; order "
-                               "also keeps parts that overlap in the view in front-to-back order "
-                               "with a gap; none solves them on their own."), False),
+    (("--connect",), dict(type=click.Choice(["push", "none", "nearest", "order"]),
+                          default=D["connect"], show_default=True,
+                          help="Separate parts: push moves a part forward as a whole until it is "
+                               "in front of the parts it overlaps in the view; nearest ties each "
+                               "to its nearest parts; order keeps overlapping parts in order with "
+                               "pseudo-edges (bending them); none solves them on their own."),
+     False),
     (("--plane-offset",), dict(type=float, default=D["plane_offset"], show_default=True,
                                help="Move the relief plane into the scene, as a share of the "
                                     "visible depth range, in [0, 1); what lies behind is cut off."),
@@ -113,8 +115,8 @@ _OPTIONS = [
                                        help="Without --vanishing: how much the back of the scene "
                                             "shrinks, in (0, 1)."), True),
     (("--clearance",), dict(type=float, default=D["clearance"], show_default=True,
-                            help="--connect order: least gap between overlapping parts, as a share "
-                                 "of the depth."), True),
+                            help="--connect push or order: least gap between overlapping parts, "
+                                 "as a share of the depth."), True),
     (("--pseudo-weight",), dict(type=float, default=D["pseudo_weight"], show_default=True,
                                 help="Weight of the pseudo-edges between parts."), True),
     (("--solid-resolution",), dict(type=int, default=D["solid_resolution"], show_default=True,

@@ -14,7 +14,7 @@ from .attenuation import Attenuation, cluster_xy, migrate
 from .parts import nearest_component_pairs
 
 __all__ = ["Constraints", "PseudoEdges", "attenuation_constraints", "anchor_lost_parts",
-           "nearest_pseudo_edges", "order_pseudo_edges"]
+           "nearest_pseudo_edges", "order_pseudo_edges", "push_parts_forward"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,3 +234,51 @@ def anchor_lost_parts(X: np.ndarray, Vs: np.ndarray, vis: np.ndarray, part: np.n
     beta_k = np.broadcast_to(np.asarray(beta, float), (k,))
     return replace(cons, vertices=np.concatenate([C, anchors]),
                    depth=np.concatenate([cons.depth, beta_k[labels[anchors]] * np.maximum(zs[anchors], 0)]))
+
+
+def push_parts_forward(X: np.ndarray, overlap: np.ndarray, part: np.ndarray, nparts: int, *,
+                       min_gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """Move parts forward, each as a whole, until they are in front where they overlap.
+
+    For every overlap pair ``(front, behind)`` (:func:`overlap_pairs`) the
+    front vertex's part must end at least ``min_gap`` in front of the behind
+    vertex's part.  A part's depth translation costs nothing in the
+    reconstruction's energy (it is in the null space of its Laplacian), so
+    the parts are translated, not bent: pseudo-edges (``connect="order"``)
+    reach the same order by bending the front part over the one behind (a
+    flat sheet in front of a sphere took its imprint).  The shifts are the
+    least ones, found by relaxing the constraints (at most ``nparts``
+    rounds: a cycle of parts each in front of the next keeps the last
+    round's shifts).
+
+    Parameters
+    ----------
+    X : (s, 3) float array
+        The reconstruction.
+    overlap : (p, 2) int array
+    part : (s,) int array
+    nparts : int
+    min_gap : float
+        Least depth gap between overlapping parts (>= 0).
+
+    Returns
+    -------
+    X_pushed : (s, 3) float array
+    shift : (nparts,) float array
+        The depth added to each part (>= 0).
+    """
+    shift = np.zeros(nparts)
+    if not len(overlap) or nparts <= 1:
+        return X, shift
+    front, behind = overlap[:, 0], overlap[:, 1]
+    pf, pb = part[front], part[behind]
+    for _ in range(nparts):
+        need = X[behind, 2] + shift[pb] + min_gap - X[front, 2]
+        new = np.zeros(nparts)
+        np.maximum.at(new, pf, need)
+        if np.allclose(new, shift, rtol=0.0, atol=1e-12 * max(1.0, float(np.abs(X).max()))):
+            break
+        shift = new
+    out = X.copy()
+    out[:, 2] += shift[part]
+    return out, shift

@@ -24,7 +24,7 @@ SPECTRAL_FIELDS = ("basis_size", "spectral_compression", "basis", "proxy_vertice
 _CHOICES = {
     "laplacian": ("uniform", "cotan"),
     "constraints": ("hard", "soft"),
-    "connect": ("none", "nearest", "order"),
+    "connect": ("push", "none", "nearest", "order"),
     "backend": ("auto", "cholmod", "superlu"),
     "solver": ("auto", "direct", "exact", "spectral"),
     "basis": ("auto", "exact", "proxy"),
@@ -111,8 +111,13 @@ class ReliefParams:
         degrees against 22.8 and 34.4) while a sheet 5 % in front of a sphere
         kept only 34 % of its visible vertices visible (w = 10: 100 %); see
         docs/quality.md.
-    connect : {"none", "nearest", "order"}, default "none"
-        Scenes of several parts.  ``nearest`` ties each part to its nearest
+    connect : {"push", "none", "nearest", "order"}, default "push"
+        Scenes of several parts (a single part is not affected).  ``push``
+        moves each part forward as a whole, after the reconstruction, until
+        it is at least ``clearance`` in front of the parts it overlaps in the
+        view (:func:`~spectral_relief.relief.constraints.push_parts_forward`;
+        on the demo scene still visible 0.921 -> 0.996, see
+        docs/quality.md).  ``nearest`` ties each part to its nearest
         parts with weak pseudo-edges; ``order`` adds pseudo-edges between
         parts that overlap in the view, keeping the nearer one in front with
         a gap of at least ``clearance`` (see docs/quality.md for what it does
@@ -120,7 +125,7 @@ class ReliefParams:
     pseudo_weight : float, default 1.0
         Weight of the pseudo-edges (> 0).
     clearance : float, default 0.02
-        With ``connect="order"``: least gap between overlapping parts, as a
+        With ``connect="push"`` or ``"order"``: least gap between overlapping parts, as a
         fraction of the relief's depth (>= 0).
     detail : float, default 1.0
         Scale of the detail layer kept by the depth budget (> 0; 1 = the
@@ -177,7 +182,7 @@ class ReliefParams:
     laplacian: str = "uniform"
     constraints: str = "soft"
     weight: float = 10.0
-    connect: str = "none"
+    connect: str = "push"
     pseudo_weight: float = 1.0
     clearance: float = 0.02
     detail: float = 1.0

@@ -98,6 +98,9 @@ def relief_metrics(sc, p, *, Xc, Vin, shift, scale, clip, surface, solid, grid, 
     if figures is not None:
         met.update(roughness_gain=figures["roughness_gain"], roughness_in=figures["roughness_in"],
                    roughness_out=figures["roughness_out"], needles=figures["needles"])
+    if "parts_pushed" in solve_info:
+        met["parts_pushed"] = solve_info["parts_pushed"]
+        met["push_max"] = solve_info["push_max"]
     if "reduced" in solve_info:
         met["reduced"] = solve_info["reduced"]
     if "new_columns" in solve_info:

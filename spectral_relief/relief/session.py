@@ -18,8 +18,9 @@ import numpy as np
 
 from .. import metrics as _m
 from ..errors import ParameterError
-from .constraints import (anchor_lost_parts, attenuation_constraints, nearest_pseudo_edges,
-                          order_pseudo_edges, overlap_pairs)
+from .constraints import (_depth_ratio, anchor_lost_parts, attenuation_constraints,
+                          nearest_pseudo_edges, order_pseudo_edges, overlap_pairs,
+                          push_parts_forward)
 from .finish import ReliefResult, cut_and_close, physical_scale, reseat
 from .params import SESSION_FIELDS, ReliefParams
 from .scene import denoise_depth, place_plane, prepare_scene
@@ -136,7 +137,7 @@ class ReliefSession:
 
     def _pseudo(self, p: ReliefParams, Vs: np.ndarray, cons):
         sc = self.scene
-        if p.connect == "none" or sc.nparts <= 1:
+        if p.connect in ("none", "push") or sc.nparts <= 1:
             return None
         if self._nearest is None:
             from .parts import nearest_component_pairs
@@ -232,6 +233,12 @@ class ReliefSession:
             cons = more
             X, info = self.solver.solve(Vs, cons, pseudo, mode=p.constraints, weight=p.weight,
                                         **extra)
+        if p.connect == "push" and sc.nparts > 1:
+            zvis = Vs[sc.vis, 2]
+            gap = p.clearance * float(zvis.max() - zvis.min()) * _depth_ratio(Vs, cons, sc.diag)
+            X, pushed = push_parts_forward(X, self.overlap, sc.part, sc.nparts, min_gap=gap)
+            info = {**info, "parts_pushed": int(np.count_nonzero(pushed > 0)),
+                    "push_max": float(pushed.max())}
         timings["reconstruction"] = clock() - t0
         recon_residual = None
         delta = None
