@@ -121,9 +121,11 @@ def test_ritz_gives_m_orthonormal_basis_with_sphere_spectrum():
 
 def test_refinement_brings_a_small_basis_closer_to_the_full_solve(scene):
     # The patch solves restore the sharp response at the attenuation points
-    # that 30 basis functions cannot hold; each cycle must get closer.
+    # that 30 basis functions cannot hold; each cycle must get closer.  The
+    # parts are not pushed (connect="none"): a push follows the solution, so
+    # it would add a shift of its own to what is compared.
     V, F = scene
-    common = dict(k=12, weight=10.0, perspective=False)
+    common = dict(k=12, weight=10.0, perspective=False, connect="none")
     full = _by_input_vertex(high_relief(V, F, params=ReliefParams(constraints="soft", **common)), len(V))
     s = ReliefSession(V, F, params=ReliefParams(solver="spectral", basis="exact", basis_size=30, **common))
     assert s.solve().metrics["reduced"]["refine"] == 2  # the default with an exact basis
