@@ -9,10 +9,9 @@ same worker process, with the same renderer and view.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-from .worker import part_name, process_input
+from .worker import process_input, write_thumbnail
 
 __all__ = ["RELIEF_STEPS", "process_with_before"]
 
@@ -28,20 +27,6 @@ def process_with_before(task: dict) -> dict:
     spec = task.get("thumbnail_before")
     if not spec or record.get("status") != "ok":
         return record
-    target = Path(task["out"]) / spec["path"]
-    tmp = part_name(target)
-    try:
-        from .. import render
-        from ..io import load
-
-        target.parent.mkdir(parents=True, exist_ok=True)
-        m = load(task["input"])
-        # the view and size of the worker's own thumbnail, so the pair compares
-        render.save_png(render.render_mesh(m.V, m.F, view="iso", size=tuple(spec["size"])), tmp)
-        os.replace(tmp, target)
-        record["thumbnail_before"] = spec["path"]
-    except Exception as exc:  # noqa: BLE001 - a missing thumbnail must not fail the input
-        record["thumbnail_before_error"] = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
-    finally:
-        tmp.unlink(missing_ok=True)
+    # the view and size of the worker's own thumbnail, so the pair compares
+    write_thumbnail(record, Path(task["input"]), Path(task["out"]), spec, key="thumbnail_before")
     return record

@@ -23,7 +23,7 @@ import os
 import time
 from pathlib import Path
 
-__all__ = ["process_input", "part_name", "is_partial", "sha256_of", "main_thread_setup",
+__all__ = ["process_input", "write_thumbnail", "part_name", "is_partial", "sha256_of", "main_thread_setup",
            "MainThreadImports"]
 
 #: Inputs this worker process has run (for recycling after ``tasks_per_worker``).
@@ -214,7 +214,7 @@ def process_input(task: dict) -> dict:
                 record["outputs"].append({"path": final.relative_to(out_root).as_posix(),
                                           "size": final.stat().st_size, "sha256": sha256_of(final)})
             if task.get("thumbnail"):
-                _thumbnail(record, last_mesh, out_root, task["thumbnail"])
+                write_thumbnail(record, last_mesh, out_root, task["thumbnail"])
     finally:
         for tmp, _ in parts:
             tmp.unlink(missing_ok=True)
@@ -225,13 +225,16 @@ def process_input(task: dict) -> dict:
     return record
 
 
-def _thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict) -> None:
-    """Render a small image of ``mesh_path`` for the report; failures only note it."""
+def write_thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict, *,
+                    key: str = "thumbnail") -> None:
+    """Render a small image of ``mesh_path`` (``spec``: ``{"path", "size"}``
+    under ``out_root``) for the report and set ``record[key]``; failures only
+    note it (``record[key + "_error"]``)."""
     try:
         from .. import render
         from ..io import load
     except ImportError as exc:
-        record["thumbnail_error"] = f"no renderer: {exc}"
+        record[f"{key}_error"] = f"no renderer: {exc}"
         return
     target = out_root / spec["path"]
     tmp = part_name(target)
@@ -242,9 +245,9 @@ def _thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict) -> Non
         img = render.render_mesh(m.V, m.F, view="iso", size=tuple(spec["size"]))
         render.save_png(img, tmp)
         os.replace(tmp, target)
-        record["thumbnail"] = spec["path"]
+        record[key] = spec["path"]
     except Exception as exc:  # noqa: BLE001 - a missing thumbnail must not fail the input
-        record["thumbnail_error"] = f"{type(exc).__name__}: {_one_line(str(exc))}"
+        record[f"{key}_error"] = f"{type(exc).__name__}: {_one_line(str(exc))}"
     finally:
         tmp.unlink(missing_ok=True)
 
