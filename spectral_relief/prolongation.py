@@ -41,7 +41,7 @@ import scipy.sparse as sp
 from ._validate import check_mesh_arrays
 from .errors import MeshError, ParameterError, RenderError, SolverError
 
-__all__ = ["closest_barycentric", "prolongation_matrix", "smooth_prolongation", "build_proxy",
+__all__ = ["barycentric_coordinates", "closest_barycentric", "prolongation_matrix", "smooth_prolongation", "build_proxy",
            "lifted_subspace"]
 
 
@@ -83,8 +83,29 @@ def closest_barycentric(points, V, F) -> tuple[np.ndarray, np.ndarray]:
         raise MeshError("closest-point query returned no triangle for some points")
     # Barycentric coordinates of the hit in its triangle, computed here in
     # float64 (open3d's are float32 and its uv convention is undocumented).
-    A, B, C = V[F[tri, 0]], V[F[tri, 1]], V[F[tri, 2]]
-    e0, e1, d = B - A, C - A, hit - A
+    bary = np.clip(barycentric_coordinates(V[F[tri]], hit), 0.0, None)
+    s = bary.sum(1, keepdims=True)
+    bary = np.where(s > 0, bary / np.where(s > 0, s, 1.0), 1.0 / 3.0)
+    return tri, bary
+
+
+def barycentric_coordinates(T: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates of points in the planes of their triangles.
+
+    Parameters
+    ----------
+    T : (r, 3, 3) float array
+        Corners of each point's triangle.
+    P : (r, 3) float array
+
+    Returns
+    -------
+    (r, 3) float array
+        Weights summing to 1 (negative outside the triangle); a degenerate
+        triangle gives ``(1, 0, 0)``.
+    """
+    A = T[:, 0]
+    e0, e1, d = T[:, 1] - A, T[:, 2] - A, P - A
     d00 = np.einsum("ij,ij->i", e0, e0)
     d01 = np.einsum("ij,ij->i", e0, e1)
     d11 = np.einsum("ij,ij->i", e1, e1)
@@ -95,10 +116,7 @@ def closest_barycentric(points, V, F) -> tuple[np.ndarray, np.ndarray]:
     den = np.where(ok, den, 1.0)
     v = np.where(ok, (d11 * d20 - d01 * d21) / den, 0.0)
     w = np.where(ok, (d00 * d21 - d01 * d20) / den, 0.0)
-    bary = np.clip(np.column_stack([1.0 - v - w, v, w]), 0.0, None)
-    s = bary.sum(1, keepdims=True)
-    bary = np.where(s > 0, bary / np.where(s > 0, s, 1.0), 1.0 / 3.0)
-    return tri, bary
+    return np.column_stack([1.0 - v - w, v, w])
 
 
 def prolongation_matrix(V, Vc, Fc) -> sp.csr_matrix:

@@ -12,6 +12,7 @@ from ..errors import MeshError
 from ..mesh import Mesh
 from .attenuation import Attenuation
 from .depth_budget import compress_depth
+from .occlusion import keep_hidden_behind
 
 __all__ = ["ReliefResult", "reseat", "physical_scale", "cut_and_close"]
 
@@ -85,8 +86,14 @@ def physical_scale(X: np.ndarray, width: float | None) -> float:
 
 def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float | None,
                   detail_scale: float, detail: float, base: float | None, solid_resolution: int,
-                  split=None, s_max: float = 1.0, couple=None, timings: dict, say) -> tuple:
+                  split=None, s_max: float = 1.0, couple=None, timings: dict, say,
+                  hidden=None) -> tuple:
     """Depth budget, clip at the plane, optional solid.
+
+    ``hidden``, a tuple ``(vis, eye, clearance, z_ref)`` or None, moves the hidden
+    vertices the solve brought in front of the visible surface back behind it
+    (:func:`~spectral_relief.relief.occlusion.keep_hidden_behind`), by
+    ``clearance`` times the visible depth range (at least 1e-3 of it).
 
     Returns ``(Xc, clip, surface, solid, grid, budget_info)``: the
     compressed relief on the scene's vertices, the clip, the surface and
@@ -103,6 +110,15 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
                               detail_scale=detail_scale, detail=detail, s_max=s_max, split=split,
                               couple=couple)
     timings["depth_budget"] = clock() - t0
+    if hidden is not None:
+        t0 = clock()
+        say("occlusion")
+        vis, eye, clearance, z_ref = hidden
+        zvis = Xc[vis, 2]
+        gap = max(clearance, 1e-3) * float(zvis.max() - zvis.min())
+        Xc, moved = keep_hidden_behind(Xc, Fs, vis, eye, gap=gap, z_ref=z_ref)
+        info = {**info, "hidden_moved": moved}
+        timings["occlusion"] = clock() - t0
     t0 = clock()
     say("clip")
     # The scene's faces were validated once; the coordinates come from the

@@ -15,7 +15,7 @@ __all__ = ["ReliefParams", "SESSION_FIELDS", "SPECTRAL_FIELDS"]
 SESSION_FIELDS = frozenset({
     "k", "beta", "depth", "plane_offset", "weight", "seed", "width", "base",
     "solid_resolution", "detail_scale", "detail", "denoise", "connect", "pseudo_weight",
-    "clearance", "constraints", "reseat", "backend",
+    "clearance", "constraints", "reseat", "keep_hidden", "backend",
     "basis_size", "spectral_compression", "refine", "refine_patch"})
 # The spectral solver's knobs (documented in one place: docs/solvers.md).
 SPECTRAL_FIELDS = ("basis_size", "spectral_compression", "basis", "proxy_vertices",
@@ -149,6 +149,16 @@ class ReliefParams:
         that its deepest visible vertex lies on the plane again (the
         reconstruction can sink hollows behind the plane, which the clip would
         cut out as holes).  False: clip as reconstructed (the seed's reading).
+    keep_hidden : bool, default False
+        After the depth budget, move the vertices the viewer did not see that
+        came in front of the surface it saw back behind it, along their rays
+        from the viewer (:func:`~spectral_relief.relief.occlusion.keep_hidden_behind`):
+        the reconstruction keeps their curvature, and where depth is squeezed
+        a hidden sheet folds through the visible one (rocker-arm, front view:
+        still visible 0.656 -> 0.992).  Off by default: where it uncovers the
+        visible surface, the outline's band stands as a one-cell rim, and
+        the solids of spot and the teapot (auto view) get 5 needles each
+        (docs/quality.md).
     backend : {"auto", "cholmod", "superlu"}, default "auto"
         Sparse direct solver.
     solver : {"auto", "exact", "direct", "spectral"}, default "auto"
@@ -191,6 +201,7 @@ class ReliefParams:
     visibility_tol: float = 1e-4
     detail_scale: float = 0.02
     reseat: bool = True
+    keep_hidden: bool = False
     solid_resolution: int = 512
     backend: str = "auto"
     solver: str = "auto"
