@@ -97,7 +97,7 @@ def test_keep_hidden_uncovers_the_rocker_arms_visible_surface():
     kw = dict(width=120.0, depth=8.0, base=2.0, view="front")
     off = high_relief(V, F, params=ReliefParams(**kw)).metrics
     on = high_relief(V, F, params=ReliefParams(keep_hidden=True, **kw)).metrics
-    # Measured: 0.656 -> 0.992 (docs/quality.md).
+    # Measured: 0.656 -> 0.991 (docs/quality.md).
     assert off["visible_still_visible"] < 0.7
     assert on["visible_still_visible"] > 0.98
     assert on["depth_compression"]["hidden_moved"] > 0

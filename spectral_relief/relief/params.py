@@ -155,7 +155,7 @@ class ReliefParams:
         from the viewer (:func:`~spectral_relief.relief.occlusion.keep_hidden_behind`):
         the reconstruction keeps their curvature, and where depth is squeezed
         a hidden sheet folds through the visible one (rocker-arm, front view:
-        still visible 0.656 -> 0.992).  Off by default: where it uncovers the
+        still visible 0.656 -> 0.991).  Off by default: where it uncovers the
         visible surface, the outline's band stands as a one-cell rim, and
         the solids of spot and the teapot (auto view) get 5 needles each
         (docs/quality.md).
