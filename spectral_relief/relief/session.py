@@ -258,7 +258,11 @@ class ReliefSession:
         Xc, clip, surface, solid, grid, budget = cut_and_close(
             X, sc.faces, scale=scale, depth=p.depth, detail_scale=p.detail_scale, detail=p.detail,
             base=p.base, solid_resolution=p.solid_resolution, split=split, s_max=s_max,
-            couple=None if split is not None else self.overlap, timings=timings, say=say,
+            # With push the parts are already in order with a gap; coupling their bases
+            # at the overlap pairs then dents the front part at each pair (the notches
+            # along the demo torus's rim), so the budget scales each part's own base.
+            couple=None if split is not None or p.connect == "push" else self.overlap,
+            timings=timings, say=say,
             hidden=(sc.vis, sc.viewpoint - shift, p.clearance, Vs[:, 2]) if p.keep_hidden else None)
         if self.solver.name == "spectral":
             budget["spectral_compression"] = float(p.spectral_compression)
