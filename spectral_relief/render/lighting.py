@@ -127,37 +127,50 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
     reach : float
         Length of the rays (world units).
     max_rays : int
-        Directions go to Embree together, as many as fit in ``max_rays`` rays per batch.
+        Rays go to Embree in batches of at most ``max_rays`` (a whole number of samples).
+
+    Notes
+    -----
+    A sample's rays are consecutive in the batch (they start at one point, so
+    Embree finds the same tree nodes in cache), and samples keep their order
+    (the renderer's tiles).  All rays of a batch, origins and directions, are
+    one matrix product: row ``[T1, T2, Ng, P]`` of a sample (its turned frame
+    and origin, 12 numbers) times a fixed ``(12, 6 count)`` matrix that holds
+    the pattern, which gives ``count`` rays ``(P, x T1 + y T2 + z Ng)``.
     """
-    t1, t2 = onb(Ng)
     n = len(P)
+    t1, t2 = onb(Ng)
     a = pixel_rotation(pixel, width)
     ca, sa = np.cos(a).astype(np.float32)[:, None], np.sin(a).astype(np.float32)[:, None]
-    # the tangent frame turned per pixel, rows T1, T2, Ng: a pattern direction (x, y, z)
-    # is x T1 + y T2 + z Ng, so a batch of directions is one (k, 3) x (3, 3n) product
-    M = np.empty((3, n, 3), dtype=np.float32)
-    np.multiply(ca, t1, out=M[0])
-    M[0] += sa * t2
-    np.multiply(ca, t2, out=M[1])
-    M[1] -= sa * t1
-    M[2] = Ng
-    M = M.reshape(3, -1)
-    chunk = max(1, min(count, max_rays // max(n, 1)))
-    rays = np.empty((chunk, n, 6), dtype=np.float32)
-    rays[:, :, :3] = P
-    blocked = np.zeros(n, dtype=np.int64)
+    frame = np.empty((n, 12), dtype=np.float32)
+    np.multiply(ca, t1, out=frame[:, 0:3])  # the tangent frame turned per pixel
+    frame[:, 0:3] += sa * t2
+    np.multiply(ca, t2, out=frame[:, 3:6])
+    frame[:, 3:6] -= sa * t1
+    frame[:, 6:9] = Ng
+    frame[:, 9:12] = P
     dirs = ao_directions(count).astype(np.float32)
-    for s in range(0, count, chunk):
-        k = len(dirs[s:s + chunk])
-        rays[:k, :, 3:] = (dirs[s:s + chunk] @ M).reshape(k, n, 3)
-        hit = caster.occluded_block(rays[:k].reshape(-1, 6), tfar=reach)
-        blocked += hit.reshape(k, n).sum(axis=0)
-    return (count - blocked).astype(np.float32) / count
+    pattern = np.zeros((12, count, 6), dtype=np.float32)
+    for c in range(3):  # direction = x T1 + y T2 + z Ng
+        for d in range(3):
+            pattern[3 * c + d, :, 3 + d] = dirs[:, c]
+        pattern[9 + c, :, c] = 1.0  # origin = P
+    pattern = pattern.reshape(12, 6 * count)
+    chunk = max(1, min(n, max_rays // count))
+    rays = np.empty((chunk, 6 * count), dtype=np.float32)
+    free = np.empty(n, dtype=np.float32)
+    for s in range(0, n, chunk):
+        m = min(chunk, n - s)
+        np.matmul(frame[s:s + m], pattern, out=rays[:m])
+        hit = caster.occluded_block(rays[:m].reshape(-1, 6), tfar=reach)
+        free[s:s + m] = count - np.count_nonzero(hit.reshape(m, count), axis=1)
+    return free / np.float32(count)
 
 
 def modulate(base: np.ndarray, intensity: np.ndarray, spec: np.ndarray, *,
              colormap: bool) -> np.ndarray:
-    """Shaded colours ``(r, 3)`` in [0, 1] from unlit ``base`` colours.
+    """Shaded colours ``(r, 3)`` in [0, 1] from unlit ``base`` colours ``(r, 3)`` (or one
+    plain colour ``(3,)``).
 
     Plain materials: ``base * intensity + spec``.  Colour maps: the value is
     scaled within ``[CMAP_FLOOR, 1]`` and the highlight is white; scaling and
@@ -170,9 +183,15 @@ def modulate(base: np.ndarray, intensity: np.ndarray, spec: np.ndarray, *,
     if colormap:
         k = CMAP_FLOOR + (1.0 - CMAP_FLOOR) * k
         s = 0.5 * s
-    rgb = base.astype(np.float32) * k[:, None]
+    base = np.asarray(base, dtype=np.float32)
+    if base.ndim == 1:  # a plain colour: the brightest channel is known
+        rgb = k[:, None] * base
+        peak = k * base.max() + s
+    else:
+        rgb = base * k[:, None]
     rgb += s[:, None]
-    peak = rgb.max(axis=1)
+    if base.ndim > 1:
+        peak = np.maximum(np.maximum(rgb[:, 0], rgb[:, 1]), rgb[:, 2])
     over = np.flatnonzero(peak > 1.0)
     rgb[over] /= peak[over, None]
     return rgb

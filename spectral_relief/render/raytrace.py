@@ -19,15 +19,15 @@ from __future__ import annotations
 
 import threading
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .._validate import check_mesh_arrays
 from ..camera import Camera, fit_camera, image_size
 from ..errors import ParameterError
-from .lighting import ambient_occlusion, light_rig, modulate
-from .lighting import SPEC_EXPONENT, SPEC_WEIGHT
+from .hits import shade
+from .lighting import light_rig
 from .shading import vertex_normals
 
 __all__ = ["Renderer", "render_mesh", "shared_renderer", "silhouette_mask", "material",
@@ -35,8 +35,11 @@ __all__ = ["Renderer", "render_mesh", "shared_renderer", "silhouette_mask", "mat
 
 #: The plain material colour: a light clay, so that shading reads.
 DEFAULT_COLOR = (0.86, 0.84, 0.80)
-#: A pixel is re-sampled when a neighbour's colour differs by more than this (0-1 units).
+#: A pixel is re-sampled when its colour's second difference along a row or a column
+#: exceeds this (0-1 units, channel sum), or it differs from a neighbour in coverage or shadow.
 EDGE_CONTRAST = 0.04
+#: Rays are cast in tiles of TILE x TILE pixels (cache locality in Embree's tree).
+TILE = 16
 
 
 @dataclass(frozen=True)
@@ -47,10 +50,23 @@ class _Scene:
     V: np.ndarray
     F: np.ndarray
     caster: object
-    faces: np.ndarray  # (m, 12) float32: face normal, then its three vertex normals
+    faces: np.ndarray  # (m, 12) float32: face normal, n0, n1 - n0, n2 - n0 (vertex normals)
     radius: float
     lo: np.ndarray  # bounding box
     hi: np.ndarray
+    cameras: dict = field(default_factory=dict, compare=False)  # fitted, by their arguments
+
+    def fit_camera(self, **kw) -> Camera:
+        """:func:`~spectral_relief.camera.fit_camera` of the mesh, kept for the next image
+        with the same keywords (framing a 2M-vertex mesh costs a pass over its vertices)."""
+        key = repr(sorted((k, np.asarray(v).tolist() if isinstance(v, (list, tuple, np.ndarray))
+                           else v) for k, v in kw.items()))
+        cam = self.cameras.get(key)
+        if cam is None:
+            if len(self.cameras) >= 16:
+                self.cameras.clear()
+            cam = self.cameras[key] = fit_camera(self.V, **kw)
+        return cam
 
 
 @dataclass(frozen=True)
@@ -71,6 +87,13 @@ def _mesh_key(V: np.ndarray, F: np.ndarray) -> tuple:
             zlib.crc32(memoryview(f).cast("B")))
 
 
+def _validated_dtypes(V, F) -> bool:
+    """Whether ``V`` and ``F`` already have the dtypes and layout that validation returns."""
+    return (isinstance(V, np.ndarray) and isinstance(F, np.ndarray) and V.dtype == np.float64
+            and F.dtype == np.int64 and V.ndim == 2 and F.ndim == 2
+            and V.flags.c_contiguous and F.flags.c_contiguous)
+
+
 def _build_scene(V: np.ndarray, F: np.ndarray, key: tuple) -> _Scene:
     from ..raycast import RayCaster
 
@@ -81,7 +104,11 @@ def _build_scene(V: np.ndarray, F: np.ndarray, key: tuple) -> _Scene:
     radius = float(np.max(np.linalg.norm(V - c, axis=1))) or 1.0
     faces = np.empty((F.shape[0], 12), dtype=np.float32)
     faces[:, :3] = fn
-    faces[:, 3:] = vertex_normals(V, F).astype(np.float32)[F].reshape(-1, 9)
+    corners = vertex_normals(V, F).astype(np.float32)[F]
+    # the normal at barycentric (u, v) is n0 + u (n1 - n0) + v (n2 - n0)
+    faces[:, 3:6] = corners[:, 0]
+    faces[:, 6:9] = corners[:, 1] - corners[:, 0]
+    faces[:, 9:12] = corners[:, 2] - corners[:, 0]
     return _Scene(key, V, F, RayCaster(V, F), faces, radius, V.min(axis=0), V.max(axis=0))
 
 
@@ -128,102 +155,22 @@ class Renderer:
         self.close()
 
     def scene(self, V, F) -> _Scene:
-        """The cached scene of ``(V, F)`` (built when the mesh differs from the last one)."""
+        """The cached scene of ``(V, F)`` (built when the mesh differs from the last one).
+
+        Arrays already in the validated dtypes are recognised by their key before
+        any validation: the cached scene holds the validated copy of equal content,
+        so a warm render of a large mesh does not check it again."""
+        sc = self._scene
+        if sc is not None and _validated_dtypes(V, F) and sc.key == _mesh_key(V, F):
+            return sc
+        V, F = check_mesh_arrays(V, F)
+        if F.shape[0] == 0:
+            raise ParameterError("cannot render a mesh without faces")
         key = _mesh_key(V, F)
-        if self._scene is None or self._scene.key != key:
+        if sc is None or sc.key != key:
             self._scene = _build_scene(V, F, key)
             self.stats["scenes"] += 1
         return self._scene
-
-    # ------------------------------------------------------------------ shading
-    def _shade(self, sc: _Scene, camera: Camera, rays: np.ndarray, rig, mat: _Material,
-               normals: str, ao: int, background: np.ndarray, pixel: np.ndarray):
-        """Colours ``(p, 3)`` float32, coverage, first-light shadow flags and an edge signal
-        (the colour's channel sum lit without AO, so AO's grain does not mark edges) of
-        float32 ``rays`` ``(p, 6)`` relative to the caster's centre.  Only the rays that
-        hit are shaded, and only their shadow and AO rays are cast."""
-        t, ids, uv = sc.caster.cast_block(rays)
-        hit = ids >= 0
-        out = np.empty((len(t), 3), dtype=np.float32)
-        out[:] = background
-        shadow = np.zeros(len(t), dtype=bool)
-        signal = np.zeros(len(t), dtype=np.float32)
-        h = np.flatnonzero(hit)
-        if h.size == 0:
-            return out, hit, shadow, signal
-        fid, rh = ids[h], rays[h]
-        w = np.empty((h.size, 3), dtype=np.float32)
-        w[:, 1:] = uv[h]
-        np.subtract(np.subtract(1.0, w[:, 1], dtype=np.float32), w[:, 2], out=w[:, 0])
-        ortho = camera.projection == "orthographic"
-        if ortho:  # one direction for all rays
-            D = rays[0, 3:]
-            to_eye = np.broadcast_to(-D / np.linalg.norm(D), (h.size, 3))
-        else:
-            D = rh[:, 3:]
-            to_eye = D * (-1.0 / np.sqrt(_dot(D, D)))[:, None]
-        ft = sc.faces[fid]  # face normal and its corners' vertex normals: one gather
-        Ng = ft[:, :3]
-        sign = np.where(_dot(Ng, to_eye) < 0, np.float32(-1.0), np.float32(1.0))[:, None]
-        Ng *= sign  # two-sided: turn faces toward the eye
-        if normals == "face":
-            N = Ng
-        else:
-            N = ft[:, 3:6] * w[:, :1]
-            N += ft[:, 6:9] * w[:, 1:2]
-            N += ft[:, 9:12] * w[:, 2:]
-            N *= sign
-            N *= (1.0 / np.maximum(np.sqrt(_dot(N, N)), 1e-12))[:, None]
-        base = self._base(sc, mat, fid, w)
-        if rig.flat:
-            out[h] = base
-            signal[h] = base.sum(axis=1)
-            return out, hit, shadow, signal
-        S = np.empty((h.size, 6), dtype=np.float32)  # shadow rays: P, then the light
-        P = S[:, :3]
-        np.multiply(t[h, None], D, out=P)
-        P += rh[:, :3]
-        P += np.float32(2e-5 * sc.radius) * Ng  # shadow and AO rays start just off the surface
-        head = np.clip(_dot(N, to_eye), 0.0, 1.0)
-        direct = float(rig.head) * head
-        spec = SPEC_WEIGHT * head ** SPEC_EXPONENT if len(rig.weights) == 0 else None
-        for k, L in enumerate(rig.directions.astype(np.float32)):
-            lam = N @ L
-            lit = (lam > 0) & (Ng @ L > -0.2)
-            if rig.shadows[k]:
-                S[:, 3:] = L
-                if lit.all():
-                    lit &= ~sc.caster.occluded_block(S)
-                else:
-                    idx = np.flatnonzero(lit)
-                    lit[idx[sc.caster.occluded_block(S[idx])]] = False
-                if k == 0:
-                    shadow[h] = ~lit
-            contrib = float(rig.weights[k]) * np.minimum(float(rig.gains[k]) * np.maximum(lam, 0.0), 1.0)
-            direct = direct + np.where(lit, contrib, 0.0)
-            if k == 0:
-                hv = L + (to_eye[:1] if ortho else to_eye)  # orthographic: one half vector
-                hv *= (1.0 / np.maximum(np.sqrt(_dot(hv, hv)), 1e-12))[:, None]
-                hv = np.broadcast_to(hv, N.shape)
-                spec = np.where(lit, SPEC_WEIGHT * np.maximum(_dot(N, hv), 0.0) ** SPEC_EXPONENT, 0.0)
-        occl = ambient_occlusion(sc.caster, P, Ng, pixel[h], camera.width, ao,
-                                 0.2 * sc.radius) if ao else 1.0
-        intensity = float(rig.ambient) * occl + direct * (0.75 + 0.25 * occl)
-        out[h] = modulate(base, intensity, spec, colormap=mat.scalars is not None)
-        signal[h] = base.sum(axis=1) * np.minimum(float(rig.ambient) + direct, 1.0) + 3.0 * spec
-        return out, hit, shadow, signal
-
-    @staticmethod
-    def _base(sc: _Scene, mat: _Material, fid: np.ndarray, w: np.ndarray) -> np.ndarray:
-        from ..colormap import apply_cmap
-
-        if mat.scalars is None and mat.colors.ndim == 1:
-            return np.broadcast_to(mat.colors, (len(fid), 3))
-        tri = sc.F[fid]
-        if mat.scalars is not None:
-            s = np.einsum("ij,ij->i", w, mat.scalars[tri])
-            return apply_cmap(s, cmap=mat.cmap, vmin=mat.vmin, vmax=mat.vmax)
-        return np.einsum("ij,ijk->ik", w, mat.colors[tri])
 
     # ------------------------------------------------------------------ images
     def render_image(self, V, F, camera: Camera, *, light="raking:25", material: _Material,
@@ -232,32 +179,50 @@ class Renderer:
         """Render ``(V, F)`` through ``camera`` to an ``(h, w, 3)`` uint8 image.
 
         Primary rays are cast only through the pixels that the mesh's bounding box
-        covers; the others are background."""
+        covers (the others are background), in tiles of :data:`TILE` x
+        :data:`TILE` pixels: neighbouring rays meet the same part of Embree's
+        tree, which keeps its nodes in cache (AO rays follow the same order)."""
+        return self._render(self.scene(V, F), camera, light=light, material=material,
+                            background=background, normals=normals, ao_samples=ao_samples,
+                            supersample=supersample)
+
+    def _render(self, sc: _Scene, camera: Camera, *, light, material: _Material, background,
+                normals, ao_samples, supersample) -> np.ndarray:
         normals = self.normals if normals is None else _check_normals(normals)
         ao = self.ao_samples if ao_samples is None else _check_int(ao_samples, "ao_samples", 0, 256)
         ss = self.supersample if supersample is None else _check_int(supersample, "supersample", 1, 8)
-        bg = np.asarray(background, dtype=np.float64).reshape(3)
+        bg = np.asarray(background, dtype=np.float32).reshape(3)
         rig = light_rig(light, camera)
-        sc = self.scene(V, F)
         H, W = camera.shape
         r0, r1, c0, c1 = _footprint(camera, sc.lo, sc.hi)
-        br, bc = np.arange(r0, r1), np.arange(c0, c1)
-        bpix = (br[:, None] * W + bc[None, :]).reshape(-1)
-        block = self._shade(sc, camera, camera.ray_block(br, bc, shift=sc.caster.center), rig,
-                            material, normals, ao, bg, bpix)
-        rgb = np.empty((H, W, 3), dtype=np.float32)
+        order = _tile_order(r1 - r0, c1 - c0, TILE)
+        rr, cc = np.divmod(order, c1 - c0)
+        pix = (rr + r0) * W + (cc + c0)
+        rays = np.take(camera.ray_block(np.arange(r0, r1), np.arange(c0, c1), shift=sc.caster.center),
+                       order, axis=0)
+        h, colours, shadow_h, signal_h = shade(sc, camera, rays, rig, material, normals,
+                                                     ao, pix)
+        del rays
+        ph = pix[h]
+        rgb = np.empty((H * W, 3), dtype=np.float32)
         rgb[:] = bg
-        hit, shadow = np.zeros((H, W), dtype=bool), np.zeros((H, W), dtype=bool)
-        signal = np.zeros((H, W), dtype=np.float32)
-        for full, part in zip((rgb, hit, shadow, signal), block):
-            full[r0:r1, c0:c1] = part.reshape((r1 - r0, c1 - c0) + full.shape[2:])
-        rgb = rgb.reshape(-1, 3)
+        _put_rows(rgb, ph, colours)
         if ss > 1:
-            e = np.flatnonzero(_edges(signal, hit, shadow))
+            hit = np.zeros(H * W, dtype=bool)
+            hit[ph] = True
+            shadow = np.zeros(H * W, dtype=bool)
+            shadow[ph] = shadow_h
+            signal = np.zeros(H * W, dtype=np.float32)
+            signal[ph] = signal_h
+            e = np.flatnonzero(_edges(signal.reshape(H, W), hit.reshape(H, W),
+                                      shadow.reshape(H, W)))
             if e.size:
                 rgb[e] = self._supersample(sc, camera, e, rgb[e], rig, material, normals, ao, ss, bg)
         self.stats["renders"] += 1
-        return (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8).reshape(H, W, 3)
+        rgb *= 255.0
+        rgb += 0.5
+        np.clip(rgb, 0.0, 255.0, out=rgb)
+        return rgb.astype(np.uint8).reshape(H, W, 3)
 
     def _supersample(self, sc: _Scene, camera: Camera, e: np.ndarray, centre: np.ndarray, rig,
                      material: _Material, normals: str, ao: int, ss: int,
@@ -281,12 +246,16 @@ class Renderer:
         sub_ao = -(-ao // n) if ao else 0  # the pixel's AO rays, shared out
         # each sub-sample turns the AO pattern its own way (index within the pixel)
         turn = (e[:, None] * n + keep[None, :]).reshape(-1)
+        h, colours, _, _ = shade(sc, camera, rays, rig, material, normals, sub_ao, turn)
+        cast = np.empty((rays.shape[0], 3), dtype=np.float32)
+        cast[:] = bg
+        _put_rows(cast, h, colours)
         sub = np.empty((e.size, n, 3), dtype=np.float32)
-        sub[:, keep] = self._shade(sc, camera, rays, rig, material, normals, sub_ao, bg,
-                                   turn)[0].reshape(e.size, keep.size, 3)
+        sub[:, keep] = cast.reshape(e.size, keep.size, 3)
         if keep.size < n:
             sub[:, n // 2] = centre
         return sub.mean(axis=1)
+
     def render_mesh(self, V, F, *, view="z", projection: str = "orthographic", size=(800, 600),
                     light="raking:25", color=None, vertex_colors=None, scalars=None,
                     cmap: str = "viridis", colorbar: bool = False, background=(1.0, 1.0, 1.0),
@@ -297,20 +266,18 @@ class Renderer:
         """Render a mesh to an ``(h, w, 3)`` uint8 image; see :func:`render_mesh`."""
         from ..colormap import colorbar_panel
 
-        V, F = check_mesh_arrays(V, F)
-        if F.shape[0] == 0:
-            raise ParameterError("cannot render a mesh without faces")
         w, h = image_size(size)
-        mat = material(V.shape[0], color=color, vertex_colors=vertex_colors, scalars=scalars,
-                       cmap=cmap, vmin=vmin, vmax=vmax)
-        lo, hi = mat.vmin, mat.vmax
-        bar_w = max(60, min(120, w // 7)) if colorbar and scalars is not None else 0
-        if camera is None:
-            camera = fit_camera(V, view=view, projection=projection, size=(w, h),
-                                reserve_right=bar_w, up=up)
         with self._lock:
-            img = self.render_image(V, F, camera, light=light, material=mat, background=background,
-                                    normals=normals, ao_samples=ao_samples, supersample=supersample)
+            sc = self.scene(V, F)
+            mat = material(sc.V.shape[0], color=color, vertex_colors=vertex_colors,
+                           scalars=scalars, cmap=cmap, vmin=vmin, vmax=vmax)
+            bar_w = max(60, min(120, w // 7)) if colorbar and scalars is not None else 0
+            if camera is None:
+                camera = sc.fit_camera(view=view, projection=projection, size=(w, h),
+                                       reserve_right=bar_w, up=up)
+            img = self._render(sc, camera, light=light, material=mat, background=background,
+                               normals=normals, ao_samples=ao_samples, supersample=supersample)
+        lo, hi = mat.vmin, mat.vmax
         if bar_w:
             img[:, w - bar_w:] = colorbar_panel(h, vmin=lo, vmax=hi, cmap=cmap, width=bar_w,
                                                 background=background, label=colorbar_label)
@@ -349,10 +316,6 @@ def material(n: int, *, color=None, vertex_colors=None, scalars=None, cmap: str 
     return _Material(colors=np.clip(rgb / 255.0 if rgb.max() > 1.0 else rgb, 0.0, 1.0))
 
 
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.einsum("ij,ij->i", a, b)
-
-
 def _footprint(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
     """Pixel rows ``[r0, r1)`` and columns ``[c0, c1)`` that can see the box ``[lo, hi]``:
     its eight corners projected, with a pixel's margin (the whole image when a
@@ -368,19 +331,39 @@ def _footprint(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int
     return r0, max(r0, r1), c0, max(c0, c1)
 
 
+def _put_rows(dst: np.ndarray, idx: np.ndarray, src: np.ndarray) -> None:
+    """``dst[idx] = src`` for C-contiguous float32 ``(n, 3)`` arrays, through a one-field
+    view of the rows (numpy scatters 1-D arrays several times faster than 2-D rows)."""
+    row = np.dtype((np.void, dst.itemsize * dst.shape[1]))
+    dst.view(row).reshape(-1)[idx] = np.ascontiguousarray(src, dtype=dst.dtype).view(row).reshape(-1)
+
+
+def _tile_order(rows: int, cols: int, tile: int) -> np.ndarray:
+    """Row-major indices of a ``rows x cols`` block, reordered tile by tile (``tile x tile``
+    pixels, row-major within a tile and between tiles), ``(rows * cols,)`` int."""
+    tr, tc = -(-rows // tile), -(-cols // tile)
+    grid = np.full((tr * tile, tc * tile), -1, dtype=np.int64)
+    grid[:rows, :cols] = np.arange(rows * cols).reshape(rows, cols)
+    order = grid.reshape(tr, tile, tc, tile).transpose(0, 2, 1, 3).reshape(-1)
+    return order[order >= 0]
+
+
 def _edges(signal: np.ndarray, hit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
-    """Pixels that differ from a 4-neighbour in coverage, shadow or ``signal`` (a colour's
-    channel sum, by more than :data:`EDGE_CONTRAST`), ``(H, W)`` bool."""
+    """Pixels to re-sample, ``(H, W)`` bool: those that differ from a 4-neighbour in
+    coverage or shadow, and those whose ``signal`` (a colour's channel sum) departs from
+    the mean of its two neighbours along a row or a column by more than
+    :data:`EDGE_CONTRAST` / 2.  A second difference: a jump marks the pixels on both
+    of its sides, a smooth shading gradient (which needs no anti-aliasing) none."""
     edge = np.zeros(hit.shape, dtype=bool)
     key = hit.view(np.uint8) + 2 * shadow.view(np.uint8)
     dy, dx = key[1:] != key[:-1], key[:, 1:] != key[:, :-1]
-    g = signal
-    dy |= np.abs(g[1:] - g[:-1]) > EDGE_CONTRAST
-    dx |= np.abs(g[:, 1:] - g[:, :-1]) > EDGE_CONTRAST
     edge[1:] |= dy
     edge[:-1] |= dy
     edge[:, 1:] |= dx
     edge[:, :-1] |= dx
+    g = signal
+    edge[1:-1] |= np.abs(g[2:] - 2.0 * g[1:-1] + g[:-2]) > EDGE_CONTRAST
+    edge[:, 1:-1] |= np.abs(g[:, 2:] - 2.0 * g[:, 1:-1] + g[:, :-2]) > EDGE_CONTRAST
     return edge
 
 
