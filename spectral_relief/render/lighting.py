@@ -163,7 +163,7 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
         m = min(chunk, n - s)
         np.matmul(frame[s:s + m], pattern, out=rays[:m])
         hit = caster.occluded_block(rays[:m].reshape(-1, 6), tfar=reach)
-        free[s:s + m] = count - np.count_nonzero(hit.reshape(m, count), axis=1)
+        free[s:s + m] = count - hit.view(np.uint8).reshape(m, count).sum(axis=1, dtype=np.int32)
     return free / np.float32(count)
 
 
