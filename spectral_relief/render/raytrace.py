@@ -2,17 +2,18 @@
 
 Each image is cast through open3d's ``RaycastingScene`` (Embree) via
 :class:`spectral_relief.raycast.RayCaster`: one primary ray per pixel centre
-(only where the mesh's bounding box projects; the rest is background),
-then, for the pixels on an edge (silhouette, shadow border, any jump in
-colour), a regular grid of ``supersample x supersample`` rays whose mean is
-the pixel.  At each hit the normal is interpolated from the vertex normals
-with the hit's barycentric coordinates (or the face normal), lit by the
-preset's lights (Lambert, a small Blinn-Phong highlight), with a shadow ray
-per light and, optionally, a fixed pattern of ambient-occlusion rays; shadow and
-AO rays are cast only from hits, with Embree's cheaper occlusion test.  All
-rays of a kind go to Embree in one batch (AO: as many pattern directions as fit
-in 4M rays); everything else is vectorised float32 numpy, so an image is the
-same on every run and in every process.
+(only where the mesh's bounding box projects; the rest is background; in
+tiles of :data:`TILE` x :data:`TILE` pixels), then, for the pixels on an edge
+(silhouette, shadow border, a jump in colour that a smooth gradient does not
+explain), a regular grid of ``supersample x supersample`` rays whose mean is
+the pixel.  Each batch of rays is shaded by :func:`.hits.shade`: the normal
+interpolated from the vertex normals with the hit's barycentric coordinates
+(or the face normal), lit by the preset's lights (Lambert, a small
+Blinn-Phong highlight), with a shadow ray per light from the hits that face
+it and, optionally, a fixed pattern of ambient-occlusion rays from every hit,
+with Embree's cheaper occlusion test.  All rays of a kind go to Embree in one
+batch (AO: batches of at most 4M rays); everything else is vectorised float32
+numpy, so an image is the same on every run and in every process.
 """
 
 from __future__ import annotations
@@ -116,8 +117,8 @@ class Renderer:
     """Ray-cast renderer of meshes to images; keeps the last mesh's scene for the next image.
 
     Caches, for the most recent mesh (recognised by content), open3d's
-    Embree scene, the face and vertex normals: a sheet of views or
-    eigenvectors of one mesh builds them once.
+    Embree scene, the face and vertex normals and the cameras fitted to it:
+    a sheet of views or eigenvectors of one mesh builds them once.
 
     Parameters
     ----------
