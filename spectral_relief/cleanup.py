@@ -113,7 +113,7 @@ def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndar
     q = cells.size
     Fc = label[F]
     Fc = Fc[(Fc[:, 0] != Fc[:, 1]) & (Fc[:, 1] != Fc[:, 2]) & (Fc[:, 0] != Fc[:, 2])]
-    srt = np.sort(Fc, axis=1)
+    srt = _sorted_triples(Fc)
     order = np.lexsort((srt[:, 2], srt[:, 1], srt[:, 0]))
     new_row = np.ones(order.size, dtype=bool)
     new_row[1:] = np.any(srt[order[1:]] != srt[order[:-1]], axis=1)
@@ -208,12 +208,38 @@ class RepairReport:
 
 
 def _duplicate_rows(A: np.ndarray) -> bool:
-    """Whether two rows of ``A`` are equal (a lexsort: no (n, 3) unique copy)."""
+    """Whether two rows of ``A`` (float or int, up to 3 columns) are equal.
+
+    A 64-bit hash of each row's bits, sorted: distinct hashes prove distinct
+    rows; only when two hashes collide are the rows compared exactly (a
+    lexsort).  On the 2.2M-vertex bunny the lexsort alone took 2.6 s.
+    """
     if A.shape[0] < 2:
+        return False
+    if A.dtype.kind == "f":
+        bits = np.ascontiguousarray(A, dtype=np.float64) + 0.0  # -0.0 == 0.0: one pattern
+    else:
+        bits = np.ascontiguousarray(A, dtype=np.int64)
+    bits = bits.view(np.uint64)
+    h = np.zeros(A.shape[0], np.uint64)
+    for c in range(A.shape[1]):  # FNV-style mixing; uint64 arithmetic wraps
+        h ^= bits[:, c]
+        h *= np.uint64(0x100000001B3)
+        h ^= h >> np.uint64(29)
+    h.sort()
+    if not np.any(h[1:] == h[:-1]):
         return False
     order = np.lexsort(A.T[::-1])
     S = A[order]
     return bool(np.any(np.all(S[1:] == S[:-1], axis=1)))
+
+
+def _sorted_triples(F: np.ndarray) -> np.ndarray:
+    """Each face's indices in increasing order (min, middle, max: no row sort)."""
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    lo = np.minimum(np.minimum(a, b), c)
+    hi = np.maximum(np.maximum(a, b), c)
+    return np.stack([lo, a + b + c - lo - hi, hi], axis=1)
 
 
 def repair_needed(V: np.ndarray, F: np.ndarray) -> list[str]:
@@ -238,15 +264,16 @@ def repair_needed(V: np.ndarray, F: np.ndarray) -> list[str]:
     needed = []
     if _duplicate_rows(V):
         needed.append("merge_duplicate_vertices")
-    if _duplicate_rows(np.sort(F, axis=1)):
+    if _duplicate_rows(_sorted_triples(F)):
         needed.append("remove_duplicate_faces")
     if F.size and np.any(face_areas(V, F) == 0.0):
         needed.append("remove_zero_area_faces")
     if np.count_nonzero(np.bincount(F.reshape(-1), minlength=n)) < n:
         needed.append("remove_unreferenced_vertices")
-    if F.size and topology.edge_face_counts(F)[1].max() > 2:
+    most, split_fans = topology.edge_checks(n, F)  # one sort of the edges for both
+    if most > 2:
         needed.append("repair_non_manifold_edges")
-    elif topology.non_manifold_vertex_count(n, F):
+    elif split_fans:
         needed.append("repair_non_manifold_vertices")
     return needed
 

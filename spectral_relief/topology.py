@@ -20,6 +20,8 @@ __all__ = [
     "boundary_edge_count",
     "non_manifold_edge_count",
     "non_manifold_vertex_count",
+    "edge_checks",
+    "edges_and_face_components",
     "euler_characteristic",
     "drop_unreferenced",
 ]
@@ -49,6 +51,23 @@ def _half_edges(F: np.ndarray) -> np.ndarray:
     return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=0)
 
 
+def _edge_keys(F: np.ndarray) -> tuple[np.ndarray, np.int64]:
+    """One int64 key ``min * base + max`` per directed face edge, in the order of
+    :func:`_half_edges`, and ``base`` (largest index + 1).
+
+    ``np.minimum``/``np.maximum`` of the two columns, not a row sort: sorting
+    the 13M rows of a 4.4M-face mesh one pair at a time took 3.4 s, this 0.1 s.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    i = F.T.reshape(-1)                 # F[:, 0], F[:, 1], F[:, 2]
+    j = F[:, [1, 2, 0]].T.reshape(-1)   # F[:, 1], F[:, 2], F[:, 0]
+    lo, hi = np.minimum(i, j), np.maximum(i, j)
+    base = np.int64(hi.max()) + 1 if hi.size else np.int64(1)
+    lo *= base
+    lo += hi
+    return lo, base
+
+
 def edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Undirected edges and how many faces use each.
 
@@ -64,12 +83,11 @@ def edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Number of faces incident to each edge (1 = boundary, 2 = interior,
         more = non-manifold).
     """
-    he = np.sort(_half_edges(F), axis=1)
-    if he.size == 0:
+    key, base = _edge_keys(F)
+    if key.size == 0:
         return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
     # One int64 key per edge: a 1D unique is several times faster than axis=0.
-    base = np.int64(he.max()) + 1
-    keys, counts = np.unique(he[:, 0] * base + he[:, 1], return_counts=True)
+    keys, counts = np.unique(key, return_counts=True)
     edges = np.stack([keys // base, keys % base], axis=1)
     return edges, counts.astype(np.int64)
 
@@ -99,16 +117,41 @@ def vertex_components(n_vertices: int, F: np.ndarray) -> tuple[int, np.ndarray]:
     return int(count), labels
 
 
-def _shared_edge_face_pairs(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs of faces that share an edge (consecutive faces around each edge)."""
+def _shared_edge_face_pairs(F: np.ndarray, sort=None) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of faces that share an edge (consecutive faces around each edge).
+
+    ``sort``: ``(order, sorted keys)`` of :func:`_edge_keys`, when already made.
+    """
     m = F.shape[0]
-    he = np.sort(_half_edges(F), axis=1)
-    key = he[:, 0] * (np.int64(he.max()) + 1) + he[:, 1]
+    if sort is None:
+        key, _ = _edge_keys(F)
+        order = np.argsort(key, kind="stable")
+        ks = key[order]
+    else:
+        order, ks = sort
+    k = np.flatnonzero(ks[1:] == ks[:-1])
+    fa, fb = order[k], order[k + 1]
+    fa %= m  # half-edge j m + f belongs to face f
+    fb %= m
+    return fa, fb
+
+
+def edges_and_face_components(n_vertices: int, F: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
+    """:func:`unique_edges` and :func:`face_components` (edge connectivity) from
+    one sort of the edges: ``(edges, count, labels)``."""
+    F = np.asarray(F, dtype=np.int64)
+    m = F.shape[0]
+    if m == 0:
+        return np.zeros((0, 2), np.int64), 0, np.zeros(0, np.int64)
+    key, base = _edge_keys(F)
     order = np.argsort(key, kind="stable")
     ks = key[order]
-    hf_s = np.tile(np.arange(m), 3)[order]
-    k = np.flatnonzero(ks[1:] == ks[:-1])
-    return hf_s[k], hf_s[k + 1]
+    fa, fb = _shared_edge_face_pairs(F, (order, ks))
+    G = sp.coo_matrix((np.ones(fa.size, np.int8), (fa, fb)), shape=(m, m))
+    count, labels = connected_components(G, directed=False)
+    first = np.r_[True, ks[1:] != ks[:-1]]
+    keys = ks[first]
+    return np.stack([keys // base, keys % base], axis=1), int(count), labels
 
 
 def face_components(
@@ -165,23 +208,34 @@ def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
     their fans are also split (as MeshLab counts them).
     """
     F = np.asarray(F, dtype=np.int64)
-    m = F.shape[0]
-    if m == 0:
+    if F.shape[0] == 0:
         return 0
-    # Nodes are face corners (3 f + j).  Half-edge j of face f runs from corner
-    # j to corner j + 1; two half-edges on the same undirected edge link the
-    # corners that hold the same vertex.
-    a = F.reshape(-1)                       # vertex at corner 3 f + j
-    b = F[:, [1, 2, 0]].reshape(-1)         # vertex at corner 3 f + j + 1
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    key = lo * (np.int64(n_vertices) + 1) + hi
-    order = np.argsort(key, kind="stable")
-    same = np.flatnonzero(key[order][1:] == key[order][:-1])
-    h1, h2 = order[same], order[same + 1]   # half-edge ids = corner ids of their start
-    nxt = lambda h: 3 * (h // 3) + (h % 3 + 1) % 3  # noqa: E731
+    key, _ = _edge_keys(F)
+    order = np.argsort(key)
+    return _split_fan_vertices(n_vertices, F, order, key[order])
+
+
+def _split_fan_vertices(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
+    """:func:`non_manifold_vertex_count` from the argsort of :func:`_edge_keys`
+    (``order``) and the sorted keys (``ks``)."""
+    m = F.shape[0]
+    # Nodes are face corners, numbered as the half-edges of _half_edges:
+    # corner j of face f is node j m + f, and half-edge j m + f runs from it to
+    # corner j + 1 (node (j m + f + m) mod 3m).  Two half-edges on the same
+    # undirected edge link the corners that hold the same vertex.
+    a = F.T.reshape(-1)                     # vertex at each node
+    same = np.flatnonzero(ks[1:] == ks[:-1])
+    h1, h2 = order[same], order[same + 1]
+
+    def nxt(h):
+        h = h + m
+        h[h >= 3 * m] -= 3 * m
+        return h
+
+    n1, n2 = nxt(h1), nxt(h2)
     aligned = a[h1] == a[h2]                # same direction: start matches start
-    rows = np.concatenate([h1, nxt(h1)])
-    cols = np.concatenate([np.where(aligned, h2, nxt(h2)), np.where(aligned, nxt(h2), h2)])
+    rows = np.concatenate([h1, n1])
+    cols = np.concatenate([np.where(aligned, h2, n2), np.where(aligned, n2, h2)])
     G = sp.coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(3 * m, 3 * m))
     count, fan = connected_components(G, directed=False)
     # Links only join corners of one vertex, so each fan belongs to one vertex.
@@ -189,6 +243,23 @@ def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
     fan_vertex[fan] = a
     fans_per_vertex = np.bincount(fan_vertex, minlength=n_vertices)
     return int(np.count_nonzero(fans_per_vertex > 1))
+
+
+def edge_checks(n_vertices: int, F: np.ndarray) -> tuple[int, int]:
+    """``(max faces on an edge, non-manifold vertex count)`` from one sort of the
+    edges (the vertex count is only computed, and only meaningful, when no
+    edge has more than two faces; otherwise it is -1)."""
+    F = np.asarray(F, dtype=np.int64)
+    if F.shape[0] == 0:
+        return 0, 0
+    key, _ = _edge_keys(F)
+    order = np.argsort(key)
+    ks = key[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1], True])
+    most = int(np.diff(starts).max())
+    if most > 2:
+        return most, -1
+    return most, _split_fan_vertices(n_vertices, F, order, ks)
 
 
 def euler_characteristic(n_vertices: int, F: np.ndarray) -> int:
