@@ -6,7 +6,7 @@ import numpy as np
 
 from .. import metrics as _m
 from .attenuation import visible_vertices
-from .quality import dimple_depths, height_grid_figures
+from .quality import adjacency, dimple_depths, height_grid_figures
 
 __all__ = ["relief_metrics"]
 
@@ -16,12 +16,10 @@ def relief_metrics(sc, p, *, Xc, Vin, shift, scale, clip, surface, solid, grid, 
                    light: bool, cache: dict) -> dict:
     """Gather the figures of one solve.
 
-    ``cache`` keeps what depends on the geometry only (edges, input normals,
-    the input's dimple figures) across the solves of a session; ``light``
+    ``cache`` keeps what depends on the geometry only (input normals, the
+    vertex adjacency) across the solves of a session; ``light``
     reports the costly figures as None.
     """
-    from ..topology import unique_edges
-
     Fs = sc.faces
     kept = clip.kept
     vis_s = sc.vis
@@ -31,22 +29,24 @@ def relief_metrics(sc, p, *, Xc, Vin, shift, scale, clip, surface, solid, grid, 
     diff_res = normal_dev = order = still = dimples = None
     figures = None
     if not light:
-        if "edges" not in cache:
-            cache["edges"] = unique_edges(Fs)
+        E = sc.edges
+        if "normals_in" not in cache:
             cache["normals_in"] = _m.vertex_normals(Vin, Fs)  # translation-invariant
-        E, N_in = cache["edges"], cache["normals_in"]
+            cache["adjacency"] = adjacency(sc.sub.size, E)
+        N_in, A = cache["normals_in"], cache["adjacency"]
         N_out = _m.vertex_normals(Xc, Fs)
         diff_res = _m.differential_residual(L, Xc, delta, kept)
         normal_dev = _m.normal_deviation(N_in, N_out, kept & vis_s)
         order = _m.depth_order_preserved(E, z_in, Xc[:, 2], kept)
         # Still visible: the input's visible vertices that the viewer sees on the relief.
-        seen = visible_vertices(clip.vertices, clip.faces, sc.viewpoint - shift)
         idx = clip.vertex_map[vis_s & kept]
-        still = float(np.count_nonzero(seen[idx[idx >= 0]])) / nvis
+        seen = visible_vertices(clip.vertices, clip.faces, sc.viewpoint - shift,
+                                vertices=idx[idx >= 0])  # only the rays counted
+        still = float(np.count_nonzero(seen)) / nvis
         att = cons.attenuation.vertices
         h = sc.edge_length
-        d_in = dimple_depths(z_in, Fs, att, h)
-        d_out = dimple_depths(Xc[:, 2], Fs, att, h)
+        d_in = dimple_depths(z_in, Fs, att, h, A)
+        d_out = dimple_depths(Xc[:, 2], Fs, att, h, A)
         sink = d_in - d_out
         dimples = {"worst_sink_edges": float(sink.max()) if sink.size else 0.0,
                    "median_sink_edges": float(np.median(sink)) if sink.size else 0.0}

@@ -110,6 +110,8 @@ class Scene:
         Visibility and part label of each kept vertex.
     nparts, nparts_all, dropped_parts : int
     keep_v : (n,) bool array
+    edges : (e, 2) int array
+        The undirected edges of ``faces`` (:func:`~spectral_relief.topology.unique_edges`).
     edge_length : float
         Median edge length of the kept faces.
     timings : dict
@@ -135,6 +137,7 @@ class Scene:
     nparts_all: int
     dropped_parts: int
     keep_v: np.ndarray
+    edges: np.ndarray
     edge_length: float
     timings: dict
     view_info: dict
@@ -223,9 +226,11 @@ def prepare_scene(V, F, *, view="auto", viewpoint=None, perspective: bool = True
 
     # Parts: edge-connected components of the faces (as MeshLab counts them);
     # parts with no visible vertex are dropped.
-    from ..topology import face_components, unique_edges
+    from ..topology import edges_and_face_components, unique_edges
 
-    nparts_all, face_part = face_components(n, F)
+    t0 = clock()
+    say("parts")
+    E_all, nparts_all, face_part = edges_and_face_components(n, F)
     part_visible = np.zeros(nparts_all, bool)
     part_visible[face_part[visible[F].any(axis=1)]] = True
     dropped_parts = int(np.count_nonzero(~part_visible))
@@ -233,21 +238,25 @@ def prepare_scene(V, F, *, view="auto", viewpoint=None, perspective: bool = True
     keep_v = np.zeros(n, bool)
     keep_v[F[keep_f].reshape(-1)] = True
     sub = np.flatnonzero(keep_v)
-    old2new = np.full(n, -1, np.int64)
-    old2new[sub] = np.arange(sub.size)
-    Fs = old2new[F[keep_f]]
+    if sub.size == n and keep_f.all():  # nothing dropped: the scene's faces are F
+        Fs, E = F.copy(), E_all
+    else:
+        old2new = np.full(n, -1, np.int64)
+        old2new[sub] = np.arange(sub.size)
+        Fs = old2new[F[keep_f]]
+        E = unique_edges(Fs)
     face_part_s = np.unique(face_part[keep_f], return_inverse=True)[1].reshape(-1)
     nparts = int(face_part_s.max()) + 1
     comp_s = np.empty(sub.size, np.int64)
     comp_s[Fs.reshape(-1)] = np.repeat(face_part_s, 3)
-    E = unique_edges(Fs)
     Vsub = Vp[sub]
     h = float(np.median(np.linalg.norm(Vsub[E[:, 0]] - Vsub[E[:, 1]], axis=1)))
+    timings["parts"] = clock() - t0
     return Scene(n=n, n_faces=int(F.shape[0]), view=view, rotation=R, viewpoint=u, vanishing=a,
                  center=center, diag=diag, visible=visible, sub=sub, faces=Fs,
                  deformed=Vsub, rotated=Vr[sub], vis=visible[sub], part=comp_s,
                  nparts=nparts, nparts_all=int(nparts_all), dropped_parts=dropped_parts,
-                 keep_v=keep_v, edge_length=h, timings=timings, view_info=view_info)
+                 keep_v=keep_v, edges=E, edge_length=h, timings=timings, view_info=view_info)
 
 
 def _view_name(view) -> str:
