@@ -93,13 +93,12 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     info : dict
         ``method`` and, for the proxy, its size.
     """
-    from ..laplacian import cotangent_laplacian, mass_matrix
+    from ..laplacian import laplacian
     from ..solve import factorize
 
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     t = (detail_scale * diag) ** 2
-    M = mass_matrix(V, F, kind="voronoi")
-    Lc = cotangent_laplacian(V, F)
+    Lc, M = laplacian(V, F, kind="cotan")  # one pass over the faces for both
     n = V.shape[0]
     if couple is not None and len(couple):
         E = np.asarray(couple, dtype=np.int64)
