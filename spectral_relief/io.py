@@ -100,6 +100,11 @@ def load(path, *, name: str | None = None) -> Mesh:
     elif fmt == "ply":
         # pymeshlab's PLY reader crashes on some broken headers (fuzzer, issue 17)
         precheck_ply(path)
+        from ._plyread import read_simple_ply
+
+        plain = read_simple_ply(path)  # a plain binary triangle mesh: numpy reads it
+        if plain is not None:
+            return _mesh(*plain, label)
     elif fmt == "off":
         # pymeshlab's OFF reader keeps out-of-range face indices as dangling
         # pointers, which corrupt memory later: check them before it reads.
@@ -124,6 +129,10 @@ def load(path, *, name: str | None = None) -> Mesh:
             "spectral_relief needs a triangle mesh (point clouds are not supported)")
     if fmt == "stl":
         V, F = _first_use_order(V, F)
+    return _mesh(V, F, label)
+
+
+def _mesh(V, F, label: str) -> Mesh:
     try:
         return Mesh(V, F, name=label)
     except MeshFileError:

@@ -147,3 +147,73 @@ def test_numpy_binary_writers_match_pymeshlabs(tmp_path, ext):
     np.testing.assert_allclose(a.vertices, b.vertices, rtol=0, atol=0 if ext == ".ply" else 1e-6)
     if ext == ".ply":
         np.testing.assert_array_equal(a.vertices, V)  # doubles: exact
+
+
+def _ply_bytes(V, F, *, order="<", vtype="f8", extra_vertex=False, counts=None, itype="i4"):
+    names = {"f4": "float", "f8": "double"}
+    fmt = "binary_little_endian" if order == "<" else "binary_big_endian"
+    head = [f"ply\nformat {fmt} 1.0\nelement vertex {len(V)}"]
+    vfields = [(c, order + vtype) for c in "xyz"] + ([("red", "u1")] if extra_vertex else [])
+    head += [f"property {names[vtype]} {c}" for c in "xyz"]
+    if extra_vertex:
+        head.append("property uchar red")
+    head += [f"element face {len(F)}",
+             f"property list uchar {'int' if itype == 'i4' else 'uint'} vertex_indices",
+             "end_header\n"]
+    vert = np.zeros(len(V), dtype=vfields)
+    for k, c in enumerate("xyz"):
+        vert[c] = V[:, k]
+    face = np.zeros(len(F), dtype=[("n", "u1"), ("i", order + itype, (3,))])
+    face["n"] = 3 if counts is None else counts
+    face["i"] = F
+    return "\n".join(head).encode() + vert.tobytes() + face.tobytes()
+
+
+@pytest.mark.parametrize("kind", ["le-double", "be-float", "le-float-extra", "be-uint"])
+def test_plain_binary_ply_reads_as_pymeshlab_does(tmp_path, sphere, kind):
+    """The numpy reader (io.load's fast path) gives pymeshlab's arrays exactly."""
+    from spectral_relief import _meshlab
+    from spectral_relief._plyread import read_simple_ply
+
+    opts = {"le-double": {}, "be-float": dict(order=">", vtype="f4"),
+            "le-float-extra": dict(vtype="f4", extra_vertex=True),
+            "be-uint": dict(order=">", vtype="f4", itype="u4")}[kind]
+    p = tmp_path / "m.ply"
+    p.write_bytes(_ply_bytes(sphere.V, sphere.F, **opts))
+    fast = read_simple_ply(p)
+    assert fast is not None
+    ms = _meshlab.pymeshlab().MeshSet()
+    ms.load_new_mesh(str(p))
+    V, F = _meshlab.arrays_from_meshset(ms, compact=False)
+    np.testing.assert_array_equal(fast[0], V)
+    np.testing.assert_array_equal(fast[1], F)
+    back = load(p)
+    np.testing.assert_array_equal(back.V, V)
+
+
+def test_plain_ply_big_endian_double(tmp_path, sphere):
+    """Big-endian doubles: read as written (pymeshlab 2025.7 swaps their halves)."""
+    p = tmp_path / "m.ply"
+    p.write_bytes(_ply_bytes(sphere.V, sphere.F, order=">"))
+    back = load(p)
+    np.testing.assert_array_equal(back.V, sphere.V)
+    np.testing.assert_array_equal(back.F, sphere.F)
+
+
+def test_plain_ply_reader_leaves_other_files_to_pymeshlab(tmp_path, sphere):
+    from spectral_relief._plyread import read_simple_ply
+
+    V, F = sphere.V, sphere.F
+    p = tmp_path / "m.ply"
+    F2 = F.copy()
+    F2[0, 1] = F2[0, 0]  # a repeated vertex: pymeshlab drops the face, load warns
+    p.write_bytes(_ply_bytes(V, F2))
+    assert read_simple_ply(p) is None
+    V2 = V.copy()
+    V2[3, 0] = np.nan  # pymeshlab drops the vertex, load stops with an error
+    p.write_bytes(_ply_bytes(V2, F))
+    assert read_simple_ply(p) is None
+    p.write_bytes(_ply_bytes(V, F) + b"\0")  # trailing bytes
+    assert read_simple_ply(p) is None
+    save(sphere, p, binary=False)  # ascii
+    assert read_simple_ply(p) is None

@@ -1,0 +1,113 @@
+"""A numpy reader for the plain binary PLY triangle mesh, before pymeshlab.
+
+pymeshlab took 5.9 s to read the 2.2M-vertex bunny (111 MB, binary); the
+arrays themselves are two fixed-layout blocks that numpy reads in a fraction
+of a second.  :func:`read_simple_ply` reads a file only when it is exactly
+that case and what pymeshlab would return is certain:
+
+- binary (either byte order), a ``vertex`` element then a ``face`` element,
+  nothing else;
+- vertex properties all scalar, with ``x``, ``y``, ``z`` of type float or
+  double (other scalar properties are skipped);
+- a face element with one list property (``vertex_indices`` or
+  ``vertex_index``) and every face a triangle;
+- the file's size is the header plus exactly those bytes; every coordinate is
+  finite; every index is in range and no face repeats a vertex.
+
+Big-endian doubles are read as written (pymeshlab 2025.7 mangles them: a
+test checks both byte orders).  Anything else returns None, and :func:`spectral_relief.io.load` goes through
+pymeshlab (which splits polygons, and drops NaN vertices and faces with a
+repeated vertex: io.load reports those).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["read_simple_ply"]
+
+_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+          "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4",
+          "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+def _header(path: Path):
+    with path.open("rb") as fh:
+        head = fh.read(64 * 1024)
+    m = re.search(rb"end_header[ \t]*\r?\n", head)
+    if not head.startswith(b"ply") or m is None:
+        return None
+    try:
+        lines = head[:m.start()].decode("ascii").split("\n")
+    except UnicodeDecodeError:
+        return None
+    fmt, elements = None, []
+    for line in lines[1:]:
+        w = line.split()
+        if not w or w[0] in ("comment", "obj_info"):
+            continue
+        if w[0] == "format" and len(w) >= 2:
+            fmt = w[1]
+        elif w[0] == "element" and len(w) == 3 and w[2].isdigit():
+            elements.append((w[1], int(w[2]), []))
+        elif w[0] == "property" and elements:
+            elements[-1][2].append(w[1:])
+        else:
+            return None
+    return fmt, elements, m.end()
+
+
+def read_simple_ply(path) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(V, F)`` (float64, int64) of a plain binary triangle PLY, or None.
+
+    None means the file is not the plain case described in the module notes
+    (or is malformed): read it the general way.
+    """
+    path = Path(path)
+    parsed = _header(path)
+    if parsed is None:
+        return None
+    fmt, elements, start = parsed
+    order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
+    if order is None or [e[0] for e in elements] != ["vertex", "face"]:
+        return None
+    (_, nv, vprops), (_, nf, fprops) = elements
+    vfields = []
+    for p in vprops:
+        if len(p) != 2 or p[0] not in _TYPES or p[1] in (f[0] for f in vfields):
+            return None
+        vfields.append((p[1], order + _TYPES[p[0]]))
+    names = [f[0] for f in vfields]
+    if not {"x", "y", "z"} <= set(names) or any(
+            dict(vfields)[c][1:] not in ("f4", "f8") for c in "xyz"):
+        return None
+    if len(fprops) != 1 or len(fprops[0]) != 4 or fprops[0][0] != "list" \
+            or fprops[0][3] not in ("vertex_indices", "vertex_index"):
+        return None
+    count_t, index_t = _TYPES.get(fprops[0][1]), _TYPES.get(fprops[0][2])
+    if count_t is None or index_t is None or index_t[0] not in "iu" or count_t[0] not in "iu":
+        return None
+    vdt = np.dtype(vfields)
+    fdt = np.dtype([("n", order + count_t), ("i", order + index_t, (3,))])
+    if path.stat().st_size != start + nv * vdt.itemsize + nf * fdt.itemsize:
+        return None  # not all triangles, or trailing data: the general reader decides
+    with path.open("rb") as fh:
+        fh.seek(start)
+        vert = np.fromfile(fh, dtype=vdt, count=nv)
+        face = np.fromfile(fh, dtype=fdt, count=nf)
+    if vert.shape[0] != nv or face.shape[0] != nf or nv == 0 or nf == 0:
+        return None
+    if not np.all(face["n"] == 3):
+        return None
+    V = np.empty((nv, 3))
+    for k, c in enumerate("xyz"):
+        V[:, k] = vert[c]
+    F = face["i"].astype(np.int64)
+    if not np.isfinite(V).all() or F.min() < 0 or F.max() >= nv:
+        return None
+    if np.any((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])):
+        return None
+    return V, F
