@@ -43,3 +43,38 @@ def test_unreferenced_vertex_is_its_own_component():
     n = len(V) + 1
     count, labels = T.vertex_components(n, F)
     assert count == 2 and labels[-1] != labels[0]
+
+
+def test_fan_walk_matches_corner_graph():
+    """The walk around the vertices (edges with at most two faces) counts the
+    same non-manifold vertices as the corner graph, on pinched, flipped and
+    cut meshes."""
+    from conftest import grid
+
+    rng = np.random.default_rng(0)
+    tested = 0
+    for trial in range(600):
+        V, F = icosphere(int(rng.integers(0, 2))) if trial % 3 == 0 else \
+            grid(int(rng.integers(2, 6)), int(rng.integers(2, 6)))
+        F, n = F.copy(), len(V)
+        if rng.random() < 0.6:
+            F = F[rng.random(len(F)) > 0.3 * rng.random()]
+        if rng.random() < 0.5:
+            flip = rng.random(len(F)) < 0.3
+            F[flip] = F[flip][:, ::-1]
+        if rng.random() < 0.5:  # a second copy, pinched to the first at a few vertices
+            F, n = np.vstack([F, F + n]), 2 * n
+            for _ in range(int(rng.integers(1, 4))):
+                F[F == rng.integers(n // 2, n)] = rng.integers(0, n // 2)
+        if len(F) == 0:
+            continue
+        key, _ = T._edge_keys(F)
+        order = np.argsort(key)
+        ks = key[order]
+        runs = np.diff(np.flatnonzero(np.r_[True, ks[1:] != ks[:-1], True]))
+        if runs.max() > 2 or np.any((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2])
+                                    | (F[:, 0] == F[:, 2])):
+            continue
+        tested += 1
+        assert T._split_fans_by_walk(n, F, order, ks) == T._split_fans_by_graph(n, F, order, ks)
+    assert tested > 300
