@@ -25,7 +25,8 @@ __all__ = ["visible_vertices", "cluster_xy", "attenuation_points", "migration_fa
            "migrate", "Attenuation"]
 
 
-def visible_vertices(V, F, viewpoint, *, tol: float = 1e-4, caster=None) -> np.ndarray:
+def visible_vertices(V, F, viewpoint, *, tol: float = 1e-4, caster=None,
+                     vertices=None) -> np.ndarray:
     """Which vertices the viewpoint sees.
 
     Parameters
@@ -40,10 +41,13 @@ def visible_vertices(V, F, viewpoint, *, tol: float = 1e-4, caster=None) -> np.n
         more than ``tol * diagonal`` before the vertex.
     caster : spectral_relief.raycast.RayCaster, optional
         A caster built on ``(V, F)``, to reuse.
+    vertices : (q,) int array, optional
+        Test only these vertices (one ray each); the answer for each is the
+        one the whole test gives.
 
     Returns
     -------
-    (n,) bool array
+    (n,) bool array, or (q,) with ``vertices``
         Unreferenced vertices are never visible.
     """
     from ..raycast import RayCaster
@@ -51,14 +55,19 @@ def visible_vertices(V, F, viewpoint, *, tol: float = 1e-4, caster=None) -> np.n
     V, F = check_mesh_arrays(V, F)
     u = np.asarray(viewpoint, dtype=np.float64).reshape(3)
     diag = float(np.linalg.norm(V.max(0) - V.min(0))) or 1.0
-    D = V - u
+    referenced = np.zeros(V.shape[0], bool)
+    referenced[F.reshape(-1)] = True
+    if vertices is not None:
+        vertices = np.asarray(vertices, dtype=np.int64).reshape(-1)
+        referenced = referenced[vertices]
+        D = V[vertices] - u
+    else:
+        D = V - u
     dist = np.linalg.norm(D, axis=1)
     rc = caster if caster is not None else RayCaster(V, F)
     t, _ = rc.cast(u, D)  # t in units of |D|: the vertex itself is at t = 1
     eps = tol * diag / np.maximum(dist, 1e-300)
     vis = t >= 1.0 - eps
-    referenced = np.zeros(V.shape[0], bool)
-    referenced[F.reshape(-1)] = True
     return vis & referenced & (dist > 0)
 
 

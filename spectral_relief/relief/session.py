@@ -58,8 +58,9 @@ class ReliefSession:
         Spectral solver: a basis on ``(V, F)`` to use instead of computing one.
     resolve : bool, default True
         Keep what makes a re-solve with new constraint values cheap (see
-        :class:`~spectral_relief.relief.solvers.ExactSolver`);
-        :func:`high_relief` turns it off.
+        :class:`~spectral_relief.relief.solvers.ExactSolver`), and the exact
+        solver's Green's functions between solves (a new k reuses the
+        vertices it shares with the old one); :func:`high_relief` turns it off.
 
     Attributes
     ----------
@@ -82,6 +83,7 @@ class ReliefSession:
         if not isinstance(p, ReliefParams):
             raise ParameterError(f"params must be a ReliefParams, got {type(p).__name__}")
         self.params = p
+        self._resolve = bool(resolve)
         self._say = progress or (lambda stage: None)
         clock = time.perf_counter
         sc = self.scene = prepare_scene(
@@ -240,6 +242,10 @@ class ReliefSession:
             info = {**info, "parts_pushed": int(np.count_nonzero(pushed > 0)),
                     "push_max": float(pushed.max())}
         timings["reconstruction"] = clock() - t0
+        if not self._resolve and isinstance(self.solver, ExactSolver):
+            # Not kept for re-solves: free the n x r Green's functions (1.1 GB
+            # at 2.2M vertices, 64 columns) before the depth budget and the solid.
+            self.solver.release_columns()
         recon_residual = None
         delta = None
         if metrics:

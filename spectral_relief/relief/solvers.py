@@ -192,9 +192,14 @@ class ExactSolver:
             B -= self._E @ means
         return B
 
-    def pinv(self, B: np.ndarray) -> np.ndarray:
-        """``L^+ B`` for an (n, c) block (one block solve of the grounded factor)."""
-        B = np.array(B, dtype=np.float64, order="F").reshape(self.n, -1)
+    def pinv(self, B: np.ndarray, *, overwrite: bool = False) -> np.ndarray:
+        """``L^+ B`` for an (n, c) block (one block solve of the grounded factor).
+
+        ``overwrite``: ``B`` (float64, Fortran order) may be used as workspace
+        (no copy: at 2.2M vertices and 64 columns a copy is 1.1 GB).
+        """
+        B = (np.asfortranarray(B, dtype=np.float64) if overwrite
+             else np.array(B, dtype=np.float64, order="F")).reshape(self.n, -1, order="F")
         self._centre(B)
         B[self.ground] = 0.0
         X = np.asfortranarray(self.factor.solve(B))
@@ -208,7 +213,8 @@ class ExactSolver:
         if missing.size:
             B = np.zeros((self.n, missing.size), order="F")
             B[missing, np.arange(missing.size)] = 1.0
-            G_new = self.pinv(B)
+            G_new = self.pinv(B, overwrite=True)
+            del B
             for j, v in enumerate(missing.tolist()):
                 self._green[v] = G_new[:, j]
             if missing.size == U.size and np.array_equal(missing, U):
@@ -218,6 +224,11 @@ class ExactSolver:
             self._green.move_to_end(v)
         self._trim(U)
         return np.column_stack([self._green[v] for v in U.tolist()])
+
+    def release_columns(self) -> None:
+        """Forget the cached Green's functions and row sets (the factor stays)."""
+        self._green.clear()
+        self._sets.clear()
 
     def _trim(self, keep: np.ndarray) -> None:
         extra = len(self._green) - max(self.max_columns, keep.size)
