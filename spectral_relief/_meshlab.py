@@ -11,7 +11,7 @@ import numpy as np
 
 from .errors import DependencyError, SpectralReliefError
 
-__all__ = ["pymeshlab", "meshset_from_arrays", "arrays_from_meshset", "apply_filter",
+__all__ = ["pymeshlab", "error_reason", "meshset_from_arrays", "arrays_from_meshset", "apply_filter",
            "topological_measures", "MeshLabError"]
 
 
@@ -97,3 +97,14 @@ def apply_filter(ms, name: str, **params):
 def topological_measures(ms) -> dict:
     """pymeshlab's own topological measures of the current mesh."""
     return dict(ms.get_topological_measures())
+
+
+def error_reason(text: str) -> str:
+    """The reason a pymeshlab exception gives, in a few words (for messages)."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    for ln in lines:
+        if ln.lower().startswith("error details:"):
+            return ln.split(":", 1)[1].strip().rstrip(".").lower() or "malformed file"
+    if lines:
+        return lines[-1].rstrip(".")
+    return "malformed file"

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .mesh import Mesh
+
 __all__ = ["read_simple_ply"]
 
 _TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
@@ -60,8 +62,8 @@ def _header(path: Path):
     return fmt, elements, m.end()
 
 
-def read_simple_ply(path) -> tuple[np.ndarray, np.ndarray] | None:
-    """``(V, F)`` (float64, int64) of a plain binary triangle PLY, or None.
+def read_simple_ply(path, *, name: str | None = None):
+    """The :class:`~spectral_relief.mesh.Mesh` of a plain binary triangle PLY, or None.
 
     None means the file is not the plain case described in the module notes
     (or is malformed): read it the general way.
@@ -110,4 +112,4 @@ def read_simple_ply(path) -> tuple[np.ndarray, np.ndarray] | None:
         return None
     if np.any((F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])):
         return None
-    return V, F
+    return Mesh(V, F, name=name)

@@ -32,6 +32,7 @@ import numpy as np
 from . import _meshlab
 from ._objcheck import precheck_obj
 from ._plycheck import precheck_ply
+from ._plyread import read_simple_ply
 from .errors import MeshError, MeshFileError
 from .mesh import Mesh
 
@@ -98,13 +99,11 @@ def load(path, *, name: str | None = None) -> Mesh:
         # indices (a segmentation fault later): check them before it reads.
         precheck_obj(path)
     elif fmt == "ply":
-        # pymeshlab's PLY reader crashes on some broken headers (fuzzer, issue 17)
+        # pymeshlab's PLY reader crashes on some broken headers (fuzzer, issue 17);
+        # a plain binary triangle PLY is read by numpy instead (_plyread.py)
         precheck_ply(path)
-        from ._plyread import read_simple_ply
-
-        plain = read_simple_ply(path)  # a plain binary triangle mesh: numpy reads it
-        if plain is not None:
-            return _mesh(*plain, label)
+        if (mesh := read_simple_ply(path, name=label)) is not None:
+            return mesh
     elif fmt == "off":
         # pymeshlab's OFF reader keeps out-of-range face indices as dangling
         # pointers, which corrupt memory later: check them before it reads.
@@ -117,7 +116,7 @@ def load(path, *, name: str | None = None) -> Mesh:
     try:
         ms.load_new_mesh(str(path))
     except Exception as exc:  # PyMeshLabException
-        detail = _meshlab_reason(str(exc))
+        detail = _meshlab.error_reason(str(exc))
         raise MeshFileError(f"{path}: cannot read as {fmt.upper()} ({detail})") from exc
     V, F = _meshlab.arrays_from_meshset(ms, compact=False)
     _check_against_file(path, fmt, V.shape[0], F.shape[0])
@@ -129,26 +128,12 @@ def load(path, *, name: str | None = None) -> Mesh:
             "spectral_relief needs a triangle mesh (point clouds are not supported)")
     if fmt == "stl":
         V, F = _first_use_order(V, F)
-    return _mesh(V, F, label)
-
-
-def _mesh(V, F, label: str) -> Mesh:
     try:
         return Mesh(V, F, name=label)
     except MeshFileError:
         raise
     except MeshError as exc:
         raise MeshFileError(str(exc)) from exc
-
-
-def _meshlab_reason(text: str) -> str:
-    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    for ln in lines:
-        if ln.lower().startswith("error details:"):
-            return ln.split(":", 1)[1].strip().rstrip(".").lower() or "malformed file"
-    if lines:
-        return lines[-1].rstrip(".")
-    return "malformed file"
 
 
 def _first_use_order(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -185,8 +185,8 @@ def test_plain_binary_ply_reads_as_pymeshlab_does(tmp_path, sphere, kind):
     ms = _meshlab.pymeshlab().MeshSet()
     ms.load_new_mesh(str(p))
     V, F = _meshlab.arrays_from_meshset(ms, compact=False)
-    np.testing.assert_array_equal(fast[0], V)
-    np.testing.assert_array_equal(fast[1], F)
+    np.testing.assert_array_equal(fast.vertices, V)
+    np.testing.assert_array_equal(fast.faces, F)
     back = load(p)
     np.testing.assert_array_equal(back.V, V)
 
