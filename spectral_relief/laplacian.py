@@ -146,7 +146,7 @@ def _cot_assemble(n: int, F: np.ndarray, cot: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix(L)
 
 
-def uniform_laplacian(V, F) -> sp.csr_matrix:
+def uniform_laplacian(V, F, *, edges=None) -> sp.csr_matrix:
     """Graph Laplacian ``L = D - A`` of the mesh's edge graph.
 
     Parameters
@@ -155,6 +155,10 @@ def uniform_laplacian(V, F) -> sp.csr_matrix:
         Vertex coordinates (used only for ``n`` and validation).
     F : (m, 3) int array
         Triangles.
+    edges : (e, 2) int array, optional
+        The undirected edges of ``F``, each once
+        (:func:`~spectral_relief.topology.unique_edges`), when already known:
+        the same matrix, built without summing the faces' duplicates.
 
     Returns
     -------
@@ -175,14 +179,23 @@ def uniform_laplacian(V, F) -> sp.csr_matrix:
     """
     V, F = _check(V, F)
     n = V.shape[0]
-    I = F.reshape(-1)
-    J = F[:, [1, 2, 0]].reshape(-1)
-    keep = I != J
-    I, J = I[keep], J[keep]
-    A = sp.coo_matrix((np.ones(I.size), (I, J)), shape=(n, n)).tocsr()
-    A = A + A.T
-    A.data[:] = 1.0  # an edge is an edge, however many faces share it
-    A.sum_duplicates()
+    if edges is not None:
+        # Each undirected edge once: both directions, no duplicates to sum.
+        E = np.asarray(edges, dtype=np.int64)
+        E = E[E[:, 0] != E[:, 1]]
+        idx = _index_dtype(n)
+        A = sp.csr_matrix((np.ones(2 * E.shape[0]),
+                           (np.r_[E[:, 0], E[:, 1]].astype(idx), np.r_[E[:, 1], E[:, 0]].astype(idx))),
+                          shape=(n, n))
+    else:
+        I = F.reshape(-1)
+        J = F[:, [1, 2, 0]].reshape(-1)
+        keep = I != J
+        I, J = I[keep], J[keep]
+        A = sp.coo_matrix((np.ones(I.size), (I, J)), shape=(n, n)).tocsr()
+        A = A + A.T
+        A.data[:] = 1.0  # an edge is an edge, however many faces share it
+        A.sum_duplicates()
     deg = np.diff(A.indptr).astype(np.float64)
     L = sp.csr_matrix(sp.diags(deg, format="csr") - A)
     L.sort_indices()

@@ -31,11 +31,14 @@ __all__ = ["ReliefSession", "high_relief", "relief_laplacian"]
 _FIXED = tuple(f for f in ReliefParams.field_names() if f not in SESSION_FIELDS)
 
 
-def relief_laplacian(Vs: np.ndarray, Fs: np.ndarray, kind: str):
-    """The operator of the differential coordinates (``ReliefParams.laplacian``)."""
+def relief_laplacian(Vs: np.ndarray, Fs: np.ndarray, kind: str, edges=None):
+    """The operator of the differential coordinates (``ReliefParams.laplacian``);
+    ``edges``: the unique edges of ``Fs``, when known (the uniform one uses them)."""
     from ..laplacian import cotangent_laplacian, uniform_laplacian
 
-    return (uniform_laplacian if kind == "uniform" else cotangent_laplacian)(Vs, Fs)
+    if kind == "uniform":
+        return uniform_laplacian(Vs, Fs, edges=edges)
+    return cotangent_laplacian(Vs, Fs)
 
 
 class ReliefSession:
@@ -93,7 +96,7 @@ class ReliefSession:
         self.timings = dict(sc.timings)
         t0 = clock()
         self._say("operator")
-        self.L = relief_laplacian(sc.deformed, sc.faces, p.laplacian)
+        self.L = relief_laplacian(sc.deformed, sc.faces, p.laplacian, edges=sc.edges)
         self.timings["operator"] = clock() - t0
 
         name, why = relief_solver_for(sc.sub.size, p)
@@ -129,7 +132,7 @@ class ReliefSession:
             from ..laplacian import uniform_laplacian
 
             Lu = self.L if self.params.laplacian == "uniform" else \
-                uniform_laplacian(self.scene.deformed, self.scene.faces)
+                uniform_laplacian(self.scene.deformed, self.scene.faces, edges=self.scene.edges)
             Vd = self.scene.deformed.copy()
             Vd[:, 2] = denoise_depth(Vd[:, 2], Lu, length)
             if len(self._denoised) >= 2:
