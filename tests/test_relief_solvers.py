@@ -147,3 +147,19 @@ def test_exact_equals_direct_on_shared_meshes(name):
             X1, _ = ex.solve(V, cons, ps, mode=mode, weight=10.0)
             X2, _ = di.solve(V, cons, ps, mode=mode, weight=10.0)
             assert _rel_diff(X1, X2) < 1e-8, (mode, ps is not None)
+
+
+def test_column_blocks_give_the_one_block_solution(monkeypatch):
+    """Large right-hand sides are solved in column blocks (memory): the same
+    Green's functions, reconstruction and second block to round-off."""
+    V, F = two_parts()
+    L = uniform_laplacian(V, F)
+    cons, _ = _problem(V, F, count=20)
+    one = ExactSolver(L, resolve=True)
+    X1, _ = one.solve(V, cons, None, mode="soft", weight=10.0)
+    monkeypatch.setattr(ExactSolver, "BLOCK_BYTES", 3 * 8 * L.shape[0])  # 3 columns a block
+    blocks = ExactSolver(L, resolve=True)
+    X2, _ = blocks.solve(V, cons, None, mode="soft", weight=10.0)
+    U = np.sort(cons.vertices)
+    np.testing.assert_allclose(blocks.green(U), one.green(U), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(X2, X1, rtol=0, atol=1e-10)

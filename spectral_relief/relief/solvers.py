@@ -153,6 +153,8 @@ class ExactSolver:
     """
 
     name = "exact"
+    #: Largest right-hand-side block of one CHOLMOD solve (see :meth:`pinv`).
+    BLOCK_BYTES = 512 * 2**20
 
     def __init__(self, L, *, backend: str = "auto", resolve: bool = False,
                  max_columns: int = 512):
@@ -192,29 +194,46 @@ class ExactSolver:
             B -= self._E @ means
         return B
 
-    def pinv(self, B: np.ndarray, *, overwrite: bool = False) -> np.ndarray:
-        """``L^+ B`` for an (n, c) block (one block solve of the grounded factor).
-
-        ``overwrite``: ``B`` (float64, Fortran order) may be used as workspace
-        (no copy: at 2.2M vertices and 64 columns a copy is 1.1 GB).
-        """
-        B = (np.asfortranarray(B, dtype=np.float64) if overwrite
-             else np.array(B, dtype=np.float64, order="F")).reshape(self.n, -1, order="F")
+    def _rhs(self, B: np.ndarray) -> np.ndarray:
+        """``B`` (float64, Fortran order, modified) ready for the grounded factor."""
         self._centre(B)
         B[self.ground] = 0.0
-        X = np.asfortranarray(self.factor.solve(B))
-        self.solves += X.shape[1]
+        return B
+
+    def _solve_blocks(self, c: int, block) -> np.ndarray:
+        """``L^+`` of ``c`` columns, ``block(s, e)`` giving columns ``s:e`` as from
+        :meth:`_rhs`.  CHOLMOD's dense solve holds its workspace and result
+        beside the right-hand side: at 2.2M vertices and 64 columns, 2.3 GB on
+        top of the factor; column blocks of at most ``BLOCK_BYTES`` keep that
+        to ~1.1 GB there (three blocks) for a few per cent more time."""
+        nb = max(1, -(-c * 8 * self.n // self.BLOCK_BYTES))
+        if nb == 1:
+            X = np.asfortranarray(self.factor.solve(block(0, c)))
+        else:
+            X = np.empty((self.n, c), order="F")
+            step = -(-c // nb)
+            for s in range(0, c, step):
+                e = min(c, s + step)
+                X[:, s:e] = self.factor.solve(block(s, e))
+        self.solves += c
         return self._centre(X)
+
+    def pinv(self, B: np.ndarray) -> np.ndarray:
+        """``L^+ B`` for an (n, c) block (block solves of the grounded factor)."""
+        B = self._rhs(np.array(B, dtype=np.float64, order="F").reshape(self.n, -1, order="F"))
+        return self._solve_blocks(B.shape[1], lambda s, e: B[:, s:e])
 
     def green(self, U: np.ndarray) -> np.ndarray:
         """Green's functions ``L^+ e_v`` of the vertices ``U`` as an (n, u) array."""
         U = np.asarray(U, dtype=np.int64)
         missing = np.array([v for v in U.tolist() if v not in self._green], dtype=np.int64)
         if missing.size:
-            B = np.zeros((self.n, missing.size), order="F")
-            B[missing, np.arange(missing.size)] = 1.0
-            G_new = self.pinv(B, overwrite=True)
-            del B
+            def unit(s, e):  # centring makes them dense: build them block by block
+                B = np.zeros((self.n, e - s), order="F")
+                B[missing[s:e], np.arange(e - s)] = 1.0
+                return self._rhs(B)
+
+            G_new = self._solve_blocks(missing.size, unit)
             for j, v in enumerate(missing.tolist()):
                 self._green[v] = G_new[:, j]
             if missing.size == U.size and np.array_equal(missing, U):
