@@ -31,11 +31,14 @@ __all__ = ["ReliefSession", "high_relief", "relief_laplacian"]
 _FIXED = tuple(f for f in ReliefParams.field_names() if f not in SESSION_FIELDS)
 
 
-def relief_laplacian(Vs: np.ndarray, Fs: np.ndarray, kind: str):
-    """The operator of the differential coordinates (``ReliefParams.laplacian``)."""
+def relief_laplacian(Vs: np.ndarray, Fs: np.ndarray, kind: str, edges=None):
+    """The operator of the differential coordinates (``ReliefParams.laplacian``);
+    ``edges``: the unique edges of ``Fs``, when known (the uniform one uses them)."""
     from ..laplacian import cotangent_laplacian, uniform_laplacian
 
-    return (uniform_laplacian if kind == "uniform" else cotangent_laplacian)(Vs, Fs)
+    if kind == "uniform":
+        return uniform_laplacian(Vs, Fs, edges=edges)
+    return cotangent_laplacian(Vs, Fs)
 
 
 class ReliefSession:
@@ -58,8 +61,9 @@ class ReliefSession:
         Spectral solver: a basis on ``(V, F)`` to use instead of computing one.
     resolve : bool, default True
         Keep what makes a re-solve with new constraint values cheap (see
-        :class:`~spectral_relief.relief.solvers.ExactSolver`);
-        :func:`high_relief` turns it off.
+        :class:`~spectral_relief.relief.solvers.ExactSolver`), and the exact
+        solver's Green's functions between solves (a new k reuses the
+        vertices it shares with the old one); :func:`high_relief` turns it off.
 
     Attributes
     ----------
@@ -82,6 +86,7 @@ class ReliefSession:
         if not isinstance(p, ReliefParams):
             raise ParameterError(f"params must be a ReliefParams, got {type(p).__name__}")
         self.params = p
+        self._resolve = bool(resolve)
         self._say = progress or (lambda stage: None)
         clock = time.perf_counter
         sc = self.scene = prepare_scene(
@@ -91,7 +96,7 @@ class ReliefSession:
         self.timings = dict(sc.timings)
         t0 = clock()
         self._say("operator")
-        self.L = relief_laplacian(sc.deformed, sc.faces, p.laplacian)
+        self.L = relief_laplacian(sc.deformed, sc.faces, p.laplacian, edges=sc.edges)
         self.timings["operator"] = clock() - t0
 
         name, why = relief_solver_for(sc.sub.size, p)
@@ -127,7 +132,7 @@ class ReliefSession:
             from ..laplacian import uniform_laplacian
 
             Lu = self.L if self.params.laplacian == "uniform" else \
-                uniform_laplacian(self.scene.deformed, self.scene.faces)
+                uniform_laplacian(self.scene.deformed, self.scene.faces, edges=self.scene.edges)
             Vd = self.scene.deformed.copy()
             Vd[:, 2] = denoise_depth(Vd[:, 2], Lu, length)
             if len(self._denoised) >= 2:
@@ -240,6 +245,10 @@ class ReliefSession:
             info = {**info, "parts_pushed": int(np.count_nonzero(pushed > 0)),
                     "push_max": float(pushed.max())}
         timings["reconstruction"] = clock() - t0
+        if not self._resolve and isinstance(self.solver, ExactSolver):
+            # Not kept for re-solves: free the n x r Green's functions (1.1 GB
+            # at 2.2M vertices, 64 columns) before the depth budget and the solid.
+            self.solver.release_columns()
         recon_residual = None
         delta = None
         if metrics:
