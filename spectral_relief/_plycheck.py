@@ -10,25 +10,53 @@ at least as long as the declared elements need.
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import MeshFileError
 
-__all__ = ["precheck_ply"]
+__all__ = ["PLY_TYPES", "PlyHeader", "precheck_ply"]
 
-_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2, "int16": 2,
-          "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4, "float": 4, "float32": 4,
-          "double": 8, "float64": 8}
+# PLY scalar types and their numpy codes (the byte order is added by the reader).
+PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2",
+             "int16": "i2", "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4",
+             "uint": "u4", "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8",
+             "float64": "f8"}
+_SIZES = {name: int(code[1]) for name, code in PLY_TYPES.items()}
 _FORMATS = ("ascii", "binary_little_endian", "binary_big_endian")
 
 
-def precheck_ply(path: Path) -> None:
-    """Raise MeshFileError unless the PLY header is complete and the body long enough.
+@dataclass(frozen=True)
+class PlyHeader:
+    """A parsed PLY header.
+
+    Attributes
+    ----------
+    format : str
+        ``ascii``, ``binary_little_endian`` or ``binary_big_endian``.
+    elements : list of (name, count, properties)
+        ``properties`` holds each property line's words after ``property``
+        (``[type, name]`` or ``["list", count_type, index_type, name]``).
+    start : int
+        Byte offset of the data.
+    """
+
+    format: str
+    elements: list
+    start: int
+
+
+def precheck_ply(path: Path) -> PlyHeader:
+    """Parse the PLY header strictly and check that the body is long enough.
 
     Parameters
     ----------
     path : Path
         A PLY file.
+
+    Returns
+    -------
+    PlyHeader
 
     Raises
     ------
@@ -50,7 +78,7 @@ def precheck_ply(path: Path) -> None:
         line = header[:odd.start()].count(b"\n") + 1
         _fail(path, line, f"a byte that is not printable text (0x{header[odd.start()]:02x})")
     lines = header.decode("ascii").split("\n")
-    fmt, elements = None, []  # elements: [name, count, fixed bytes, list props]
+    fmt, elements = None, []  # elements: (name, count, property word lists)
     for lineno, line in enumerate(lines[1:], start=2):
         words = line.split()
         if not words or words[0] in ("comment", "obj_info"):
@@ -62,19 +90,16 @@ def precheck_ply(path: Path) -> None:
         elif words[0] == "element":
             if len(words) != 3 or not re.fullmatch(r"[0-9]+", words[2]):
                 _fail(path, lineno, "an 'element' line needs a name and a count >= 0")
-            elements.append([words[1], int(words[2]), 0, 0])
+            elements.append((words[1], int(words[2]), []))
         elif words[0] == "property":
             if not elements:
                 _fail(path, lineno, "a property before any element")
             if len(words) == 5 and words[1] == "list":
                 if words[2] not in _SIZES or words[3] not in _SIZES:
                     _fail(path, lineno, "an unknown property type")
-                elements[-1][2] += _SIZES[words[2]]  # at least the list's length
-                elements[-1][3] += 1
-            elif len(words) == 3 and words[1] in _SIZES:
-                elements[-1][2] += _SIZES[words[1]]
-            else:
+            elif not (len(words) == 3 and words[1] in _SIZES):
                 _fail(path, lineno, "a malformed property line")
+            elements[-1][2].append(words[1:])
         else:
             _fail(path, lineno, f"an unknown header keyword {words[0]!r}")
     if fmt is None:
@@ -89,7 +114,9 @@ def precheck_ply(path: Path) -> None:
         have = body // 2 + 1
         what = "lines"
     else:
-        need = sum(e[1] * e[2] for e in elements)
+        # fixed properties, and at least the length of each list
+        need = sum(e[1] * sum(_SIZES[q[1] if q[0] == "list" else q[0]] for q in e[2])
+                   for e in elements)
         have = body
         what = "bytes"
     if need > have:
@@ -97,6 +124,7 @@ def precheck_ply(path: Path) -> None:
         raise MeshFileError(f"{path}: the PLY header declares {counts}, more than the file's "
                             f"{body} bytes of data can hold (at least {need} {what}); the file "
                             "is truncated or its header is wrong")
+    return PlyHeader(format=fmt, elements=elements, start=m.end())
 
 
 def _fail(path: Path, lineno: int, what: str) -> None:

@@ -22,57 +22,32 @@ repeated vertex: io.load reports those).
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
 
+from .errors import MeshFileError
 from .mesh import Mesh
+from ._plycheck import PLY_TYPES as _TYPES, PlyHeader, precheck_ply
 
 __all__ = ["read_simple_ply"]
 
-_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-          "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4",
-          "uint32": "u4", "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
 
-
-def _header(path: Path):
-    with path.open("rb") as fh:
-        head = fh.read(64 * 1024)
-    m = re.search(rb"end_header[ \t]*\r?\n", head)
-    if not head.startswith(b"ply") or m is None:
-        return None
-    try:
-        lines = head[:m.start()].decode("ascii").split("\n")
-    except UnicodeDecodeError:
-        return None
-    fmt, elements = None, []
-    for line in lines[1:]:
-        w = line.split()
-        if not w or w[0] in ("comment", "obj_info"):
-            continue
-        if w[0] == "format" and len(w) >= 2:
-            fmt = w[1]
-        elif w[0] == "element" and len(w) == 3 and w[2].isdigit():
-            elements.append((w[1], int(w[2]), []))
-        elif w[0] == "property" and elements:
-            elements[-1][2].append(w[1:])
-        else:
-            return None
-    return fmt, elements, m.end()
-
-
-def read_simple_ply(path, *, name: str | None = None):
+def read_simple_ply(path, header: PlyHeader | None = None, *, name: str | None = None):
     """The :class:`~spectral_relief.mesh.Mesh` of a plain binary triangle PLY, or None.
 
-    None means the file is not the plain case described in the module notes
-    (or is malformed): read it the general way.
+    ``header``: the file's header as :func:`~spectral_relief._plycheck.precheck_ply`
+    parsed it (parsed here when not given).  None means the file is not the
+    plain case described in the module notes (or is malformed): read it the
+    general way.
     """
     path = Path(path)
-    parsed = _header(path)
-    if parsed is None:
-        return None
-    fmt, elements, start = parsed
+    if header is None:
+        try:
+            header = precheck_ply(path)
+        except MeshFileError:
+            return None
+    fmt, elements, start = header.format, header.elements, header.start
     order = {"binary_little_endian": "<", "binary_big_endian": ">"}.get(fmt)
     if order is None or [e[0] for e in elements] != ["vertex", "face"]:
         return None

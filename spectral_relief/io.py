@@ -101,8 +101,8 @@ def load(path, *, name: str | None = None) -> Mesh:
     elif fmt == "ply":
         # pymeshlab's PLY reader crashes on some broken headers (fuzzer, issue 17);
         # a plain binary triangle PLY is read by numpy instead (_plyread.py)
-        precheck_ply(path)
-        if (mesh := read_simple_ply(path, name=label)) is not None:
+        header = precheck_ply(path)
+        if (mesh := read_simple_ply(path, header, name=label)) is not None:
             return mesh
     elif fmt == "off":
         # pymeshlab's OFF reader keeps out-of-range face indices as dangling
