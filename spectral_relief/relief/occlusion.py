@@ -129,7 +129,9 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
     back(h, capped(h, (t[ahead] - 1.0) * dist[ahead] + gap))
 
     # 2. Faces with a movable corner that cover a visible vertex.
-    shown = np.flatnonzero(vis & np.isin(np.arange(n), F.reshape(-1)))
+    referenced = np.zeros(n, bool)
+    referenced[F.reshape(-1)] = True
+    shown = np.flatnonzero(vis & referenced)
     diag = float(np.linalg.norm(X.max(0) - X.min(0))) or 1.0
     for _ in range(rounds):
         D = out[shown] - eye
@@ -177,12 +179,10 @@ def _spread_moves(X: np.ndarray, out: np.ndarray, F: np.ndarray, fixed: np.ndarr
     n = X.shape[0]
     dist = np.linalg.norm(out - eye, axis=1) - np.linalg.norm(X - eye, axis=1)  # >= 0
     L = uniform_laplacian(X, F).tocsr()
-    A = (abs(L) > 0).astype(np.int8)
-    near = np.zeros(n, bool)
-    front = fixed & (dist > 0)
+    A = (L != 0).astype(np.int32)  # the 1-ring and the vertex itself
+    near = fixed & (dist > 0)
     for _ in range(rings):
-        front = (A @ front.astype(np.int8)) > 0
-        near |= front
+        near = (A @ near.astype(np.int32)) > 0
     free = np.flatnonzero(near & ~fixed)
     if not free.size:
         return out
