@@ -213,7 +213,7 @@ def test_a_sheet_in_front_of_a_sphere_stays_in_front():
 
 @pytest.mark.meshes
 @pytest.mark.xfail(strict=True, reason="teapot: 96.2 % of its visible vertices stay visible with "
-                   "the defaults, 98.9 % with keep_hidden (docs/quality.md): contour vertices "
+                   "the defaults, 98.7 % with keep_hidden (docs/quality.md): contour vertices "
                    "the flattened visible surface covers")
 def test_teapot_keeps_its_visible_vertices_visible():
     V, F = repair(sr.load(shared_mesh("teapot.obj")))[0]

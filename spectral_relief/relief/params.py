@@ -156,8 +156,8 @@ class ReliefParams:
         the reconstruction keeps their curvature, and where depth is squeezed
         a hidden sheet folds through the visible one (rocker-arm, front view:
         still visible 0.656 -> 0.991).  Off by default: where it uncovers the
-        visible surface, the outline's band stands as a one-cell rim, and
-        the solids of spot and the teapot (auto view) get 5 needles each
+        visible surface, the outline's band stands as a one-cell rim: the
+        solids of the teapot and spot (auto view) get 6 and 1 needles
         (docs/quality.md).
     backend : {"auto", "cholmod", "superlu"}, default "auto"
         Sparse direct solver.
