@@ -134,6 +134,36 @@ def test_default_push_keeps_overlapping_parts_in_front_on_the_demo_scene():
     assert pushed["depth_order_preserved"] >= plain["depth_order_preserved"]
 
 
+def test_snap_to_plane_moves_only_hidden_vertices_just_behind_the_plane():
+    from spectral_relief.relief.finish import snap_to_plane
+
+    X = np.array([[0, 0, -0.01], [1, 0, -0.01], [2, 0, -0.5], [3, 0, 0.2]], float)
+    hidden = np.array([True, False, True, True])
+    out = snap_to_plane(X, hidden, 0.02)
+    np.testing.assert_array_equal(out[:, 2], [0.0, -0.01, -0.5, 0.2])
+    np.testing.assert_array_equal(out[:, :2], X[:, :2])
+    assert snap_to_plane(X, np.zeros(4, bool), 0.02) is X  # nothing to snap: no copy
+
+
+def test_demo_ground_has_no_hole_under_the_torus():
+    """The demo's ground rests on the plane; its hidden part under the torus
+    dips 1 % of the depth behind it, and the cut opened a hole there that
+    showed past the torus's outline (the README image, session 7)."""
+    from pathlib import Path
+
+    from scipy import ndimage
+
+    from spectral_relief.solid import front_height_grid
+
+    m = sr.load(Path(__file__).resolve().parents[1] / "data" / "scene.ply")
+    res = high_relief(m.vertices, m.faces, params=ReliefParams(k=64, depth=0.5))
+    _, mask, _, _ = front_height_grid(res.surface.vertices, res.surface.faces, 1024)
+    lab, _ = ndimage.label(~mask)
+    outside = np.unique(np.r_[lab[0], lab[-1], lab[:, 0], lab[:, -1]])
+    holes = (lab > 0) & ~np.isin(lab, outside)
+    assert not holes.any(), f"{holes.sum()} grid points of holes in the ground"
+
+
 def test_hidden_part_is_dropped_and_counted(scene):
     V, F, n0 = scene
     Vh, Fh = icosphere(1, radius=0.1)

@@ -14,7 +14,7 @@ from .attenuation import Attenuation
 from .depth_budget import compress_depth
 from .occlusion import keep_hidden_behind
 
-__all__ = ["ReliefResult", "reseat", "physical_scale", "cut_and_close"]
+__all__ = ["ReliefResult", "reseat", "physical_scale", "cut_and_close", "snap_to_plane", "PLANE_SNAP"]
 
 
 @dataclass(frozen=True)
@@ -84,11 +84,52 @@ def physical_scale(X: np.ndarray, width: float | None) -> float:
     return float(width) / ext
 
 
+#: Hidden vertices less than this share of the depth behind the plane are put on it
+#: (:func:`snap_to_plane`).  The demo's ground rests on the plane, and its hidden
+#: part under the torus dips 1 % of the depth behind it: cut, it left a hole that
+#: shows past the torus's outline.
+PLANE_SNAP = 0.02
+
+
+def snap_to_plane(X: np.ndarray, movable: np.ndarray, tol: float) -> np.ndarray:
+    """Put the ``movable`` vertices less than ``tol`` behind the plane ``z = 0`` on it.
+
+    A surface nearly tangent to the plane (a ground sheet, the flat bottom of
+    a hollow) dips a little behind it where it is hidden, and the cut at the
+    plane then opens holes in it.  Steep surfaces that cross the plane move by
+    at most ``tol`` in a band ``tol / slope`` wide along the cut.
+
+    Parameters
+    ----------
+    X : (n, 3) float array
+    movable : (n,) bool array
+        The vertices that may move (the hidden ones: their image does not matter).
+    tol : float
+        Depth behind the plane within which they snap (>= 0).
+
+    Returns
+    -------
+    (n, 3) float array
+        ``X`` itself when nothing snaps, else a corrected copy.
+    """
+    z = X[:, 2]
+    snap = movable & (z < 0) & (z > -tol)
+    if not snap.any():
+        return X
+    out = X.copy()
+    out[snap, 2] = 0.0
+    return out
+
+
 def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float | None,
                   detail_scale: float, detail: float, base: float | None, solid_resolution: int,
                   split=None, s_max: float = 1.0, couple=None, timings: dict, say,
-                  hidden=None) -> tuple:
+                  hidden=None, visible: np.ndarray | None = None) -> tuple:
     """Depth budget, clip at the plane, optional solid.
+
+    ``visible`` (the input's visibility per vertex) puts the hidden vertices
+    that lie less than :data:`PLANE_SNAP` of the depth behind the plane onto
+    it, so that the cut does not open a sheet that rests on the plane.
 
     ``hidden``, a tuple ``(vis, eye, clearance, z_ref)`` or None, moves the hidden
     vertices the solve brought in front of the visible surface back behind it
@@ -119,6 +160,9 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
         Xc, moved = keep_hidden_behind(Xc, Fs, vis, eye, gap=gap, z_ref=z_ref)
         info = {**info, "hidden_moved": moved}
         timings["occlusion"] = clock() - t0
+    if visible is not None:
+        Xc = snap_to_plane(Xc, ~visible, PLANE_SNAP * (depth / scale if depth is not None
+                                                       else float(np.ptp(Xc[visible, 2]))))
     t0 = clock()
     say("clip")
     # The scene's faces were validated once; the coordinates come from the
