@@ -95,8 +95,8 @@ def test_keep_hidden_uncovers_the_rocker_arms_visible_surface():
 
     V, F = repair(sr.load(shared_mesh("rocker-arm.obj")))[0]
     kw = dict(width=120.0, depth=8.0, base=2.0, view="front")
-    off = high_relief(V, F, params=ReliefParams(**kw)).metrics
-    on = high_relief(V, F, params=ReliefParams(keep_hidden=True, **kw)).metrics
+    off = high_relief(V, F, params=ReliefParams(keep_hidden=False, **kw)).metrics
+    on = high_relief(V, F, params=ReliefParams(**kw)).metrics  # the default
     # Measured: 0.656 -> 0.991 (docs/quality.md).
     assert off["visible_still_visible"] < 0.7
     assert on["visible_still_visible"] > 0.98
@@ -104,7 +104,7 @@ def test_keep_hidden_uncovers_the_rocker_arms_visible_surface():
     assert on["normal_deviation"]["mean_deg"] <= off["normal_deviation"]["mean_deg"] + 0.5
 
 
-def test_relief_keep_hidden_flag_reaches_the_pipeline(tmp_path, capsys):
+def test_relief_no_keep_hidden_flag_reaches_the_pipeline(tmp_path, capsys):
     import json
 
     from conftest import REPO
@@ -112,9 +112,9 @@ def test_relief_keep_hidden_flag_reaches_the_pipeline(tmp_path, capsys):
 
     out = tmp_path / "r.ply"
     args = ["relief", str(REPO / "data" / "scene.ply"), "-o", str(out), "--k", "16", "--json"]
-    assert main(args + ["--keep-hidden"]) == 0
+    assert main(args) == 0  # on by default
     on = json.loads(capsys.readouterr().out)
-    assert main(args) == 0
+    assert main(args + ["--no-keep-hidden"]) == 0
     off = json.loads(capsys.readouterr().out)
     assert "hidden_moved" in on["depth_compression"] and "hidden_moved" not in off["depth_compression"]
     assert on["visible_still_visible"] >= off["visible_still_visible"]

@@ -15,9 +15,10 @@ solid, the vertex map and the attenuation points):
   the visible kept vertices (degrees);
 - depth order kept: share of mesh edges whose depth order is unchanged;
 - still visible: share of the input's visible vertices that a ray from the
-  viewer still reaches on the relief;
+  viewer still reaches on the relief; and the same share off the contour
+  (vertices whose faces face both ways are seen edge-on);
 - roughness gain: roughness of the solid's top grid over roughness of the
-  input's depth map on the same grid (RMS of map minus its Gaussian blur at 1 %
+  input's depth map, both sampled as the solid's grid is (RMS of map minus its Gaussian blur at 1 %
   of the width, over the depth range);
 - dimple: worst attenuation point's sink against its input neighbourhood
   (depth minus the mean of its 2-ring, over the median edge length);
@@ -69,20 +70,15 @@ def run_version(package_root: Path, mesh: Path, out: Path) -> None:
         raise RuntimeError(f"{package_root} on {mesh.name}: {r.stderr.strip().splitlines()[-1]}")
 
 
-def grid_of(V, F, resolution=512):
-    """Top heights on a grid (one ray per node; the solid's top is a height field)."""
-    from spectral_relief.raycast import RayCaster
+def grid_of(V, F):
+    """The front envelope on the grid the pipeline uses for its own figures and for
+    the solid (:func:`spectral_relief.solid.front_height_grid`, 512 points on the
+    long side, each the median of 3 x 3 rays over its cell): one sampler for the
+    relief and the input, the one the test suite checks."""
+    from spectral_relief.solid import front_height_grid
 
-    lo, hi = V.min(0), V.max(0)
-    ext = np.maximum(hi[:2] - lo[:2], 1e-12)
-    px = float(ext.max() / (resolution - 1))
-    W, H = int(np.ceil(ext[0] / px)) + 1, int(np.ceil(ext[1] / px)) + 1
-    gx, gy = np.meshgrid(lo[0] + px * np.arange(W), lo[1] + px * (H - 1 - np.arange(H)))
-    top = float(hi[2]) + 1.0 + float(np.linalg.norm(hi - lo))
-    o = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, top)], 1)
-    t, _ = RayCaster(V, F).cast(o, np.array([0.0, 0.0, -1.0]))
-    mask = np.isfinite(t).reshape(H, W)
-    return np.where(mask, top - t.reshape(H, W), 0.0), mask
+    h, mask, _, _ = front_height_grid(V, F, 512)
+    return h, mask
 
 
 def figures(d) -> dict:
@@ -109,6 +105,14 @@ def figures(d) -> dict:
     seen = visible_vertices(S, SF, d["viewpoint"])
     idx = vm[vis & kept]
     still = float(np.count_nonzero(seen[idx])) / max(int(vis.sum()), 1)
+    # Off the contour (spectral_relief.relief.report.contour_vertices, here on the
+    # undeformed input seen from the viewpoint): the contour is seen edge-on.
+    from spectral_relief.relief.report import contour_vertices
+
+    off = vis & ~contour_vertices(Vin, F, d["viewpoint"])
+    seen_v = np.zeros(len(V), bool)
+    seen_v[np.flatnonzero(vis & kept)] = seen[idx]
+    still_off = float(np.count_nonzero(seen_v & off)) / max(int(off.sum()), 1)
     h = float(np.median(np.linalg.norm(Vin[E[:, 0]] - Vin[E[:, 1]], axis=1)))
     att = d["att"]
     att = att[kept[att]]
@@ -119,7 +123,7 @@ def figures(d) -> dict:
     hi, mi = grid_of(Vin, F[front[F].all(axis=1)])
     rg = roughness(hs, top) / roughness(hi, mi)
     return {"normal deviation (deg)": nd, "depth order kept": order, "still visible": still,
-            "roughness gain": rg, "worst dimple (edges)": float(sink.max()) if sink.size else 0.0,
+            "still visible off the contour": still_off, "roughness gain": rg, "worst dimple (edges)": float(sink.max()) if sink.size else 0.0,
             "needles": needle_count(hs - hs.min(), top)}
 
 
@@ -143,7 +147,8 @@ def main() -> int:
                     res[label] = {"error": str(exc)}
             rows.append((name, res))
             print(name, res, file=sys.stderr, flush=True)
-    keys = ["normal deviation (deg)", "depth order kept", "still visible", "roughness gain",
+    keys = ["normal deviation (deg)", "depth order kept", "still visible",
+            "still visible off the contour", "roughness gain",
             "worst dimple (edges)", "needles"]
     better_low = {"normal deviation (deg)", "roughness gain", "worst dimple (edges)", "needles"}
     lines = ["| mesh | figure | before | after | |", "|---|---|---:|---:|---|"]

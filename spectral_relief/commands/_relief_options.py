@@ -131,9 +131,11 @@ _OPTIONS = [
     (("--no-reseat",), dict(is_flag=True,
                             help="Clip the reconstruction as it is, even where it sinks visible "
                                  "parts behind the plane."), True),
-    (("--keep-hidden",), dict(is_flag=True,
-                              help="Move hidden surface that the solve folded in front of the "
-                                   "visible surface back behind it (docs/quality.md)."), True),
+    (("--keep-hidden/--no-keep-hidden",), dict(
+        default=D["keep_hidden"], show_default=True,
+        help="Move hidden surface that the solve folded in front of the visible surface back "
+             "behind it, along the viewer's rays; --no-keep-hidden leaves the folds "
+             "(docs/quality.md)."), True),
     (("--basis-size",), dict(type=int, default=D["basis_size"], show_default=True,
                              help="Spectral solver: basis vectors m."), True),
     (("--spectral-compression",), dict(type=float, default=D["spectral_compression"],

@@ -149,16 +149,16 @@ class ReliefParams:
         that its deepest visible vertex lies on the plane again (the
         reconstruction can sink hollows behind the plane, which the clip would
         cut out as holes).  False: clip as reconstructed (the seed's reading).
-    keep_hidden : bool, default False
+    keep_hidden : bool, default True
         After the depth budget, move the vertices the viewer did not see that
         came in front of the surface it saw back behind it, along their rays
         from the viewer (:func:`~spectral_relief.relief.occlusion.keep_hidden_behind`):
         the reconstruction keeps their curvature, and where depth is squeezed
         a hidden sheet folds through the visible one (rocker-arm, front view:
-        still visible 0.656 -> 0.991).  Off by default: where it uncovers the
-        visible surface, the outline's band stands as a one-cell rim: the
-        solids of the teapot and spot (auto view) get 6 and 1 needles
-        (docs/quality.md).
+        still visible 0.656 -> 0.991).  False: the seed's relief, hidden
+        folds and all.  Where it uncovers the visible surface, the outline
+        can be left one grid cell wide: the solids of the teapot and spot
+        (auto view) get 6 and 1 needles (docs/quality.md).
     backend : {"auto", "cholmod", "superlu"}, default "auto"
         Sparse direct solver.
     solver : {"auto", "exact", "direct", "spectral"}, default "auto"
@@ -201,7 +201,7 @@ class ReliefParams:
     visibility_tol: float = 1e-4
     detail_scale: float = 0.02
     reseat: bool = True
-    keep_hidden: bool = False
+    keep_hidden: bool = True
     solid_resolution: int = 512
     backend: str = "auto"
     solver: str = "auto"

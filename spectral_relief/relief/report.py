@@ -8,10 +8,34 @@ from .. import metrics as _m
 from .attenuation import visible_vertices
 from .quality import adjacency, dimple_depths, height_grid_figures
 
-__all__ = ["relief_metrics"]
+__all__ = ["relief_metrics", "contour_vertices"]
 
 
-def relief_metrics(sc, p, *, Xc, Vin, shift, scale, clip, surface, solid, grid, L, delta, cons, pseudo,
+def contour_vertices(V: np.ndarray, F: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    """Vertices on the contour seen from ``eye``: their faces face both ways.
+
+    Such a vertex is seen edge-on, visible only within the visibility
+    tolerance.  A depth compression by ``s`` multiplies the depth slope of
+    its back-facing faces by ``1 / s`` (the normal's depth component grows
+    by ``1 / s``), so the relief's own front sheet covers it: on a closed
+    surface a back-facing point is never visible.  Orientation-free: only
+    the agreement of neighbouring faces counts.
+
+    Returns
+    -------
+    (n,) bool array
+    """
+    A, B, C = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    facing = np.einsum("ij,ij->i", np.cross(B - A, C - A), (A + B + C) / 3.0 - eye)
+    n = V.shape[0]
+    pos = np.zeros(n, bool)
+    neg = np.zeros(n, bool)
+    pos[F[facing > 0].reshape(-1)] = True
+    neg[F[facing < 0].reshape(-1)] = True
+    return pos & neg
+
+
+def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, grid, L, delta, cons, pseudo,
                    budget, lift, anchored, solve_info, solver_choice, recon_residual,
                    light: bool, cache: dict) -> dict:
     """Gather the figures of one solve.
@@ -26,7 +50,8 @@ def relief_metrics(sc, p, *, Xc, Vin, shift, scale, clip, surface, solid, grid, 
     nvis = sc.nvis
     z_in = Vin[:, 2]
     in_front = z_in >= 0
-    diff_res = normal_dev = order = still = dimples = None
+    diff_res = normal_dev = order = still = still_off = dimples = None
+    n_contour = None
     figures = None
     if not light:
         E = sc.edges
@@ -43,6 +68,15 @@ def relief_metrics(sc, p, *, Xc, Vin, shift, scale, clip, surface, solid, grid, 
         seen = visible_vertices(clip.vertices, clip.faces, sc.viewpoint - shift,
                                 vertices=idx[idx >= 0])  # only the rays counted
         still = float(np.count_nonzero(seen)) / nvis
+        # The same share without the contour's vertices, which are seen edge-on
+        # and which a depth compression turns away (contour_vertices).
+        still_mask = np.zeros(vis_s.size, bool)
+        ok = np.flatnonzero(vis_s & kept)[idx >= 0]
+        still_mask[ok[seen]] = True
+        contour = contour_vertices(Vs, Fs, sc.viewpoint - shift)
+        off = vis_s & ~contour
+        n_contour = int(np.count_nonzero(vis_s & contour))
+        still_off = float(np.count_nonzero(still_mask & off)) / max(int(np.count_nonzero(off)), 1)
         att = cons.attenuation.vertices
         h = sc.edge_length
         d_in = dimple_depths(z_in, Fs, att, h, A)
@@ -68,6 +102,8 @@ def relief_metrics(sc, p, *, Xc, Vin, shift, scale, clip, surface, solid, grid, 
         "visible_clipped": nvis - vis_kept - int(np.count_nonzero(sc.visible & ~sc.keep_v)),
         "visible_kept_fraction": vis_kept / nvis,
         "visible_still_visible": still,
+        "visible_still_visible_off_contour": still_off,
+        "visible_contour_vertices": n_contour,
         "reconstruction_residual": recon_residual,
         "differential_residual": diff_res,
         "normal_deviation": normal_dev,

@@ -281,7 +281,7 @@ class ReliefSession:
         from .report import relief_metrics
 
         met = relief_metrics(
-            sc, p, Xc=Xc, Vin=Vin, shift=shift, scale=scale, clip=clip, surface=surface,
+            sc, p, Xc=Xc, Vin=Vin, Vs=Vs, shift=shift, scale=scale, clip=clip, surface=surface,
             solid=solid, grid=grid, L=self.L, delta=delta, cons=cons, pseudo=pseudo, budget=budget,
             lift=lift, anchored=anchored, solve_info=info, solver_choice=self.solver_choice,
             recon_residual=recon_residual, light=not metrics, cache=self._metric_cache)
