@@ -17,8 +17,9 @@ solid, the vertex map and the attenuation points):
 - still visible: share of the input's visible vertices that a ray from the
   viewer still reaches on the relief; and the same share off the contour
   (vertices whose faces face both ways are seen edge-on);
-- roughness gain: roughness of the solid's top grid over roughness of the
-  input's depth map, both sampled as the solid's grid is (RMS of map minus its Gaussian blur at 1 %
+- roughness gain: roughness of the relief's front envelope over roughness of
+  the input's depth map, both on the grid the solid is built from (the
+  pipeline's own figure, ``relief.quality.height_grid_figures``; RMS of map minus its Gaussian blur at 1 %
   of the width, over the depth range);
 - dimple: worst attenuation point's sink against its input neighbourhood
   (depth minus the mean of its 2-ring, over the median edge length);
@@ -70,21 +71,27 @@ def run_version(package_root: Path, mesh: Path, out: Path) -> None:
         raise RuntimeError(f"{package_root} on {mesh.name}: {r.stderr.strip().splitlines()[-1]}")
 
 
-def grid_of(V, F):
-    """The front envelope on the grid the pipeline uses for its own figures and for
-    the solid (:func:`spectral_relief.solid.front_height_grid`, 512 points on the
-    long side, each the median of 3 x 3 rays over its cell): one sampler for the
-    relief and the input, the one the test suite checks."""
-    from spectral_relief.solid import front_height_grid
+def node_heights(V, F, resolution=512):
+    """The solid's top at its grid nodes (one ray per node: the top is a height field
+    with a vertex per node, so this reads the heights the solid was built with)."""
+    from spectral_relief.raycast import RayCaster
 
-    h, mask, _, _ = front_height_grid(V, F, 512)
-    return h, mask
+    lo, hi = V.min(0), V.max(0)
+    ext = np.maximum(hi[:2] - lo[:2], 1e-12)
+    px = float(ext.max() / (resolution - 1))
+    W, H = int(np.ceil(ext[0] / px)) + 1, int(np.ceil(ext[1] / px)) + 1
+    gx, gy = np.meshgrid(lo[0] + px * np.arange(W), lo[1] + px * (H - 1 - np.arange(H)))
+    top = float(hi[2]) + 1.0 + float(np.linalg.norm(hi - lo))
+    o = np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, top)], 1)
+    t, _ = RayCaster(V, F).cast(o, np.array([0.0, 0.0, -1.0]))
+    mask = np.isfinite(t).reshape(H, W)
+    return np.where(mask, top - t.reshape(H, W), 0.0), mask
 
 
 def figures(d) -> dict:
     from spectral_relief import metrics as M
     from spectral_relief.relief.attenuation import visible_vertices
-    from spectral_relief.relief.quality import dimple_depths, needle_count, roughness
+    from spectral_relief.relief.quality import dimple_depths, height_grid_figures, needle_count
     from spectral_relief.topology import unique_edges
 
     V, F = d["V"], d["F"]
@@ -117,11 +124,12 @@ def figures(d) -> dict:
     att = d["att"]
     att = att[kept[att]]
     sink = dimple_depths(Vin[:, 2], F, att, h) - dimple_depths(Xn[:, 2], F, att, h)
-    hs, ms = grid_of(d["SV"], d["SVF"])
+    hs, ms = node_heights(d["SV"], d["SVF"])
     top = ms & (hs > hs.min() + 1e-9)  # the relief on the plate
-    front = Vin[:, 2] >= Vin[vis, 2].min()
-    hi, mi = grid_of(Vin, F[front[F].all(axis=1)])
-    rg = roughness(hs, top) / roughness(hi, mi)
+    # Roughness gain as the pipeline reports it (relief --json, the test's figure):
+    # the relief surface's front envelope against the input's depth map, both on
+    # the solid's median grid (spectral_relief.solid.front_height_grid).
+    rg = height_grid_figures(S, SF, Vin, F)["roughness_gain"]
     return {"normal deviation (deg)": nd, "depth order kept": order, "still visible": still,
             "still visible off the contour": still_off, "roughness gain": rg, "worst dimple (edges)": float(sink.max()) if sink.size else 0.0,
             "needles": needle_count(hs - hs.min(), top)}
