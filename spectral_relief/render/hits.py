@@ -3,10 +3,13 @@
 :func:`shade` casts the rays through the scene's Embree caster and, at each
 hit, interpolates the normal, lights it (:mod:`.lighting`: Lambert, a small
 Blinn-Phong highlight), casts the shadow rays from the hits that face a light
-and the ambient-occlusion rays from all hits, and returns colours.  Everything
-works on flat float32 arrays, one row per hit, in a few vectorised passes;
-rows are gathered with ``np.take`` (numpy's row gather, several times faster
-than fancy indexing of a 2-D array).
+and the ambient-occlusion rays from all hits, and returns colours.
+
+Everything works on *planar* float32 arrays: a quantity with three components
+is a ``(3, q)`` array, one contiguous row per component.  numpy runs a
+``(q, 3)`` row array's element-wise operations as an inner loop of length 3
+(about 5x slower than one pass over a contiguous row), so only the arrays
+Embree reads or writes are ``(q, 6)`` rows.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ import numpy as np
 from ..camera import Camera
 from .lighting import SPEC_EXPONENT, SPEC_WEIGHT, LightRig, ambient_occlusion, modulate
 
-__all__ = ["shade", "base_colours"]
+__all__ = ["shade", "base_colours", "power"]
 
 
 def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str, ao: int,
@@ -26,9 +29,9 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     Parameters
     ----------
     sc : the renderer's scene
-        Its ``caster`` (:class:`~spectral_relief.raycast.RayCaster`), ``faces``
-        table ``(m, 12)`` (face normal, ``n0``, ``n1 - n0``, ``n2 - n0``), ``F``
-        and ``radius``.
+        Its ``caster`` (:class:`~spectral_relief.raycast.RayCaster`), planar
+        ``faces`` table ``(12, m)`` (face normal, ``n0``, ``n1 - n0``,
+        ``n2 - n0``: one row per component), ``F`` and ``radius``.
     camera : Camera
     rays : (p, 6) float32 array
     rig : LightRig
@@ -43,7 +46,8 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     -------
     h : (q,) int array
         Indices of the rays that hit; the rest are background.
-    colours : (q, 3) float32 array
+    colours : (3, q) float32 array
+        Planar: one row per channel.
     shadow : (q,) bool array
         In the first light's shadow (or facing away from it).
     signal : (q,) float32 array
@@ -53,20 +57,20 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     Notes
     -----
     Only the hits are shaded; shadow rays are cast only from hits that face
-    the light, AO rays only from hits.
-
-    The shading normal is never normalised as an array: its dot products
-    with the lights, eye and half vector come from one ``(h, 3) x (3, k + 2)``
-    product of the raw interpolated normal, scaled by ``sign / |N|``.
+    the light, AO rays only from hits.  The shading normal is never
+    normalised as an array: its dot products with the lights, eye and half
+    vector come from one ``(k + 2, 3) x (3, q)`` product of the raw
+    interpolated normal, scaled by ``sign / |N|``.
     """
     t, ids, uv = sc.caster.cast_block(rays)
     h = np.flatnonzero(ids >= 0)
-    if h.size == 0:
-        return h, np.empty((0, 3), np.float32), np.zeros(0, bool), np.zeros(0, np.float32)
-    fid = ids[h]
-    # face normal, a corner's normal and two differences: one gather (np.take: numpy's
-    # row gather, several times faster than fancy indexing of a 2-D array)
-    ft = np.take(sc.faces, fid, axis=0)
+    q = h.size
+    if q == 0:
+        return h, np.empty((3, 0), np.float32), np.zeros(0, bool), np.zeros(0, np.float32)
+    fid = np.take(ids, h)
+    ft = np.take(sc.faces, fid, axis=1)  # (12, q): fn, n0, n1 - n0, n2 - n0
+    fn = ft[0:3]
+    ray_h = np.take(rays, h, axis=0)  # (q, 6)
     ortho = camera.projection == "orthographic"
     k_lights = len(rig.weights)
     L = rig.directions.astype(np.float32)  # (k, 3)
@@ -75,82 +79,116 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
         e = (-D / np.linalg.norm(D)).astype(np.float32)
         hv = L[:1] + e
         hv /= np.maximum(np.linalg.norm(hv, axis=1, keepdims=True), 1e-12)
-        A = np.ascontiguousarray(np.concatenate([L, e[None, :], hv]).T)  # lights, eye, half
+        A = np.concatenate([L, e[None, :], hv])  # (k + 2, 3): lights, eye, half vector
         to_eye = None
-        ge = ft[:, :3] @ e
     else:
-        D = np.take(rays, h, axis=0)[:, 3:]
-        to_eye = D * (-1.0 / np.sqrt(_dot(D, D)))[:, None]
-        A = np.ascontiguousarray(L.T)
-        ge = _dot(ft[:, :3], to_eye)
-    sign = np.where(ge < 0, np.float32(-1.0), np.float32(1.0))  # two-sided: toward the eye
+        D = np.ascontiguousarray(ray_h[:, 3:].T)  # (3, q)
+        to_eye = D * (-1.0 / np.sqrt(np.einsum("ij,ij->j", D, D)))
+        A = L
+    # the face normal's products with the eye (two-sided: the sign turns it toward the
+    # eye) and with each light (whether the face, not only the normal, faces it)
+    ge = e @ fn if ortho else np.einsum("ij,ij->j", fn, to_eye)
+    fl = L @ fn  # (k, q)
+    sign = np.where(ge < 0, np.float32(-1.0), np.float32(1.0))
     if normals == "face":
-        N = ft[:, :3]
+        N = fn
         scale = sign
     else:
         uvh = np.take(uv, h, axis=0)
-        N = ft[:, 3:6] + uvh[:, :1] * ft[:, 6:9]
-        N += uvh[:, 1:] * ft[:, 9:12]
-        scale = sign / np.maximum(np.sqrt(_dot(N, N)), np.float32(1e-12))
-    G = N @ A
-    G *= scale[:, None]  # dot products of the unit, eye-facing normal
-    ne = G[:, k_lights] if ortho else _dot(N, to_eye) * scale
+        N = ft[6:9] * uvh[:, 0]
+        N += ft[9:12] * uvh[:, 1]
+        N += ft[3:6]
+        scale = np.einsum("ij,ij->j", N, N)
+        np.sqrt(scale, out=scale)
+        np.maximum(scale, np.float32(1e-12), out=scale)
+        np.divide(sign, scale, out=scale)
+    G = A @ N  # (k + 2, q) in orthographic views, (k, q) in perspective ones
+    G *= scale  # dot products of the unit, eye-facing normal
+    ne = G[k_lights] if ortho else np.einsum("ij,ij->j", N, to_eye) * scale
     base = base_colours(sc, mat, fid, uv, h)
-    base_sum = base.sum(axis=-1)
+    base_sum = base.sum(axis=0)
     if rig.flat:
-        return h, np.broadcast_to(base, (h.size, 3)).astype(np.float32), \
-            np.zeros(h.size, bool), np.broadcast_to(base_sum, (h.size,)).astype(np.float32)
-    shadow = np.zeros(h.size, dtype=bool)
+        return h, np.broadcast_to(base.reshape(3, -1), (3, q)).astype(np.float32), \
+            np.zeros(q, bool), np.broadcast_to(base_sum, (q,)).astype(np.float32)
+    shadow = np.zeros(q, dtype=bool)
     head = np.clip(ne, 0.0, 1.0)
-    direct = float(rig.head) * head
-    spec = SPEC_WEIGHT * head ** SPEC_EXPONENT if k_lights == 0 else None
-    lift = np.float32(2e-5 * sc.radius)  # shadow and AO rays start just off the surface
-
-    def points(sel, out):  # hit points of the hits ``sel`` (None: all), lifted off the face
-        Hs = h if sel is None else h[sel]
-        np.multiply(np.take(t, Hs)[:, None],
-                    D if ortho or sel is None else np.take(D, sel, axis=0), out=out)
-        out += np.take(rays, Hs, axis=0)[:, :3]
-        f = ft if sel is None else np.take(ft, sel, axis=0)
-        out += (lift * (sign if sel is None else sign[sel]))[:, None] * f[:, :3]
-        return out
-
-    P = points(None, np.empty((h.size, 3), dtype=np.float32)) if ao else None
+    direct = np.float32(rig.head) * head
+    spec = SPEC_WEIGHT * power(head, SPEC_EXPONENT) if k_lights == 0 else None
+    P = None
+    if ao or any(rig.shadows):
+        # hit points, lifted off the face toward the eye so that shadow and AO rays
+        # do not find the face they start on
+        P = np.multiply(D[:, None] if ortho else D, np.take(t, h), dtype=np.float32)
+        P += ray_h[:, :3].T
+        P += fn * (np.float32(2e-5 * sc.radius) * sign)
     for k in range(k_lights):
-        lam = G[:, k]
-        lit = (lam > 0) & ((ft[:, :3] @ L[k]) * sign > -0.2)
+        lam = G[k]
+        lit = (lam > 0) & (fl[k] * sign > -0.2)
         if rig.shadows[k]:
             idx = np.flatnonzero(lit)
-            S = np.empty((idx.size, 6), dtype=np.float32)
-            if P is None:
-                points(idx, S[:, :3])
-            else:
-                S[:, :3] = np.take(P, idx, axis=0)
-            S[:, 3:] = L[k]
-            lit[idx[sc.caster.occluded_block(S)]] = False
+            lit[idx[sc.caster.occluded_block(_rays_from(P, idx, L[k]))]] = False
             if k == 0:
                 shadow = ~lit
-        contrib = float(rig.weights[k]) * np.minimum(float(rig.gains[k]) * np.maximum(lam, 0.0), 1.0)
-        direct = direct + np.where(lit, contrib, 0.0)
+        contrib = np.maximum(lam, 0.0)
+        contrib *= np.float32(rig.gains[k])
+        np.minimum(contrib, 1.0, out=contrib)
+        contrib *= np.float32(rig.weights[k])
+        contrib[~lit] = 0.0
+        direct += contrib
         if k == 0:
             if ortho:
-                nh = G[:, k_lights + 1]
+                nh = G[k_lights + 1]
             else:  # |L + e| = sqrt(2 + 2 L.e) for unit L and e
-                nh = (lam + ne) / np.maximum(np.sqrt(2.0 + 2.0 * (to_eye @ L[0])), 1e-12)
-            spec = np.where(lit, SPEC_WEIGHT * np.maximum(nh, 0.0) ** SPEC_EXPONENT, 0.0)
+                nh = (lam + ne) / np.maximum(np.sqrt(2.0 + 2.0 * (L[0] @ to_eye)), 1e-12)
+            spec = power(np.maximum(nh, 0.0), SPEC_EXPONENT)
+            spec *= np.float32(SPEC_WEIGHT)
+            spec[~lit] = 0.0
     if ao:
-        Ng = ft[:, :3] * sign[:, None]
-        occl = ambient_occlusion(sc.caster, P, Ng, pixel[h], camera.width, ao,
+        occl = ambient_occlusion(sc.caster, P, fn * sign, pixel[h], camera.width, ao,
                                  0.2 * sc.radius)
+        intensity = np.float32(rig.ambient) * occl + direct * (0.75 + 0.25 * occl)
     else:
-        occl = 1.0
-    intensity = float(rig.ambient) * occl + direct * (0.75 + 0.25 * occl)
+        intensity = direct + np.float32(rig.ambient)
     colours = modulate(base, intensity, spec, colormap=mat.scalars is not None)
-    signal = (base_sum * np.minimum(float(rig.ambient) + direct, 1.0) + 3.0 * spec).astype(np.float32)
+    signal = np.minimum(direct + np.float32(rig.ambient), 1.0)
+    signal *= base_sum
+    signal += 3.0 * spec
     return h, colours, shadow, signal
 
+
+def _rays_from(P: np.ndarray, idx: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Rays ``(n, 6)`` from the planar points ``P[:, idx]`` along one ``direction``.
+
+    One matrix product ``[P; 1]^T [[I, 0], [0, direction]]`` (exact: every term but one
+    is a product with 0) writes the rows; column by column it is two times slower."""
+    Z = np.empty((4, idx.size), dtype=np.float32)
+    np.take(P, idx, axis=1, out=Z[:3])
+    Z[3] = 1.0
+    M = np.zeros((4, 6), dtype=np.float32)
+    M[:3, :3] = np.eye(3)
+    M[3, 3:] = direction
+    return Z.T @ M
+
+
+def power(x: np.ndarray, p: float) -> np.ndarray:
+    """``x ** p`` for a float32 array; by repeated squaring when ``p`` is a whole number
+    (numpy's float32 ``pow`` is a scalar libm call, about 4x slower than the products)."""
+    n = int(p)
+    if n != p or not 1 <= n <= 256:
+        return np.power(x, np.float32(p))
+    out = None
+    sq = x
+    while True:
+        if n & 1:
+            out = sq.copy() if out is None else np.multiply(out, sq, out=out)
+        n >>= 1
+        if not n:
+            return out
+        sq = sq * sq
+
+
 def base_colours(sc, mat, fid: np.ndarray, uv: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """Unlit colours of the hits: ``(3,)`` for a plain material, else ``(h, 3)``."""
+    """Unlit colours of the hits: ``(3,)`` for a plain material, else planar ``(3, q)``."""
     from ..colormap import apply_cmap
 
     if mat.scalars is None and mat.colors.ndim == 1:
@@ -161,9 +199,6 @@ def base_colours(sc, mat, fid: np.ndarray, uv: np.ndarray, h: np.ndarray) -> np.
     tri = np.take(sc.F, fid, axis=0)
     if mat.scalars is not None:
         s = np.einsum("ij,ij->i", w, mat.scalars[tri])
-        return apply_cmap(s, cmap=mat.cmap, vmin=mat.vmin, vmax=mat.vmax)
-    return np.einsum("ij,ijk->ik", w, mat.colors[tri])
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.einsum("ij,ij->i", a, b)
+        return np.ascontiguousarray(apply_cmap(s, cmap=mat.cmap, vmin=mat.vmin,
+                                               vmax=mat.vmax).T, dtype=np.float32)
+    return np.ascontiguousarray(np.einsum("ij,ijk->ki", w, mat.colors[tri]), dtype=np.float32)

@@ -78,14 +78,24 @@ def light_rig(light, camera: Camera) -> LightRig:
 
 
 def onb(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit tangents ``(t, b)`` completing unit normals ``n`` (r, 3) to orthonormal frames
-    (Duff et al. 2017, branchless), in ``n``'s floating dtype."""
+    """Two unit tangents ``(t, b)`` completing planar unit normals ``n`` (3, r) to
+    orthonormal frames (Duff et al. 2017, branchless), planar ``(3, r)`` in ``n``'s
+    floating dtype."""
     one = np.ones(1, dtype=n.dtype)
-    sign = np.where(n[:, 2] >= 0, one, -one)
-    a = -1.0 / (sign + n[:, 2])
-    b = n[:, 0] * n[:, 1] * a
-    t = np.stack([1.0 + sign * n[:, 0] ** 2 * a, sign * b, -sign * n[:, 0]], axis=1)
-    bt = np.stack([b, sign + n[:, 1] ** 2 * a, -n[:, 1]], axis=1)
+    sign = np.where(n[2] >= 0, one, -one)
+    a = -1.0 / (sign + n[2])
+    b = n[0] * n[1] * a
+    t = np.empty_like(n)
+    bt = np.empty_like(n)
+    sa = sign * a
+    np.multiply(n[0] * n[0], sa, out=t[0])
+    t[0] += 1.0
+    np.multiply(sign, b, out=t[1])
+    np.multiply(-sign, n[0], out=t[2])
+    bt[0] = b
+    np.multiply(n[1] * n[1], a, out=bt[1])
+    bt[1] += sign
+    np.negative(n[1], out=bt[2])
     return t, bt
 
 
@@ -114,9 +124,9 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
     Parameters
     ----------
     caster : spectral_relief.raycast.RayCaster
-    P, Ng : (r, 3) float32 arrays
-        Ray origins (just off the surface, relative to the caster's centre) and
-        the unit face normals the pattern's hemisphere turns around.
+    P, Ng : (3, r) float32 arrays
+        Planar ray origins (just off the surface, relative to the caster's centre)
+        and the unit face normals the pattern's hemisphere turns around.
     pixel : (r,) int array
         Flat pixel index of each sample: the pattern turns by a fixed angle per
         pixel (:func:`pixel_rotation`).
@@ -134,21 +144,22 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
     A sample's rays are consecutive in the batch (they start at one point, so
     Embree finds the same tree nodes in cache), and samples keep their order
     (the renderer's tiles).  All rays of a batch, origins and directions, are
-    one matrix product: row ``[T1, T2, Ng, P]`` of a sample (its turned frame
-    and origin, 12 numbers) times a fixed ``(12, 6 count)`` matrix that holds
-    the pattern, which gives ``count`` rays ``(P, x T1 + y T2 + z Ng)``.
+    one matrix product: column ``[T1, T2, Ng, P]`` of a sample (its turned frame
+    and origin, 12 numbers; planar, so built in passes over contiguous rows)
+    against a fixed ``(12, 6 count)`` matrix that holds the pattern, which gives
+    ``count`` rays ``(P, x T1 + y T2 + z Ng)``.
     """
-    n = len(P)
+    n = P.shape[1]
     t1, t2 = onb(Ng)
-    a = pixel_rotation(pixel, width)
-    ca, sa = np.cos(a).astype(np.float32)[:, None], np.sin(a).astype(np.float32)[:, None]
-    frame = np.empty((n, 12), dtype=np.float32)
-    np.multiply(ca, t1, out=frame[:, 0:3])  # the tangent frame turned per pixel
-    frame[:, 0:3] += sa * t2
-    np.multiply(ca, t2, out=frame[:, 3:6])
-    frame[:, 3:6] -= sa * t1
-    frame[:, 6:9] = Ng
-    frame[:, 9:12] = P
+    a = pixel_rotation(pixel, width).astype(np.float32)
+    ca, sa = np.cos(a), np.sin(a)
+    frame = np.empty((12, n), dtype=np.float32)
+    np.multiply(ca, t1, out=frame[0:3])  # the tangent frame turned per pixel
+    frame[0:3] += sa * t2
+    np.multiply(ca, t2, out=frame[3:6])
+    frame[3:6] -= sa * t1
+    frame[6:9] = Ng
+    frame[9:12] = P
     dirs = ao_directions(count).astype(np.float32)
     pattern = np.zeros((12, count, 6), dtype=np.float32)
     for c in range(3):  # direction = x T1 + y T2 + z Ng
@@ -161,7 +172,7 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
     free = np.empty(n, dtype=np.float32)
     for s in range(0, n, chunk):
         m = min(chunk, n - s)
-        np.matmul(frame[s:s + m], pattern, out=rays[:m])
+        np.matmul(frame[:, s:s + m].T, pattern, out=rays[:m])
         hit = caster.occluded_block(rays[:m].reshape(-1, 6), tfar=reach)
         free[s:s + m] = count - hit.view(np.uint8).reshape(m, count).sum(axis=1, dtype=np.int32)
     return free / np.float32(count)
@@ -169,8 +180,8 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
 
 def modulate(base: np.ndarray, intensity: np.ndarray, spec: np.ndarray, *,
              colormap: bool) -> np.ndarray:
-    """Shaded colours ``(r, 3)`` in [0, 1] from unlit ``base`` colours ``(r, 3)`` (or one
-    plain colour ``(3,)``).
+    """Shaded colours, planar ``(3, r)`` in [0, 1], from unlit ``base`` colours (planar
+    ``(3, r)``, or one plain colour ``(3,)``).
 
     Plain materials: ``base * intensity + spec``.  Colour maps: the value is
     scaled within ``[CMAP_FLOOR, 1]`` and the highlight is white; scaling and
@@ -185,13 +196,13 @@ def modulate(base: np.ndarray, intensity: np.ndarray, spec: np.ndarray, *,
         s = 0.5 * s
     base = np.asarray(base, dtype=np.float32)
     if base.ndim == 1:  # a plain colour: the brightest channel is known
-        rgb = k[:, None] * base
+        rgb = base[:, None] * k
         peak = k * base.max() + s
     else:
-        rgb = base * k[:, None]
-    rgb += s[:, None]
+        rgb = base * k
+    rgb += s
     if base.ndim > 1:
-        peak = np.maximum(np.maximum(rgb[:, 0], rgb[:, 1]), rgb[:, 2])
+        peak = np.maximum(np.maximum(rgb[0], rgb[1]), rgb[2])
     over = np.flatnonzero(peak > 1.0)
-    rgb[over] /= peak[over, None]
+    rgb[:, over] /= peak[over]
     return rgb

@@ -51,7 +51,7 @@ class _Scene:
     V: np.ndarray
     F: np.ndarray
     caster: object
-    faces: np.ndarray  # (m, 12) float32: face normal, n0, n1 - n0, n2 - n0 (vertex normals)
+    faces: np.ndarray  # (12, m) float32, planar: face normal, n0, n1 - n0, n2 - n0
     radius: float
     lo: np.ndarray  # bounding box
     hi: np.ndarray
@@ -103,13 +103,14 @@ def _build_scene(V: np.ndarray, F: np.ndarray, key: tuple) -> _Scene:
     fn = np.where(ln > 0, fn / np.where(ln > 0, ln, 1.0), (0.0, 0.0, 1.0))
     c = 0.5 * (V.min(axis=0) + V.max(axis=0))
     radius = float(np.max(np.linalg.norm(V - c, axis=1))) or 1.0
-    faces = np.empty((F.shape[0], 12), dtype=np.float32)
-    faces[:, :3] = fn
+    # planar (one row per component): the shading works on contiguous rows
+    faces = np.empty((12, F.shape[0]), dtype=np.float32)
+    faces[:3] = fn.T
     corners = vertex_normals(V, F).astype(np.float32)[F]
     # the normal at barycentric (u, v) is n0 + u (n1 - n0) + v (n2 - n0)
-    faces[:, 3:6] = corners[:, 0]
-    faces[:, 6:9] = corners[:, 1] - corners[:, 0]
-    faces[:, 9:12] = corners[:, 2] - corners[:, 0]
+    faces[3:6] = corners[:, 0].T
+    faces[6:9] = (corners[:, 1] - corners[:, 0]).T
+    faces[9:12] = (corners[:, 2] - corners[:, 0]).T
     return _Scene(key, V, F, RayCaster(V, F), faces, radius, V.min(axis=0), V.max(axis=0))
 
 
@@ -197,17 +198,17 @@ class Renderer:
         H, W = camera.shape
         r0, r1, c0, c1 = _footprint(camera, sc.lo, sc.hi)
         order = _tile_order(r1 - r0, c1 - c0, TILE)
-        rr, cc = np.divmod(order, c1 - c0)
-        pix = (rr + r0) * W + (cc + c0)
+        pix = np.add.outer(np.arange(r0 * W, r1 * W, W), np.arange(c0, c1)).reshape(-1)
+        pix = np.take(pix, order)
         rays = np.take(camera.ray_block(np.arange(r0, r1), np.arange(c0, c1), shift=sc.caster.center),
                        order, axis=0)
         h, colours, shadow_h, signal_h = shade(sc, camera, rays, rig, material, normals,
                                                      ao, pix)
         del rays
         ph = pix[h]
-        rgb = np.empty((H * W, 3), dtype=np.float32)
-        rgb[:] = bg
-        _put_rows(rgb, ph, colours)
+        rgb = np.empty((3, H * W), dtype=np.float32)  # planar, as shade returns colours
+        rgb[:] = bg[:, None]
+        _put_planar(rgb, ph, colours)
         if ss > 1:
             hit = np.zeros(H * W, dtype=bool)
             hit[ph] = True
@@ -215,22 +216,31 @@ class Renderer:
             shadow[ph] = shadow_h
             signal = np.zeros(H * W, dtype=np.float32)
             signal[ph] = signal_h
-            e = np.flatnonzero(_edges(signal.reshape(H, W), hit.reshape(H, W),
-                                      shadow.reshape(H, W)))
+            # only the footprint can have edges; one more pixel around it keeps the
+            # second differences at its border what they are in the whole image
+            win = np.s_[max(r0 - 1, 0):min(r1 + 1, H), max(c0 - 1, 0):min(c1 + 1, W)]
+            edge = np.zeros((H, W), dtype=bool)
+            edge[win] = _edges(signal.reshape(H, W)[win], hit.reshape(H, W)[win],
+                               shadow.reshape(H, W)[win])
+            e = np.flatnonzero(edge)
             if e.size:
-                rgb[e] = self._supersample(sc, camera, e, rgb[e], rig, material, normals, ao, ss, bg)
+                _put_planar(rgb, e, self._supersample(sc, camera, e, np.take(rgb, e, axis=1),
+                                                      rig, material, normals, ao, ss, bg))
         self.stats["renders"] += 1
         rgb *= 255.0
         rgb += 0.5
         np.clip(rgb, 0.0, 255.0, out=rgb)
-        return rgb.astype(np.uint8).reshape(H, W, 3)
+        img = np.empty((H * W, 3), dtype=np.uint8)
+        for c in range(3):  # channel by channel: numpy's transposing copy is 4x slower
+            img[:, c] = rgb[c]
+        return img.reshape(H, W, 3)
 
     def _supersample(self, sc: _Scene, camera: Camera, e: np.ndarray, centre: np.ndarray, rig,
                      material: _Material, normals: str, ao: int, ss: int,
                      bg: np.ndarray) -> np.ndarray:
-        """Mean colours ``(e, 3)`` of ``ss x ss`` rays in each pixel ``e`` (flat indices).
-        Without AO, an odd grid's centre ray is the pixel's own primary ray: its colour
-        ``centre`` is reused rather than cast again."""
+        """Mean colours, planar ``(3, e)``, of ``ss x ss`` rays in each pixel ``e`` (flat
+        indices).  Without AO, an odd grid's centre ray is the pixel's own primary ray:
+        its colour ``centre`` (planar ``(3, e)``) is reused rather than cast again."""
         offs = (np.arange(ss) + 0.5) / ss - 0.5
         oy, ox = (a.reshape(-1) for a in np.meshgrid(offs, offs, indexing="ij"))
         n = ss * ss
@@ -248,14 +258,14 @@ class Renderer:
         # each sub-sample turns the AO pattern its own way (index within the pixel)
         turn = (e[:, None] * n + keep[None, :]).reshape(-1)
         h, colours, _, _ = shade(sc, camera, rays, rig, material, normals, sub_ao, turn)
-        cast = np.empty((rays.shape[0], 3), dtype=np.float32)
-        cast[:] = bg
-        _put_rows(cast, h, colours)
-        sub = np.empty((e.size, n, 3), dtype=np.float32)
-        sub[:, keep] = cast.reshape(e.size, keep.size, 3)
+        cast = np.empty((3, rays.shape[0]), dtype=np.float32)
+        cast[:] = bg[:, None]
+        _put_planar(cast, h, colours)
+        total = cast.reshape(3, e.size, keep.size).sum(axis=2)
         if keep.size < n:
-            sub[:, n // 2] = centre
-        return sub.mean(axis=1)
+            total += centre
+        total *= np.float32(1.0 / n)
+        return total
 
     def render_mesh(self, V, F, *, view="z", projection: str = "orthographic", size=(800, 600),
                     light="raking:25", color=None, vertex_colors=None, scalars=None,
@@ -332,11 +342,11 @@ def _footprint(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int
     return r0, max(r0, r1), c0, max(c0, c1)
 
 
-def _put_rows(dst: np.ndarray, idx: np.ndarray, src: np.ndarray) -> None:
-    """``dst[idx] = src`` for C-contiguous float32 ``(n, 3)`` arrays, through a one-field
-    view of the rows (numpy scatters 1-D arrays several times faster than 2-D rows)."""
-    row = np.dtype((np.void, dst.itemsize * dst.shape[1]))
-    dst.view(row).reshape(-1)[idx] = np.ascontiguousarray(src, dtype=dst.dtype).view(row).reshape(-1)
+def _put_planar(dst: np.ndarray, idx: np.ndarray, src: np.ndarray) -> None:
+    """``dst[:, idx] = src`` for planar ``(3, n)`` arrays, one row at a time (numpy's
+    2-D fancy assignment takes a slow general path, about 5x slower)."""
+    for c in range(dst.shape[0]):
+        dst[c][idx] = src[c]
 
 
 def _tile_order(rows: int, cols: int, tile: int) -> np.ndarray:
