@@ -257,12 +257,14 @@ class Camera:
         o, f = o.astype(np.float32), np.asarray(self.forward, dtype=np.float32)
         r, u = np.asarray(self.right, dtype=np.float32), np.asarray(self.up, dtype=np.float32)
         out = np.empty((y.shape[0], x.shape[0], 6), dtype=np.float32)
-        # (o + x r) + y u, as rays_at adds them, broadcast over the block
-        varying, fixed = (out[..., :3], out[..., 3:]) if self.projection == "orthographic" \
-            else (out[..., 3:], out[..., :3])
-        np.add((o if self.projection == "orthographic" else f) + x * r, (y * u)[:, None, :],
-               out=varying)
-        fixed[:] = f if self.projection == "orthographic" else o
+        ortho = self.projection == "orthographic"
+        base, fixed = (o, f) if ortho else (f, o)
+        first = 0 if ortho else 3
+        # (o + x r) + y u, as rays_at adds them, one component at a time: a (rows, cols)
+        # pass per component (numpy's loops over (.., 3) rows are several times slower)
+        for k in range(3):
+            np.add(base[k] + x[:, 0] * r[k], (y[:, 0] * u[k])[:, None], out=out[..., first + k])
+            out[..., 3 - first + k] = fixed[k]
         return out.reshape(-1, 6)
 
     def rays(self) -> tuple[np.ndarray, np.ndarray]:

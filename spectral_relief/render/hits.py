@@ -59,7 +59,7 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     Only the hits are shaded; shadow rays are cast only from hits that face
     the light, AO rays only from hits.  The shading normal is never
     normalised as an array: its dot products with the lights, eye and half
-    vector come from one ``(k + 2, 3) x (3, q)`` product of the raw
+    vector come from ``(k + 2, 3) x (3, q)`` products of the raw
     interpolated normal, scaled by ``sign / |N|``.
     """
     t, ids, uv = sc.caster.cast_block(rays)
@@ -87,8 +87,9 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
         A = L
     # the face normal's products with the eye (two-sided: the sign turns it toward the
     # eye) and with each light (whether the face, not only the normal, faces it)
-    ge = e @ fn if ortho else np.einsum("ij,ij->j", fn, to_eye)
-    fl = L @ fn  # (k, q)
+    # small products by einsum: numpy's BLAS calls for K = 3 were slower, and threaded
+    ge = np.einsum("i,iq->q", e, fn) if ortho else np.einsum("ij,ij->j", fn, to_eye)
+    fl = [np.einsum("i,iq->q", L[k], fn) for k in range(k_lights)]
     sign = np.where(ge < 0, np.float32(-1.0), np.float32(1.0))
     if normals == "face":
         N = fn
@@ -102,8 +103,12 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
         np.sqrt(scale, out=scale)
         np.maximum(scale, np.float32(1e-12), out=scale)
         np.divide(sign, scale, out=scale)
-    G = A @ N  # (k + 2, q) in orthographic views, (k, q) in perspective ones
-    G *= scale  # dot products of the unit, eye-facing normal
+    # dot products of the unit, eye-facing normal with lights, eye, half vector:
+    # k + 2 rows in orthographic views, k in perspective ones
+    G = np.empty((len(A), q), dtype=np.float32)
+    for j in range(len(A)):
+        np.einsum("i,iq->q", A[j], N, out=G[j])
+    G *= scale
     ne = G[k_lights] if ortho else np.einsum("ij,ij->j", N, to_eye) * scale
     base = base_colours(sc, mat, fid, uv, h)
     base_sum = base.sum(axis=0)
@@ -157,17 +162,15 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
 
 
 def _rays_from(P: np.ndarray, idx: np.ndarray, direction: np.ndarray) -> np.ndarray:
-    """Rays ``(n, 6)`` from the planar points ``P[:, idx]`` along one ``direction``.
-
-    One matrix product ``[P; 1]^T [[I, 0], [0, direction]]`` (exact: every term but one
-    is a product with 0) writes the rows; column by column it is two times slower."""
-    Z = np.empty((4, idx.size), dtype=np.float32)
-    np.take(P, idx, axis=1, out=Z[:3])
-    Z[3] = 1.0
-    M = np.zeros((4, 6), dtype=np.float32)
-    M[:3, :3] = np.eye(3)
-    M[3, 3:] = direction
-    return Z.T @ M
+    """Rays ``(n, 6)`` from the planar points ``P[:, idx]`` along one ``direction``, written
+    column by column (a ``[P; 1]^T M`` product through BLAS measured 1-5x slower, and its
+    threads compete with Embree's)."""
+    S = np.empty((idx.size, 6), dtype=np.float32)
+    Pk = np.take(P, idx, axis=1)
+    for c in range(3):
+        S[:, c] = Pk[c]
+        S[:, 3 + c] = direction[c]
+    return S
 
 
 def power(x: np.ndarray, p: float) -> np.ndarray:

@@ -18,6 +18,7 @@ numpy, so an image is the same on every run and in every process.
 
 from __future__ import annotations
 
+import functools
 import threading
 import zlib
 from dataclasses import dataclass, field
@@ -349,14 +350,18 @@ def _put_planar(dst: np.ndarray, idx: np.ndarray, src: np.ndarray) -> None:
         dst[c][idx] = src[c]
 
 
+@functools.lru_cache(maxsize=2)
 def _tile_order(rows: int, cols: int, tile: int) -> np.ndarray:
     """Row-major indices of a ``rows x cols`` block, reordered tile by tile (``tile x tile``
-    pixels, row-major within a tile and between tiles), ``(rows * cols,)`` int."""
+    pixels, row-major within a tile and between tiles), ``(rows * cols,)`` int, read-only
+    (kept for the next image of the same footprint: a sheet's views share it)."""
     tr, tc = -(-rows // tile), -(-cols // tile)
     grid = np.full((tr * tile, tc * tile), -1, dtype=np.int64)
     grid[:rows, :cols] = np.arange(rows * cols).reshape(rows, cols)
     order = grid.reshape(tr, tile, tc, tile).transpose(0, 2, 1, 3).reshape(-1)
-    return order[order >= 0]
+    order = order[order >= 0]
+    order.flags.writeable = False
+    return order
 
 
 def _edges(signal: np.ndarray, hit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
