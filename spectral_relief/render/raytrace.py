@@ -39,7 +39,7 @@ __all__ = ["Renderer", "render_mesh", "shared_renderer", "silhouette_mask", "mat
 DEFAULT_COLOR = (0.86, 0.84, 0.80)
 #: A pixel is re-sampled when its colour's second difference along a row or a column
 #: exceeds this (0-1 units, channel sum), or it differs from a neighbour in coverage or shadow.
-EDGE_CONTRAST = 0.04
+EDGE_CONTRAST = 0.08
 #: Rays are cast in tiles of TILE x TILE pixels (cache locality in Embree's tree).
 TILE = 16
 
