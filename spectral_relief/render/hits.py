@@ -19,7 +19,7 @@ import numpy as np
 from ..camera import Camera
 from .lighting import SPEC_EXPONENT, SPEC_WEIGHT, LightRig, ambient_occlusion, modulate
 
-__all__ = ["shade", "base_colours", "power"]
+__all__ = ["shade", "base_colours", "power", "gather_planar"]
 
 
 def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str, ao: int,
@@ -29,9 +29,9 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     Parameters
     ----------
     sc : the renderer's scene
-        Its ``caster`` (:class:`~spectral_relief.raycast.RayCaster`), planar
-        ``faces`` table ``(12, m)`` (face normal, ``n0``, ``n1 - n0``,
-        ``n2 - n0``: one row per component), ``F`` and ``radius``.
+        Its ``caster`` (:class:`~spectral_relief.raycast.RayCaster`), ``faces``
+        table ``(m, 12)`` (face normal, ``n0``, ``n1 - n0``, ``n2 - n0``), ``F``
+        and ``radius``.
     camera : Camera
     rays : (p, 6) float32 array
     rig : LightRig
@@ -68,7 +68,7 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     if q == 0:
         return h, np.empty((3, 0), np.float32), np.zeros(0, bool), np.zeros(0, np.float32)
     fid = np.take(ids, h)
-    ft = np.take(sc.faces, fid, axis=1)  # (12, q): fn, n0, n1 - n0, n2 - n0
+    ft = gather_planar(sc.faces, fid)  # (12, q): fn, n0, n1 - n0, n2 - n0
     fn = ft[0:3]
     ray_h = np.take(rays, h, axis=0)  # (q, 6)
     ortho = camera.projection == "orthographic"
@@ -159,6 +159,20 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     signal *= base_sum
     signal += 3.0 * spec
     return h, colours, shadow, signal
+
+
+def gather_planar(table: np.ndarray, idx: np.ndarray, *, chunk: int = 16384) -> np.ndarray:
+    """``table[idx].T``, planar ``(k, n)``, from a row table ``(m, k)``: rows gathered and
+    transposed a cache-sized chunk at a time.
+
+    A row is one cache line, so gathering rows costs one miss per hit where a planar
+    table costs ``k`` (2.2M-vertex bunny: 75 -> 21 ms CPU for 411k hits); numpy's
+    transposing copy of the whole gather is fast only while it stays in cache."""
+    out = np.empty((table.shape[1], idx.size), dtype=table.dtype)
+    for s in range(0, idx.size, chunk):
+        e = min(s + chunk, idx.size)
+        out[:, s:e] = np.take(table, idx[s:e], axis=0).T
+    return out
 
 
 def _rays_from(P: np.ndarray, idx: np.ndarray, direction: np.ndarray) -> np.ndarray:

@@ -52,7 +52,7 @@ class _Scene:
     V: np.ndarray
     F: np.ndarray
     caster: object
-    faces: np.ndarray  # (12, m) float32, planar: face normal, n0, n1 - n0, n2 - n0
+    faces: np.ndarray  # (m, 12) float32: face normal, n0, n1 - n0, n2 - n0 (one row a face)
     radius: float
     lo: np.ndarray  # bounding box
     hi: np.ndarray
@@ -104,14 +104,13 @@ def _build_scene(V: np.ndarray, F: np.ndarray, key: tuple) -> _Scene:
     fn = np.where(ln > 0, fn / np.where(ln > 0, ln, 1.0), (0.0, 0.0, 1.0))
     c = 0.5 * (V.min(axis=0) + V.max(axis=0))
     radius = float(np.max(np.linalg.norm(V - c, axis=1))) or 1.0
-    # planar (one row per component): the shading works on contiguous rows
-    faces = np.empty((12, F.shape[0]), dtype=np.float32)
-    faces[:3] = fn.T
+    faces = np.empty((F.shape[0], 12), dtype=np.float32)
+    faces[:, :3] = fn
     corners = vertex_normals(V, F).astype(np.float32)[F]
     # the normal at barycentric (u, v) is n0 + u (n1 - n0) + v (n2 - n0)
-    faces[3:6] = corners[:, 0].T
-    faces[6:9] = (corners[:, 1] - corners[:, 0]).T
-    faces[9:12] = (corners[:, 2] - corners[:, 0]).T
+    faces[:, 3:6] = corners[:, 0]
+    faces[:, 6:9] = corners[:, 1] - corners[:, 0]
+    faces[:, 9:12] = corners[:, 2] - corners[:, 0]
     return _Scene(key, V, F, RayCaster(V, F), faces, radius, V.min(axis=0), V.max(axis=0))
 
 
