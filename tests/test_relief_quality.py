@@ -156,8 +156,8 @@ def test_width_and_view_mean_the_same_in_relief_and_basrelief():
 #: Solids with needles under the defaults, and why (docs/quality.md).
 KNOWN_NEEDLES = {
     # keep_hidden uncovers the spout's far lip, which the reconstruction tilts
-    # against the input's slope next to an attenuation point: 6 cells of a
-    # one-cell-wide lip stand above the spout's inside.
+    # against the input's slope (5-6 needles whatever the k-means seed or k):
+    # 6 cells of a one-cell-wide lip stand above the spout's inside.
     "teapot.obj": "spout lip one cell wide once the hidden spout goes back (6 needles)",
     # one face of three hidden vertices just past the outline stands 0.3 mm
     # above the band that keep_hidden moved back (1 needle).
