@@ -181,6 +181,31 @@ class RayCaster:
         ids[miss] = -1
         return t, ids, uv
 
+    def crossed_faces(self, origins, directions, *, tmax: float = np.inf) -> np.ndarray:
+        """Every triangle that some ray crosses before ``tmax`` (in units of its
+        direction's length), as sorted unique indices into ``F``.
+
+        ``origins`` and ``directions`` as in :meth:`cast` (a (3,) row broadcasts);
+        one batch through Embree's all-hits query (``list_intersections``).
+        """
+        O = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+        D = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+        r = max(O.shape[0], D.shape[0])
+        if r == 0:
+            return np.zeros(0, np.int64)
+        rays = np.empty((r, 6), dtype=np.float32)
+        rays[:, :3] = O - self._center
+        rays[:, 3:] = D
+        o3d = _open3d()
+        try:
+            ans = self._scene.list_intersections(o3d.core.Tensor(rays))
+            t = ans["t_hit"].numpy()
+            ids = ans["primitive_ids"].numpy().astype(np.int64)
+        except Exception as exc:  # noqa: BLE001 - native failure, re-raised as ours
+            raise RenderError(f"open3d all-hits query failed on {r} rays: {exc}") from exc
+        ok = (t < tmax) & (ids < self.n_faces)
+        return np.unique(ids[ok])
+
     def occluded_block(self, rays: np.ndarray, *, tfar: float = np.inf) -> np.ndarray:
         """Whether each ray of a trusted float32 ``(r, 6)`` block (see :meth:`cast_block`)
         hits the mesh before ``tfar`` (in units of its direction's length), ``(r,)`` bool.

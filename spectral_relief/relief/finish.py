@@ -131,7 +131,7 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     that lie less than :data:`PLANE_SNAP` of the depth behind the plane onto
     it, so that the cut does not open a sheet that rests on the plane.
 
-    ``hidden``, a tuple ``(vis, eye, clearance, z_ref)`` or None, moves the hidden
+    ``hidden``, a tuple ``(vis, eye, clearance, z_ref, edges)`` or None, moves the hidden
     vertices the solve brought in front of the visible surface back behind it
     (:func:`~spectral_relief.relief.occlusion.keep_hidden_behind`), by
     ``clearance`` times the visible depth range (at least 1e-3 of it).
@@ -154,10 +154,10 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     if hidden is not None:
         t0 = clock()
         say("occlusion")
-        vis, eye, clearance, z_ref = hidden
+        vis, eye, clearance, z_ref, edges = hidden
         zvis = Xc[vis, 2]
         gap = max(clearance, 1e-3) * float(zvis.max() - zvis.min())
-        Xc, moved = keep_hidden_behind(Xc, Fs, vis, eye, gap=gap, z_ref=z_ref)
+        Xc, moved = keep_hidden_behind(Xc, Fs, vis, eye, gap=gap, z_ref=z_ref, edges=edges)
         info = {**info, "hidden_moved": moved}
         timings["occlusion"] = clock() - t0
     if visible is not None:

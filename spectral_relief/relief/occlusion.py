@@ -20,7 +20,8 @@ __all__ = ["keep_hidden_behind"]
 
 def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.ndarray, *,
                        gap: float, z_ref: np.ndarray | None = None, rounds: int = 4,
-                       tol: float = 1e-4, spread: int = 3) -> tuple[np.ndarray, int]:
+                       tol: float = 1e-4, spread: int = 3,
+                       edges: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Move hidden vertices that came in front of the visible surface back behind it.
 
     Each move is along the vertex's own ray from ``eye``, so its image in the
@@ -61,6 +62,9 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
     spread : int, default 3
         Rings of hidden vertices around the moved ones that follow their
         moves smoothly (:func:`_spread_moves`); 0: none.
+    edges : (e, 2) int array, optional
+        The unique edges of ``F``, when known (the spread's graph Laplacian is
+        then built without summing the faces' duplicates).
 
     Returns
     -------
@@ -133,14 +137,31 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
     referenced[F.reshape(-1)] = True
     shown = np.flatnonzero(vis & referenced)
     diag = float(np.linalg.norm(X.max(0) - X.min(0))) or 1.0
+    # Every move is back along the vertex's own ray: the image of each face stays
+    # the same and its depth along any ray through it only grows.  So a vertex
+    # uncovered stays uncovered, and the faces along a covered vertex's ray are
+    # the same in every round: after the first, the rounds cast only the covered
+    # vertices against only those faces (at 2.2M vertices each full round rebuilt
+    # Embree's tree over 4.4M faces, 5.4 s).
+    cand = None
     for _ in range(rounds):
         D = out[shown] - eye
         dist = np.linalg.norm(D, axis=1)
-        t, tri = RayCaster(out, F).cast(eye, D)
+        if cand is None:
+            caster = RayCaster(out, F)
+            t, tri = caster.cast(eye, D)
+        else:
+            t, sub = RayCaster(out, F[cand]).cast(eye, D)
+            tri = np.where(sub >= 0, cand[np.maximum(sub, 0)], -1)
         covered = (tri >= 0) & (t < 1.0 - tol * diag / dist)
         covered &= movable[F[np.maximum(tri, 0)]].any(axis=1)
         if not covered.any():
             break
+        if cand is None:
+            # the faces a covered vertex's ray crosses in front of it (t < 1)
+            cand = caster.crossed_faces(eye, D[covered], tmax=1.0)
+            del caster
+        keep = covered
         tri, depth = tri[covered], (1.0 - t[covered]) * dist[covered] + gap
         corners = F[tri]
         w = np.where(movable[corners], np.clip(barycentric_coordinates(
@@ -156,15 +177,16 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
         if not idx.size:
             break
         back(idx, by)
+        shown = shown[keep]
     if not moved.any():
         return X, 0
     if spread > 0:
-        out = _spread_moves(X, out, F, vis | moved, eye, rings=spread)
+        out = _spread_moves(X, out, F, vis | moved, eye, rings=spread, edges=edges)
     return out, int(np.count_nonzero(np.any(out != X, axis=1)))
 
 
 def _spread_moves(X: np.ndarray, out: np.ndarray, F: np.ndarray, fixed: np.ndarray,
-                  eye: np.ndarray, *, rings: int) -> np.ndarray:
+                  eye: np.ndarray, *, rings: int, edges: np.ndarray | None = None) -> np.ndarray:
     """Carry the moves over the hidden vertices near the moved ones.
 
     A moved vertex among unmoved hidden neighbours would stand as a spike (or
@@ -178,7 +200,7 @@ def _spread_moves(X: np.ndarray, out: np.ndarray, F: np.ndarray, fixed: np.ndarr
 
     n = X.shape[0]
     dist = np.linalg.norm(out - eye, axis=1) - np.linalg.norm(X - eye, axis=1)  # >= 0
-    L = uniform_laplacian(X, F).tocsr()
+    L = uniform_laplacian(X, F, edges=edges).tocsr()
     A = (L != 0).astype(np.int32)  # the 1-ring and the vertex itself
     near = fixed & (dist > 0)
     for _ in range(rings):

@@ -272,7 +272,8 @@ class ReliefSession:
             # along the demo torus's rim), so the budget scales each part's own base.
             couple=None if split is not None or p.connect == "push" else self.overlap,
             timings=timings, say=say,
-            hidden=(sc.vis, sc.viewpoint - shift, p.clearance, Vs[:, 2]) if p.keep_hidden else None,
+            hidden=(sc.vis, sc.viewpoint - shift, p.clearance, Vs[:, 2], sc.edges)
+            if p.keep_hidden else None,
             visible=sc.vis)
         if self.solver.name == "spectral":
             budget["spectral_compression"] = float(p.spectral_compression)
