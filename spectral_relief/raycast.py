@@ -190,9 +190,9 @@ class RayCaster:
         """
         O = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
         D = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
-        r = max(O.shape[0], D.shape[0])
-        if r == 0:
+        if min(O.shape[0], D.shape[0]) == 0:
             return np.zeros(0, np.int64)
+        r = max(O.shape[0], D.shape[0])
         rays = np.empty((r, 6), dtype=np.float32)
         rays[:, :3] = O - self._center
         rays[:, 3:] = D

@@ -72,6 +72,20 @@ def test_broadcast_and_reuse():
     assert np.allclose(t3, 1.0, atol=1e-6)
 
 
+def test_crossed_faces_lists_every_triangle_a_ray_crosses_before_tmax():
+    # three stacked triangles at z = 0, -1, -2 and one off to the side
+    tri = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    V = np.vstack([tri, tri - [0, 0, 1], tri - [0, 0, 2], tri + [5, 0, 0]])
+    F = np.arange(12).reshape(4, 3)
+    rc = RayCaster(V, F)
+    O = np.array([0.2, 0.2, 1.0])
+    D = np.array([[0, 0, -2.0]])  # t is in units of its length: z = 0 at 0.5, -1 at 1.0, -2 at 1.5
+    assert rc.crossed_faces(O, D).tolist() == [0, 1, 2]
+    assert rc.crossed_faces(O, D, tmax=1.2).tolist() == [0, 1]
+    assert rc.crossed_faces(O, [[0, 0, 1.0]]).tolist() == []  # pointing away
+    assert rc.crossed_faces(O, np.zeros((0, 3))).tolist() == []
+
+
 def test_bad_input():
     V, F = grid(3, 3)
     with pytest.raises(ParameterError):
