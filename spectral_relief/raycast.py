@@ -112,6 +112,25 @@ class RayCaster:
         RenderError
             When open3d fails.
         """
+        rays = self._ray_block(origins, directions)
+        r = rays.shape[0]
+        if r == 0:
+            return np.zeros(0), np.zeros(0, np.int64)
+        o3d = _open3d()
+        try:
+            ans = self._scene.cast_rays(o3d.core.Tensor(rays))
+            t = ans["t_hit"].numpy().astype(np.float64)
+            ids = ans["primitive_ids"].numpy().astype(np.int64)
+        except Exception as exc:  # noqa: BLE001 - native failure, re-raised as ours
+            raise RenderError(f"open3d ray casting failed on {r} rays: {exc}") from exc
+        miss = ~np.isfinite(t) | (ids >= self.n_faces) | (ids < 0)
+        t[miss] = np.inf
+        ids[miss] = -1
+        return t, ids
+
+    def _ray_block(self, origins, directions) -> np.ndarray:
+        """The checked ``(r, 6)`` float32 block of :meth:`cast`'s arguments, origins
+        relative to :attr:`center` (ParameterError as documented there)."""
         O = np.asarray(origins, dtype=np.float64)
         D = np.asarray(directions, dtype=np.float64)
         if O.ndim == 1:
@@ -129,24 +148,13 @@ class RayCaster:
         if not (np.isfinite(O).all() and np.isfinite(D).all()):
             raise ParameterError("ray origins and directions must be finite")
         if r == 0:
-            return np.zeros(0), np.zeros(0, np.int64)
+            return np.zeros((0, 6), np.float32)
         if np.any(np.einsum("ij,ij->i", D, D) == 0):
             raise ParameterError("ray directions must be non-zero vectors")
         rays = np.empty((r, 6), dtype=np.float32)
         rays[:, :3] = O - self._center
         rays[:, 3:] = D
-        o3d = _open3d()
-        try:
-            ans = self._scene.cast_rays(o3d.core.Tensor(rays))
-            t = ans["t_hit"].numpy().astype(np.float64)
-            ids = ans["primitive_ids"].numpy().astype(np.int64)
-        except Exception as exc:  # noqa: BLE001 - native failure, re-raised as ours
-            raise RenderError(f"open3d ray casting failed on {r} rays: {exc}") from exc
-        miss = ~np.isfinite(t) | (ids >= self.n_faces) | (ids < 0)
-        t[miss] = np.inf
-        ids[miss] = -1
-        return t, ids
-
+        return rays
 
     @property
     def center(self) -> np.ndarray:
@@ -185,17 +193,14 @@ class RayCaster:
         """Every triangle that some ray crosses before ``tmax`` (in units of its
         direction's length), as sorted unique indices into ``F``.
 
-        ``origins`` and ``directions`` as in :meth:`cast` (a (3,) row broadcasts);
-        one batch through Embree's all-hits query (``list_intersections``).
+        ``origins`` and ``directions`` as in :meth:`cast` (a (3,) row broadcasts;
+        the same checks); one batch through Embree's all-hits query
+        (``list_intersections``).
         """
-        O = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
-        D = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
-        if min(O.shape[0], D.shape[0]) == 0:
+        rays = self._ray_block(origins, directions)
+        r = rays.shape[0]
+        if r == 0:
             return np.zeros(0, np.int64)
-        r = max(O.shape[0], D.shape[0])
-        rays = np.empty((r, 6), dtype=np.float32)
-        rays[:, :3] = O - self._center
-        rays[:, 3:] = D
         o3d = _open3d()
         try:
             ans = self._scene.list_intersections(o3d.core.Tensor(rays))

@@ -83,7 +83,9 @@ def test_crossed_faces_lists_every_triangle_a_ray_crosses_before_tmax():
     assert rc.crossed_faces(O, D).tolist() == [0, 1, 2]
     assert rc.crossed_faces(O, D, tmax=1.2).tolist() == [0, 1]
     assert rc.crossed_faces(O, [[0, 0, 1.0]]).tolist() == []  # pointing away
-    assert rc.crossed_faces(O, np.zeros((0, 3))).tolist() == []
+    assert rc.crossed_faces(np.zeros((0, 3)), np.zeros((0, 3))).tolist() == []
+    with pytest.raises(ParameterError):  # the checks of cast
+        rc.crossed_faces(O, [[0, 0, 0.0]])
 
 
 def test_bad_input():

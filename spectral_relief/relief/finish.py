@@ -124,15 +124,16 @@ def snap_to_plane(X: np.ndarray, movable: np.ndarray, tol: float) -> np.ndarray:
 def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float | None,
                   detail_scale: float, detail: float, base: float | None, solid_resolution: int,
                   split=None, s_max: float = 1.0, couple=None, timings: dict, say,
-                  hidden=None, visible: np.ndarray | None = None) -> tuple:
+                  visible: np.ndarray | None = None, hidden=None) -> tuple:
     """Depth budget, clip at the plane, optional solid.
 
     ``visible`` (the input's visibility per vertex) puts the hidden vertices
     that lie less than :data:`PLANE_SNAP` of the depth behind the plane onto
     it, so that the cut does not open a sheet that rests on the plane.
 
-    ``hidden``, a tuple ``(vis, eye, clearance, z_ref, edges)`` or None, moves the hidden
-    vertices the solve brought in front of the visible surface back behind it
+    ``hidden``, a tuple ``(eye, clearance, z_ref, L_uniform)`` or None (it needs
+    ``visible``), moves the hidden vertices the solve brought in front of the
+    visible surface back behind it
     (:func:`~spectral_relief.relief.occlusion.keep_hidden_behind`), by
     ``clearance`` times the visible depth range (at least 1e-3 of it).
 
@@ -154,10 +155,11 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     if hidden is not None:
         t0 = clock()
         say("occlusion")
-        vis, eye, clearance, z_ref, edges = hidden
-        zvis = Xc[vis, 2]
+        eye, clearance, z_ref, L_uniform = hidden
+        zvis = Xc[visible, 2]
         gap = max(clearance, 1e-3) * float(zvis.max() - zvis.min())
-        Xc, moved = keep_hidden_behind(Xc, Fs, vis, eye, gap=gap, z_ref=z_ref, edges=edges)
+        Xc, moved = keep_hidden_behind(Xc, Fs, visible, eye, gap=gap, z_ref=z_ref,
+                                       L_uniform=L_uniform)
         info = {**info, "hidden_moved": moved}
         timings["occlusion"] = clock() - t0
     if visible is not None:

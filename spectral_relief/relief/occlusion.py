@@ -21,7 +21,7 @@ __all__ = ["keep_hidden_behind"]
 def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.ndarray, *,
                        gap: float, z_ref: np.ndarray | None = None, rounds: int = 4,
                        tol: float = 1e-4, spread: int = 3,
-                       edges: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+                       L_uniform=None) -> tuple[np.ndarray, int]:
     """Move hidden vertices that came in front of the visible surface back behind it.
 
     Each move is along the vertex's own ray from ``eye``, so its image in the
@@ -62,9 +62,10 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
     spread : int, default 3
         Rings of hidden vertices around the moved ones that follow their
         moves smoothly (:func:`_spread_moves`); 0: none.
-    edges : (e, 2) int array, optional
-        The unique edges of ``F``, when known (the spread's graph Laplacian is
-        then built without summing the faces' duplicates).
+    L_uniform : (s, s) sparse matrix, optional
+        The graph Laplacian of ``F``
+        (:func:`~spectral_relief.laplacian.uniform_laplacian`), when known: the
+        spread uses it (built here otherwise).
 
     Returns
     -------
@@ -161,7 +162,6 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
             # the faces a covered vertex's ray crosses in front of it (t < 1)
             cand = caster.crossed_faces(eye, D[covered], tmax=1.0)
             del caster
-        keep = covered
         tri, depth = tri[covered], (1.0 - t[covered]) * dist[covered] + gap
         corners = F[tri]
         w = np.where(movable[corners], np.clip(barycentric_coordinates(
@@ -177,16 +177,16 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
         if not idx.size:
             break
         back(idx, by)
-        shown = shown[keep]
+        shown = shown[covered]  # the others stay uncovered
     if not moved.any():
         return X, 0
     if spread > 0:
-        out = _spread_moves(X, out, F, vis | moved, eye, rings=spread, edges=edges)
+        out = _spread_moves(X, out, F, vis | moved, eye, rings=spread, L=L_uniform)
     return out, int(np.count_nonzero(np.any(out != X, axis=1)))
 
 
 def _spread_moves(X: np.ndarray, out: np.ndarray, F: np.ndarray, fixed: np.ndarray,
-                  eye: np.ndarray, *, rings: int, edges: np.ndarray | None = None) -> np.ndarray:
+                  eye: np.ndarray, *, rings: int, L=None) -> np.ndarray:
     """Carry the moves over the hidden vertices near the moved ones.
 
     A moved vertex among unmoved hidden neighbours would stand as a spike (or
@@ -198,9 +198,8 @@ def _spread_moves(X: np.ndarray, out: np.ndarray, F: np.ndarray, fixed: np.ndarr
     from ..laplacian import uniform_laplacian
     from .._backends import factorize
 
-    n = X.shape[0]
     dist = np.linalg.norm(out - eye, axis=1) - np.linalg.norm(X - eye, axis=1)  # >= 0
-    L = uniform_laplacian(X, F, edges=edges).tocsr()
+    L = (uniform_laplacian(X, F) if L is None else L).tocsr()
     A = (L != 0).astype(np.int32)  # the 1-ring and the vertex itself
     near = fixed & (dist > 0)
     for _ in range(rings):

@@ -119,6 +119,7 @@ class ReliefSession:
         self.timings["solver_setup"] = clock() - t0
         self._labels: dict = {}
         self._denoised: dict = {}
+        self._Lu = None
         self._nearest = None
         self._overlap = None
         self._metric_cache: dict = {}
@@ -129,16 +130,24 @@ class ReliefSession:
         if length <= 0:
             return self.scene.deformed
         if length not in self._denoised:
-            from ..laplacian import uniform_laplacian
-
-            Lu = self.L if self.params.laplacian == "uniform" else \
-                uniform_laplacian(self.scene.deformed, self.scene.faces, edges=self.scene.edges)
             Vd = self.scene.deformed.copy()
-            Vd[:, 2] = denoise_depth(Vd[:, 2], Lu, length)
+            Vd[:, 2] = denoise_depth(Vd[:, 2], self._uniform_laplacian(), length)
             if len(self._denoised) >= 2:
                 self._denoised.pop(next(iter(self._denoised)))
             self._denoised[length] = Vd
         return self._denoised[length]
+
+    def _uniform_laplacian(self):
+        """The scene's graph Laplacian: the operator itself when it is the uniform one,
+        else built once (denoising and the hidden-surface spread use it)."""
+        if self.params.laplacian == "uniform":
+            return self.L
+        if self._Lu is None:
+            from ..laplacian import uniform_laplacian
+
+            self._Lu = uniform_laplacian(self.scene.deformed, self.scene.faces,
+                                         edges=self.scene.edges)
+        return self._Lu
 
     def _pseudo(self, p: ReliefParams, Vs: np.ndarray, cons):
         sc = self.scene
@@ -272,9 +281,9 @@ class ReliefSession:
             # along the demo torus's rim), so the budget scales each part's own base.
             couple=None if split is not None or p.connect == "push" else self.overlap,
             timings=timings, say=say,
-            hidden=(sc.vis, sc.viewpoint - shift, p.clearance, Vs[:, 2], sc.edges)
-            if p.keep_hidden else None,
-            visible=sc.vis)
+            visible=sc.vis,
+            hidden=(sc.viewpoint - shift, p.clearance, Vs[:, 2], self._uniform_laplacian())
+            if p.keep_hidden else None)
         if self.solver.name == "spectral":
             budget["spectral_compression"] = float(p.spectral_compression)
 
