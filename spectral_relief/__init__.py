@@ -21,15 +21,15 @@ from .mesh import Mesh  # noqa: E402
 
 
 def load(path, **kwargs):
-    """Load a mesh file; see :func:`spectral_relief.io.load`."""
-    from .io import load as _load
+    """Load a mesh file; see :func:`spectral_relief.meshio.io.load`."""
+    from .meshio.io import load as _load
 
     return _load(path, **kwargs)
 
 
 def save(mesh, path, **kwargs):
-    """Save a mesh atomically; see :func:`spectral_relief.io.save`."""
-    from .io import save as _save
+    """Save a mesh atomically; see :func:`spectral_relief.meshio.io.save`."""
+    from .meshio.io import save as _save
 
     return _save(mesh, path, **kwargs)
 

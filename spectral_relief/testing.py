@@ -278,7 +278,7 @@ def ground_region(V, F, n_ground_faces: int, camera, *, margin: int = 2) -> np.n
     ``margin`` pixels away from any other pixel, ``(h, w)`` bool."""
     from scipy.ndimage import binary_erosion
 
-    from .raycast import RayCaster
+    from .geometry.raycast import RayCaster
 
     O, D = camera.rays()
     _, ids = RayCaster(V, F).cast(O, D)

@@ -76,3 +76,27 @@ def grid_mesh():
 
     V, F = grid(8, 8)
     return Mesh(V, F, name="grid")
+
+
+#: Broken mesh files and the words their error message must contain (io and cli tests).
+BAD = {
+    "empty.obj": (b"", "the file is empty"),
+    "garbage.ply": (bytes(range(256)) * 8, "cannot read as PLY"),
+    "garbage.stl": (b"\x00\x01garbage" * 10, "cannot read as STL"),
+    "garbage2.stl": (b"solid x\n" + bytes(range(200)), "no facets"),
+    "garbage.off": (b"OFF\nnonsense here\n", "cannot read as OFF"),
+    "nan.obj": (b"v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n", "NaN, infinite or malformed"),
+    "nan.ply": (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                b"end_header\n0 0 0\n1 0 0\nnan 1 0\n3 0 1 2\n", "NaN, infinite or malformed"),
+    "nan.stl": (b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n"
+                b"vertex nan 1 0\nendloop\nendfacet\nendsolid x\n", "NaN or infinite"),
+    "nofaces.obj": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\n", "no faces"),
+    "range.obj": (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "references vertex 9"),
+    "range.off": (b"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n", "references vertex 9"),
+    "range.ply": (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                  b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                  b"end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n", "bad vertex index"),
+    "mesh.xyz": (b"1 2 3\n", "unknown mesh format"),
+    "noext": (b"1 2 3\n", "unknown mesh format"),
+}

@@ -24,11 +24,11 @@ MESHES = ROOT.parent / "shared" / "meshes"
 def main() -> int:
     import spectral_relief as sr
     from spectral_relief.basrelief import BasReliefParams, bas_relief
-    from spectral_relief.cleanup import repair
-    from spectral_relief.heightfield import heightfield_mesh
+    from spectral_relief.meshops.repairing import repair
+    from spectral_relief.geometry.heightfield import heightfield_mesh
     from spectral_relief.relief import ReliefParams, high_relief, relief_frame
     from spectral_relief.render import eigenvector_sheet, render_mesh, render_sheet, save_png
-    from spectral_relief.spectral import compute_basis
+    from spectral_relief.spectral.compute import compute_basis
 
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "docs" / "images"
     out.mkdir(parents=True, exist_ok=True)
@@ -50,7 +50,7 @@ def main() -> int:
     rb = high_relief(Vb, Fb, params=ReliefParams(k=64, depth=0.1 * float(np.ptp(zb))))
     inp = render_mesh(Vb @ rb.rotation.T, Fb, view="z", light="raking:20", size=size, **ao)
     rel = render_mesh(*rb.surface, view="z", light="raking:20", size=size, **ao)
-    # a view vector points from the object toward the eye (spectral_relief.camera)
+    # a view vector points from the object toward the eye (spectral_relief.geometry.camera)
     obl = render_mesh(*rb.surface, view=(0.6, -0.3, 1.0), light="raking:20", size=size, **ao)
     save_png(render_sheet([inp, rel, obl], ["input (bunny)", "high relief, raking 20 deg",
                                             "relief, oblique view"], columns=3),

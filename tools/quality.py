@@ -45,7 +45,7 @@ sys.path.insert(0, str(ROOT))
 DRIVER = r'''
 import sys, numpy as np
 import spectral_relief as sr
-from spectral_relief.cleanup import repair
+from spectral_relief.meshops.repairing import repair
 from spectral_relief.relief import ReliefParams, high_relief
 mesh, out = sys.argv[1], sys.argv[2]
 V, F = repair(sr.load(mesh))[0]
@@ -74,7 +74,7 @@ def run_version(package_root: Path, mesh: Path, out: Path) -> None:
 def node_heights(V, F, resolution=512):
     """The solid's top at its grid nodes (one ray per node: the top is a height field
     with a vertex per node, so this reads the heights the solid was built with)."""
-    from spectral_relief.raycast import RayCaster
+    from spectral_relief.geometry.raycast import RayCaster
 
     lo, hi = V.min(0), V.max(0)
     ext = np.maximum(hi[:2] - lo[:2], 1e-12)
@@ -89,10 +89,10 @@ def node_heights(V, F, resolution=512):
 
 
 def figures(d) -> dict:
-    from spectral_relief import metrics as M
+    from spectral_relief.relief import metrics as M
     from spectral_relief.relief.attenuation import visible_vertices
     from spectral_relief.relief.quality import dimple_depths, height_grid_figures, needle_count
-    from spectral_relief.topology import unique_edges
+    from spectral_relief.meshops.topology import unique_edges
 
     V, F = d["V"], d["F"]
     Vin = (V - d["T"]) @ d["R"].T * float(d["scale"])
@@ -128,7 +128,7 @@ def figures(d) -> dict:
     top = ms & (hs > hs.min() + 1e-9)  # the relief on the plate
     # Roughness gain as the pipeline reports it (relief --json, the test's figure):
     # the relief surface's front envelope against the input's depth map, both on
-    # the solid's median grid (spectral_relief.solid.front_height_grid).
+    # the solid's median grid (spectral_relief.geometry.solid.front_height_grid).
     rg = height_grid_figures(S, SF, Vin, F)["roughness_gain"]
     return {"normal deviation (deg)": nd, "depth order kept": order, "still visible": still,
             "still visible off the contour": still_off, "roughness gain": rg, "worst dimple (edges)": float(sink.max()) if sink.size else 0.0,

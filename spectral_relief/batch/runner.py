@@ -1,11 +1,9 @@
-"""Running a job on Dask: cluster, submission, results, resume, interrupts.
+"""Running a job on Dask: submission, results, resume, interrupts.
 
-- Local cluster (default): worker processes with one thread each and native
-  thread pools at one thread (``OMP_NUM_THREADS=1`` ...), a memory limit per
-  worker (the nanny restarts a worker above 95 % of it), ``retries`` lost
-  workers tolerated per input, then the input is recorded as failed
-  (``WorkerLost``).  Workers are replaced after ``tasks_per_worker`` inputs or
-  above ``recycle_memory`` (see :mod:`.worker`).
+- Local cluster (default, :mod:`.cluster`): single-threaded worker processes,
+  ``retries`` lost workers tolerated per input, then the input is recorded as
+  failed (``WorkerLost``).  Workers are replaced after ``tasks_per_worker``
+  inputs or above ``recycle_memory`` (see :mod:`.worker`).
 - Existing scheduler (``--scheduler`` / ``[cluster] scheduler``): the workers
   must see the same file system paths and have spectral_relief installed; their
   thread and memory settings are the cluster's own.
@@ -17,8 +15,6 @@
 
 from __future__ import annotations
 
-import logging
-import os
 import signal
 import sys
 import time
@@ -26,19 +22,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from .cluster import child_pids, default_workers, local_cluster, reap_children
 from .inputs import Input, discover, output_names
 from .job import Job
 from .manifest import (MANIFEST_NAME, ManifestWriter, read_manifest, record_is_complete,
                        write_manifest)
 from .worker import is_partial
 
-__all__ = ["run_batch", "local_cluster", "remove_partials", "BatchSummary", "REPORT_NAME", "THUMBS_DIR"]
+__all__ = ["run_batch", "remove_partials", "BatchSummary", "REPORT_NAME", "THUMBS_DIR"]
 
 REPORT_NAME = "report.html"
 THUMBS_DIR = "thumbs"
-#: Environment of local worker processes: one native thread each (DESIGN.md 8).
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-              "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
 
 
 @dataclass
@@ -105,74 +99,6 @@ def remove_partials(folder: Path) -> list[Path]:
     return removed
 
 
-def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2):
-    """A ``distributed.LocalCluster`` set up for batch work (what :func:`run_batch`
-    starts when no scheduler is given): ``n_workers`` processes with one thread
-    each, native thread pools limited to one thread, ``memory`` bytes per worker
-    (the nanny restarts a worker above 95 % of it; default: the machine's memory
-    shared out), a lost worker retried ``retries`` times per input.  The caller
-    closes it.
-    """
-    import dask
-    from distributed import LocalCluster
-
-    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
-    env.update(WORKER_ENV)
-    with dask.config.set({
-        "distributed.nanny.pre-spawn-environ": env,
-        # worker loss: try the input again this many times, then KilledWorker
-        "distributed.scheduler.allowed-failures": retries,
-        # one input at a time per single-threaded worker
-        "distributed.scheduler.worker-saturation": 1.0,
-        # records are tiny: no spilling; pausing could stall the batch, so only
-        # the kill at 95 % of the limit (then a retry elsewhere) remains
-        "distributed.worker.memory.target": False,
-        "distributed.worker.memory.spill": False,
-        "distributed.worker.memory.pause": False,
-        "distributed.worker.memory.terminate": 0.95,
-    }):
-        from .worker import MainThreadImports
-
-        # each worker process imports pymeshlab in its main thread when it starts
-        # (restarts included), before any task: imported in a task thread it
-        # corrupts the heap at exit (docs/architecture.md, "Reliability")
-        cluster = _recycling_cluster_class(LocalCluster)(
-            n_workers=n_workers, threads_per_worker=1, processes=True,
-            plugins={MainThreadImports()}, memory_limit=memory if memory else "auto",
-            dashboard_address=None, silence_logs=logging.ERROR, env=dict(WORKER_ENV))
-    return cluster
-
-
-def _recycling_cluster_class(LocalCluster):
-    """``LocalCluster`` whose nannies are not closed when their worker goes away.
-
-    A recycled worker (:func:`.worker._recycle_if_used_up`) exits, and its
-    nanny starts a fresh process under the same name.  ``SpecCluster`` also
-    starts a timer per removed worker (``distributed.deploy.lost-worker-timeout``,
-    15 s) that closes the *nanny* for good when no worker of that name is
-    registered when it fires.  With recycling every few inputs, a timer from
-    an earlier removal fired during a later restart gap and closed a nanny:
-    the cluster shrank to one worker (seen in CI on a loaded machine,
-    ``test_worker_recycling``).  Here a removed worker is only dropped from
-    the cluster's view; the nanny, which restarts it, stays.
-    """
-    from distributed.deploy.cluster import Cluster
-
-    class BatchCluster(LocalCluster):
-        def _update_worker_status(self, op, msg):
-            Cluster._update_worker_status(self, op, msg)
-
-    return BatchCluster
-
-
-def _default_workers(job: Job, n_inputs: int) -> int:
-    n = os.cpu_count() or 1
-    if job.memory:
-        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-        n = min(n, max(1, int(total * 0.8 // job.memory)))
-    return max(1, min(n, n_inputs))
-
-
 def _lost_record(task: dict, exc: BaseException, retries: int) -> dict:
     from distributed import KilledWorker
 
@@ -230,7 +156,7 @@ def run_batch(job: Job, *, scheduler: str | None = None, workers: int | None = N
     ParameterError
         When the inputs cannot be found or outputs would collide.
     """
-    from ..commands._common import progress_enabled
+    from ..cli.common import progress_enabled
 
     t0 = time.perf_counter()
     inputs = discover(job)
@@ -314,8 +240,8 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
         if address:
             client = Client(address, timeout="30s")
         else:
-            n_workers = workers or job.workers or _default_workers(job, len(todo))
-            before = _child_pids()
+            n_workers = workers or job.workers or default_workers(job, len(todo))
+            before = child_pids()
             cluster = local_cluster(n_workers, memory=job.memory, retries=job.retries)
             client = Client(cluster)
         n_workers = n_workers or len(client.scheduler_info().get("workers", {}))
@@ -367,7 +293,7 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
                 cluster.close()
                 # a worker hit by the same Ctrl-C may still be finishing its task
                 # (renaming outputs); it must be gone before the clean-up below
-                _reap_children(before)
+                reap_children(before)
             if futures:
                 on_disk = read_manifest(mpath)
 
@@ -382,36 +308,6 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
             if old_handler is not None:
                 signal.signal(signal.SIGINT, old_handler)
     return interrupted, n_workers, n_ok + n_failed
-
-
-def _child_pids() -> set[int]:
-    import psutil
-
-    return {c.pid for c in psutil.Process().children(recursive=True)}
-
-
-def _reap_children(before: set[int], timeout: float = 10.0) -> None:
-    """Wait for the worker processes started since ``before`` to end (kill them
-    after ``timeout``); multiprocessing's resource tracker is left alone."""
-    import psutil
-
-    procs = []
-    for c in psutil.Process().children(recursive=True):
-        if c.pid in before:
-            continue
-        try:
-            if any("resource_tracker" in part for part in c.cmdline()):
-                continue
-        except psutil.Error:
-            continue
-        procs.append(c)
-    _, alive = psutil.wait_procs(procs, timeout=timeout)
-    for c in alive:
-        try:
-            c.kill()
-        except psutil.Error:
-            pass
-    psutil.wait_procs(alive, timeout=5)
 
 
 def _main_thread() -> bool:

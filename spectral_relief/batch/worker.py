@@ -1,7 +1,7 @@
 """What runs on a Dask worker: the job's steps on one input file.
 
 Each step is a sub-command of the CLI run in-process
-(``spectral_relief.cli.cli.main(args=[NAME, INPUT, "-o", OUT, ...opts, "--json"])``)
+(``spectral_relief.cli.registry.steps_group().main(args=[NAME, INPUT, "-o", OUT, ...opts, "--json"])``)
 with stdout captured: its JSON report becomes the step's metrics.  The
 package's errors (and any other exception) mean "failed on this input": the
 task returns a failed record instead of raising, so Dask does not retry it.
@@ -42,7 +42,7 @@ def main_thread_setup() -> None:
     in threads").  Importing pymeshlab in the main thread first gives those
     objects a thread that lives as long as the process.
     """
-    from .. import _meshlab
+    from ..meshio import meshlab as _meshlab
 
     _meshlab.pymeshlab()
 
@@ -59,7 +59,7 @@ class MainThreadImports(_worker_plugin_base()):
     """Dask worker plugin: :func:`main_thread_setup` on each worker, before any task.
 
     A worker plugin's ``setup`` runs on the worker's event loop, which is the
-    worker process's main thread.  :func:`..runner.local_cluster` gives it to
+    worker process's main thread.  :func:`.cluster.local_cluster` gives it to
     every worker it starts (``Worker(plugins=...)``, restarts included).  For
     workers of an external scheduler, start them with this plugin, or
     ``client.register_plugin(MainThreadImports())``.
@@ -99,13 +99,13 @@ def _invoke(args: list[str]) -> tuple[dict | None, str | None, str | None, str]:
     """
     import click
 
-    from ..cli import cli
+    from ..cli.registry import steps_group
     from ..errors import SpectralReliefError
 
     out, err = io.StringIO(), io.StringIO()
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            rv = cli.main(args=args, prog_name="spectral-relief", standalone_mode=False)
+            rv = steps_group().main(args=args, prog_name="spectral-relief", standalone_mode=False)
     except SpectralReliefError as exc:
         return None, type(exc).__name__, _one_line(str(exc)) or type(exc).__name__, err.getvalue()
     except click.ClickException as exc:
@@ -153,7 +153,7 @@ def process_input(task: dict) -> dict:
     global _TASKS_DONE
     _recycle_if_used_up(task)
     if task.get("memory_limit"):
-        from ..memory import LIMIT_ENV
+        from ..operators.memory import LIMIT_ENV
 
         # the commands' memory guards compare their estimates with this limit
         os.environ[LIMIT_ENV] = str(int(task["memory_limit"]))
@@ -232,7 +232,7 @@ def write_thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict, *
     note it (``record[key + "_error"]``)."""
     try:
         from .. import render
-        from ..io import load
+        from ..meshio.io import load
     except ImportError as exc:
         record[f"{key}_error"] = f"no renderer: {exc}"
         return

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validate import check_mesh_arrays
+from ..mesh import check_mesh_arrays
 from .codec import Decoded, Encoded, coefficient_order, decode_srz, encode, faces_hash
 from .format import MAGIC, VERSION, Header, read_srz
 from .metrics import kg_error, rms_error
@@ -47,7 +47,7 @@ def compress(V, F, path, *, k: int, bits: int = 12, patch_size: int = 300,
         ``reconstruction``, ``faces``, ``permutation`` (arrays, decoded
         order).
     """
-    from ..io import atomic_path
+    from ..meshio.io import atomic_path
 
     V, F = check_mesh_arrays(V, F)
     enc = encode(V, F, k=k, bits=bits, patch_size=patch_size, connectivity=connectivity)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import check_mesh_arrays
+from ..mesh import check_mesh_arrays
 from ..errors import MeshFileError, ParameterError
 from .coder import decode_chunk, encode_chunk
 from .connectivity import decode_connectivity, encode_connectivity

@@ -34,7 +34,7 @@ def kg_error(V, V2, F) -> float:
     ``GL`` is the geometric Laplacian with inverse-edge-length weights (each
     mesh with its own lengths); norms are Frobenius norms over all vertices.
     """
-    from ..topology import unique_edges
+    from ..meshops.topology import unique_edges
 
     V = np.asarray(V, float)
     V2 = np.asarray(V2, float)

@@ -25,7 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ParameterError
-from ..topology import unique_edges
+from ..meshops.topology import unique_edges
 
 __all__ = ["partition", "PatchBases", "patch_bases", "coefficients_per_patch", "MAX_PATCH_SIZE"]
 
@@ -64,7 +64,7 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
     patch_size : int
         Largest number of vertices in a patch, 16..4096.
     edges : (e, 2) int array, optional
-        :func:`spectral_relief.topology.unique_edges` of ``F``, when already computed.
+        :func:`spectral_relief.meshops.topology.unique_edges` of ``F``, when already computed.
 
     Returns
     -------

@@ -16,7 +16,8 @@ factorisation or basis) for many solves:
 
 from .finish import ReliefResult
 from .params import SESSION_FIELDS, ReliefParams
-from .scene import auto_view, relief_frame
+from ..geometry.autoview import auto_view
+from .scene import relief_frame
 from .session import ReliefSession, high_relief
 
 __all__ = ["ReliefParams", "ReliefResult", "ReliefSession", "high_relief", "relief_frame",

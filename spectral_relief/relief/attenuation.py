@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import check_mesh_arrays
+from ..mesh import check_mesh_arrays
 from ..errors import ParameterError
 
 __all__ = ["visible_vertices", "cluster_xy", "attenuation_points", "migration_factors",
@@ -39,7 +39,7 @@ def visible_vertices(V, F, viewpoint, *, tol: float = 1e-4, caster=None,
         Tolerance as a fraction of the bounding-box diagonal: a vertex is
         visible when the first hit along the ray from the viewpoint lies no
         more than ``tol * diagonal`` before the vertex.
-    caster : spectral_relief.raycast.RayCaster, optional
+    caster : spectral_relief.geometry.raycast.RayCaster, optional
         A caster built on ``(V, F)``, to reuse.
     vertices : (q,) int array, optional
         Test only these vertices (one ray each); the answer for each is the
@@ -50,7 +50,7 @@ def visible_vertices(V, F, viewpoint, *, tol: float = 1e-4, caster=None,
     (n,) bool array, or (q,) with ``vertices``
         Unreferenced vertices are never visible.
     """
-    from ..raycast import RayCaster
+    from ..geometry.raycast import RayCaster
 
     V, F = check_mesh_arrays(V, F)
     u = np.asarray(viewpoint, dtype=np.float64).reshape(3)

@@ -145,7 +145,7 @@ def overlap_pairs(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np.ndar
     sampled (at most ``samples``), and each ordered part pair keeps at most
     ``per_pair`` of its pairs, spread over the overlap (the closest gaps first).
     """
-    from ..raycast import RayCaster
+    from ..geometry.raycast import RayCaster
 
     vi = np.flatnonzero(vis)
     if vi.size > samples:

@@ -73,7 +73,7 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     the system is factored directly (a fraction of a second there).  Above,
     it is solved in the span of a proxy's hat functions: ``P`` interpolates
     barycentrically from a vertex-clustered proxy of about ``proxy_vertices``
-    vertices (:mod:`spectral_relief.prolongation`), and ``b = P b_c`` with
+    vertices (:mod:`spectral_relief.spectral.prolongation`), and ``b = P b_c`` with
     ``(P^T (M + t L) P) b_c = P^T M z`` (Galerkin: the best base in that span
     for the heat energy).  The proxy's edges are about a quarter of the
     smoothing length, so the base it can hold is the one the rule asks for,
@@ -93,8 +93,8 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     info : dict
         ``method`` and, for the proxy, its size.
     """
-    from ..laplacian import laplacian
-    from ..solve import factorize
+    from ..operators.laplacian import laplacian
+    from ..operators.solve import factorize
 
     diag = float(np.linalg.norm(V.max(0) - V.min(0)))
     t = (detail_scale * diag) ** 2
@@ -111,7 +111,7 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     rhs = np.asarray(M.diagonal()) * z
     if n <= DIRECT_MAX_N:
         return factorize(A, backend=backend).solve(rhs), {"method": "direct"}
-    from ..prolongation import build_proxy, prolongation_matrix
+    from ..spectral.prolongation import build_proxy, prolongation_matrix
 
     proxy = build_proxy(V, F, target_vertices=proxy_vertices, method="clustering")
     P = prolongation_matrix(V, proxy.vertices, proxy.faces)

@@ -140,10 +140,10 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     Returns ``(Xc, clip, surface, solid, grid, budget_info)``: the
     compressed relief on the scene's vertices, the clip, the surface and
     solid in output units, the solid's height grid
-    (:func:`~spectral_relief.solid.front_height_grid`, None without a solid)
+    (:func:`~spectral_relief.geometry.solid.front_height_grid`, None without a solid)
     and what the budget did.
     """
-    from ..solid import clip_at_plane, front_height_grid, relief_solid
+    from ..geometry.solid import clip_at_plane, front_height_grid, relief_solid
 
     clock = time.perf_counter
     t0 = clock()

@@ -64,7 +64,7 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
         moves smoothly (:func:`_spread_moves`); 0: none.
     L_uniform : (s, s) sparse matrix, optional
         The graph Laplacian of ``F``
-        (:func:`~spectral_relief.laplacian.uniform_laplacian`), when known: the
+        (:func:`~spectral_relief.operators.laplacian.uniform_laplacian`), when known: the
         spread uses it (built here otherwise).
 
     Returns
@@ -74,8 +74,8 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
     moved : int
         Number of hidden vertices moved.
     """
-    from ..prolongation import barycentric_coordinates
-    from ..raycast import RayCaster
+    from ..spectral.prolongation import barycentric_coordinates
+    from ..geometry.raycast import RayCaster
 
     n = X.shape[0]
     seen_face = vis[F]
@@ -195,8 +195,8 @@ def _spread_moves(X: np.ndarray, out: np.ndarray, F: np.ndarray, fixed: np.ndarr
     rings of a moved one take the harmonic interpolation of the moves (zero
     at visible vertices and beyond the rings), each along its own ray.
     """
-    from ..laplacian import uniform_laplacian
-    from .._backends import factorize
+    from ..operators.laplacian import uniform_laplacian
+    from ..operators.solve import factorize
 
     dist = np.linalg.norm(out - eye, axis=1) - np.linalg.norm(X - eye, axis=1)  # >= 0
     L = (uniform_laplacian(X, F) if L is None else L).tocsr()

@@ -63,7 +63,7 @@ class ReliefParams:
         sequence (seed: ``s_i = [1, 1, beta_i]``).
     view : str or (3,) floats, default "auto"
         The side the viewer stands on, in the input's coordinates
-        (:mod:`spectral_relief.camera`: a view vector points from the object
+        (:mod:`spectral_relief.geometry.camera`: a view vector points from the object
         toward the eye, in every command): ``auto`` (the axis of least extent,
         facing the side that shows more area), a named view (``front`` = the
         eye on +z looking along -z, ``back``, ``left``, ``right``, ``top``,

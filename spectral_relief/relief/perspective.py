@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._validate import as_vertices
+from ..mesh import as_vertices
 from ..errors import ParameterError
 
 __all__ = ["forced_perspective", "vanishing_point_for_strength"]

@@ -70,7 +70,7 @@ def adjacency(n: int, E: np.ndarray) -> sp.csr_matrix:
 
 
 def _adjacency(n: int, F: np.ndarray) -> sp.csr_matrix:
-    from ..topology import unique_edges
+    from ..meshops.topology import unique_edges
 
     return adjacency(n, unique_edges(F))
 
@@ -99,9 +99,9 @@ def height_grid_figures(surface_V: np.ndarray, surface_F: np.ndarray, input_V: n
                         input_F: np.ndarray, *, resolution: int = 512, relief_grid=None) -> dict:
     """Roughness of the relief's front envelope against the input's depth map
     from the same view (both ray cast along -z on a grid of ``resolution``
-    points on the long side, :func:`~spectral_relief.solid.front_height_grid`),
+    points on the long side, :func:`~spectral_relief.geometry.solid.front_height_grid`),
     and the relief's needle count (``relief_grid``: the solid's grid, when made)."""
-    from ..solid import front_height_grid
+    from ..geometry.solid import front_height_grid
 
     hr, mr, _, _ = front_height_grid(surface_V, surface_F, resolution) if relief_grid is None \
         else relief_grid

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import metrics as _m
+from . import metrics as _m
 from .attenuation import visible_vertices
 from .quality import adjacency, dimple_depths, height_grid_figures
 

@@ -11,13 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import check_mesh_arrays
-from ..camera import view_basis
+from ..mesh import check_mesh_arrays
+from ..geometry.autoview import auto_view
+from ..geometry.camera import view_basis
 from ..errors import MeshError, ParameterError
 from .attenuation import visible_vertices
 from .perspective import _point, forced_perspective, vanishing_point_for_strength
 
-__all__ = ["Scene", "prepare_scene", "place_plane", "relief_frame", "auto_view", "denoise_depth"]
+__all__ = ["Scene", "prepare_scene", "place_plane", "relief_frame", "denoise_depth"]
 
 # Below this share of the outline's size the scene has no depth to carve.
 FLAT_TOL = 1e-6
@@ -28,54 +29,6 @@ def relief_frame(view) -> np.ndarray:
     input's coordinates; z points from the object toward the eye."""
     forward, right, up = view_basis(view)
     return np.stack([right, up, -forward])
-
-
-def auto_view(V: np.ndarray, F: np.ndarray, *, samples: int = 20000, seed: int = 0) -> tuple[str, dict]:
-    """The view ``auto`` stands for: the bounding-box axis of least extent,
-    facing the side that shows more surface.
-
-    Of the two sides of that axis, the one whose visible vertices (sampled,
-    ray cast from far away on that side) carry more area wins; a tie keeps
-    the + side.
-
-    Returns
-    -------
-    view : str
-        A named view (``front``, ``back``, ``right``, ...).
-    info : dict
-        The extents and the visible area from each side.
-    """
-    from ..laplacian import mass_matrix
-
-    used = np.zeros(V.shape[0], bool)
-    used[F.reshape(-1)] = True
-    lo, hi = V[used].min(0), V[used].max(0)
-    ext = hi - lo
-    axis = int(np.argmin(ext))
-    names = (("right", "left"), ("top", "bottom"), ("front", "back"))[axis]
-    area = np.asarray(mass_matrix(V, F, kind="barycentric").diagonal())
-    rng = np.random.default_rng(seed)
-    idx = np.flatnonzero(used)
-    if idx.size > samples:
-        idx = np.sort(rng.choice(idx, samples, replace=False))
-    from ..raycast import RayCaster
-
-    caster = RayCaster(V, F)
-    diag = float(np.linalg.norm(ext))
-    centre = 0.5 * (lo + hi)
-    shown = []
-    for sign in (1.0, -1.0):
-        eye = np.zeros(3)
-        eye[axis] = sign
-        u = centre + eye * (0.5 * ext[axis] + 50.0 * diag)
-        D = V[idx] - u
-        t, _ = caster.cast(np.broadcast_to(u, D.shape), D)
-        dist = np.linalg.norm(D, axis=1)
-        vis = t >= 1.0 - 1e-4 * diag / np.maximum(dist, 1e-300)
-        shown.append(float(area[idx][vis].sum()))
-    pick = 0 if shown[0] >= shown[1] * (1 - 1e-9) else 1
-    return names[pick], {"extent": ext.tolist(), "axis": "xyz"[axis],
-                         "visible_area": {names[0]: shown[0], names[1]: shown[1]}}
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,7 +64,7 @@ class Scene:
     nparts, nparts_all, dropped_parts : int
     keep_v : (n,) bool array
     edges : (e, 2) int array
-        The undirected edges of ``faces`` (:func:`~spectral_relief.topology.unique_edges`).
+        The undirected edges of ``faces`` (:func:`~spectral_relief.meshops.topology.unique_edges`).
     edge_length : float
         Median edge length of the kept faces.
     timings : dict
@@ -226,7 +179,7 @@ def prepare_scene(V, F, *, view="auto", viewpoint=None, perspective: bool = True
 
     # Parts: edge-connected components of the faces (as MeshLab counts them);
     # parts with no visible vertex are dropped.
-    from ..topology import edges_and_face_components, unique_edges
+    from ..meshops.topology import edges_and_face_components, unique_edges
 
     t0 = clock()
     say("parts")

@@ -16,7 +16,7 @@ from typing import Callable
 
 import numpy as np
 
-from .. import metrics as _m
+from . import metrics as _m
 from ..errors import ParameterError
 from .constraints import (_depth_ratio, anchor_lost_parts, attenuation_constraints,
                           nearest_pseudo_edges, order_pseudo_edges, overlap_pairs,
@@ -34,7 +34,7 @@ _FIXED = tuple(f for f in ReliefParams.field_names() if f not in SESSION_FIELDS)
 def relief_laplacian(Vs: np.ndarray, Fs: np.ndarray, kind: str, edges=None):
     """The operator of the differential coordinates (``ReliefParams.laplacian``);
     ``edges``: the unique edges of ``Fs``, when known (the uniform one uses them)."""
-    from ..laplacian import cotangent_laplacian, uniform_laplacian
+    from ..operators.laplacian import cotangent_laplacian, uniform_laplacian
 
     if kind == "uniform":
         return uniform_laplacian(Vs, Fs, edges=edges)
@@ -143,7 +143,7 @@ class ReliefSession:
         if self.params.laplacian == "uniform":
             return self.L
         if self._Lu is None:
-            from ..laplacian import uniform_laplacian
+            from ..operators.laplacian import uniform_laplacian
 
             self._Lu = uniform_laplacian(self.scene.deformed, self.scene.faces,
                                          edges=self.scene.edges)
@@ -320,7 +320,7 @@ def high_relief(V, F, *, params: ReliefParams | None = None,
     V : (n, 3) float array
     F : (m, 3) int array
         The scene, in any placement (see ``params.view``); repair it first
-        (:func:`spectral_relief.cleanup.repair`) when it has defects.
+        (:func:`spectral_relief.meshops.repairing.repair`) when it has defects.
     params : ReliefParams, optional
         Defaults give a relief with 64 attenuation points, soft constraints
         and forced perspective, seen from the side ``auto`` picks.

@@ -10,7 +10,7 @@ their vertices, so every solver changes depth only.
   operator per mesh, hard and soft constraints solved exactly through the
   Green's functions of the constrained vertices.
 - :class:`DirectSolver`: a factorisation of the constrained system for each
-  set of constrained vertices (:class:`~spectral_relief.solve.ConstrainedSolver`),
+  set of constrained vertices (:class:`~spectral_relief.operators.solve.ConstrainedSolver`),
   the reference the exact solver is tested against.
 - :class:`~spectral_relief.relief.spectral_solver.SpectralSolver`: a truncated
   spectral basis.
@@ -49,7 +49,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ..errors import ParameterError, SolverError
-from ..solve import ConstrainedSolver, factorize
+from ..operators.solve import ConstrainedSolver, factorize
 from .constraints import Constraints, PseudoEdges
 from .params import ReliefParams
 
@@ -68,13 +68,13 @@ def operator_components(L: sp.csr_matrix) -> tuple[int, np.ndarray]:
 def exact_fits_in_memory(n: int) -> tuple[bool, int]:
     """Whether an exact-solver relief of ``n`` vertices fits in memory.
 
-    The estimate is :func:`spectral_relief.memory.estimate_relief` (the CHOLMOD
+    The estimate is :func:`spectral_relief.operators.memory.estimate_relief` (the CHOLMOD
     factor of the grounded operator, the scene and the Green's functions);
     it fits when it takes at most 70 % of
-    :func:`spectral_relief.memory.available_memory` (the machine, or a batch
+    :func:`spectral_relief.operators.memory.available_memory` (the machine, or a batch
     worker's limit).  Returns ``(fits, estimate in bytes)``.
     """
-    from ..memory import available_memory, estimate_relief
+    from ..operators.memory import available_memory, estimate_relief
 
     est = estimate_relief(n, solver="exact")
     return est <= 0.7 * available_memory()[0], est
@@ -138,7 +138,7 @@ class ExactSolver:
     L : (s, s) sparse matrix
         The relief operator (PSD; its null space one constant per component).
     backend : str
-        Sparse direct backend (:func:`~spectral_relief.solve.factorize`).
+        Sparse direct backend (:func:`~spectral_relief.operators.solve.factorize`).
     resolve : bool, default False
         Keep, for each set of rows, what a re-solve with new targets or
         weights needs (for soft constraints a second block of solves,

@@ -2,7 +2,7 @@
 
 The relief is written ``V' = V + Phi Y`` with ``Phi`` (n x m) a low-frequency
 basis (the mesh's own eigenbasis, or one lifted from a decimated proxy,
-:mod:`spectral_relief.prolongation`); the detail the basis cannot hold is
+:mod:`spectral_relief.spectral.prolongation`); the detail the basis cannot hold is
 kept as it is and only the low frequencies move.  The solve minimises the
 seed's soft energy (the exact solver's ``constraints="soft"``) restricted to
 the subspace, with the attenuation points as weighted rows:
@@ -36,7 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ParameterError, SolverError
-from ..subspace import Subspace, ritz, spectral_depth_split
+from ..spectral.subspace import Subspace, ritz, spectral_depth_split
 from .constraints import Constraints, PseudoEdges
 
 __all__ = ["ReducedSystem", "SpectralSolver", "EXACT_BASIS_MAX_N"]
@@ -135,9 +135,9 @@ class SpectralSolver:
     basis : {"auto", "exact", "proxy"}
     basis_size : int
     proxy_vertices, proxy_method :
-        See :func:`spectral_relief.prolongation.lifted_subspace`.
+        See :func:`spectral_relief.spectral.prolongation.lifted_subspace`.
     cache :
-        Passed to :func:`spectral_relief.spectral.compute_basis`.
+        Passed to :func:`spectral_relief.spectral.basis.compute_basis`.
     space : Subspace, optional
         A basis on ``(V, F)`` to use instead of computing one.
 
@@ -154,7 +154,7 @@ class SpectralSolver:
     def __init__(self, V, F, sub, Vs0, Fs, L, *, laplacian: str = "uniform", basis: str = "auto",
                  basis_size: int = 300, proxy_vertices: int = 20000,
                  proxy_method: str = "clustering", cache=None, space: Subspace | None = None):
-        from ..laplacian import cotangent_laplacian, mass_matrix
+        from ..operators.laplacian import cotangent_laplacian, mass_matrix
 
         t0 = time.perf_counter()
         self.L = L
@@ -169,14 +169,14 @@ class SpectralSolver:
                 raise ParameterError(f"the basis has {space.n} rows, the mesh {V.shape[0]} vertices")
             space = space.restrict(sub)
         elif kind == "exact":
-            from ..spectral import compute_basis
+            from ..spectral.compute import compute_basis
 
             if m > n_used:
                 raise ParameterError(f"basis_size {m} exceeds the {n_used} vertices")
             space = Subspace.from_basis(compute_basis(V, F, m, laplacian=laplacian,
                                                       cache=cache)).restrict(sub)
         else:
-            from ..prolongation import lifted_subspace
+            from ..spectral.prolongation import lifted_subspace
 
             space = lifted_subspace(Vs0, Fs, m, laplacian=laplacian, L=L,
                                     proxy_vertices=proxy_vertices, method=proxy_method)
@@ -263,7 +263,7 @@ class SpectralSolver:
         """
         from scipy.spatial import cKDTree
 
-        from ..solve import factorize
+        from ..operators.solve import factorize
 
         L = self.L
         n = D.size

@@ -4,7 +4,7 @@ Images are ray cast on the CPU through open3d's ``RaycastingScene`` (Embree),
 with per-pixel normals, shadow rays, optional ambient occlusion and
 anti-aliasing by supersampling edge pixels (:mod:`.raytrace`): no GPU stack,
 no display, the same pixels on every run.  Cameras and the named views come
-from :mod:`spectral_relief.camera`.  open3d's Filament rasteriser survives as
+from :mod:`spectral_relief.geometry.camera`.  open3d's Filament rasteriser survives as
 :class:`FilamentRenderer` (:mod:`.filament`) for comparison; the interactive
 ``view`` command uses open3d's own window.
 
@@ -13,10 +13,11 @@ Public API: :func:`render_mesh`, :class:`Renderer`, :func:`save_png`,
 :func:`silhouette_mask`, :func:`distance_to_mesh`.
 """
 
-from ..camera import Camera, fit_camera
+from ..geometry.camera import Camera, fit_camera
 from .filament import FilamentRenderer
 from .images import eigenvector_sheet, render_sheet, save_png
-from .raytrace import DEFAULT_COLOR, Renderer, render_mesh, shared_renderer, silhouette_mask
+from .prepared import DEFAULT_COLOR
+from .raytrace import Renderer, render_mesh, shared_renderer, silhouette_mask
 from .shading import (_Light, distance_to_mesh, mean_curvature, parse_light,  # noqa: F401
                       vertex_normals, vertex_shading)
 

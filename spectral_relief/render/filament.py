@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validate import check_mesh_arrays
+from ..mesh import check_mesh_arrays
 from ..errors import ParameterError, RenderError
-from ..camera import Camera, fit_camera
-from ..camera import image_size as _size
-from .raytrace import material
+from ..geometry.camera import Camera, fit_camera
+from ..geometry.camera import image_size as _size
+from .prepared import material
 from .shading import vertex_shading
 
 __all__ = ["FilamentRenderer", "worker_camera"]
@@ -54,7 +54,7 @@ def _env_float(name: str, default: float) -> float:
 class FilamentRenderer:
     """An offscreen renderer, started once per process and reused for many images.
 
-    Caches a worker subprocess (:mod:`spectral_relief._render_worker`) that has
+    Caches a worker subprocess (:mod:`spectral_relief.render.worker`) that has
     imported open3d, created Filament's engine and one ``OffscreenRenderer`` of
     the current image size, and drawn a first frame: that start-up is what
     costs seconds, and is paid once.  A request for another image size, a
@@ -102,7 +102,7 @@ class FilamentRenderer:
         self._log = tempfile.TemporaryFile()
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "spectral_relief._render_worker", str(size[0]), str(size[1])],
+                [sys.executable, "-m", "spectral_relief.render.worker", str(size[0]), str(size[1])],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._log, env=env,
                 close_fds=True)
         except OSError as exc:
@@ -259,7 +259,7 @@ class FilamentRenderer:
                     colorbar_label: str | None = None, camera: Camera | None = None,
                     up=None) -> np.ndarray:
         """Render a mesh to an ``(h, w, 3)`` uint8 image; see :func:`render_mesh`."""
-        from ..colormap import apply_cmap, colorbar_panel
+        from .colormap import apply_cmap, colorbar_panel
 
         V, F = check_mesh_arrays(V, F)
         if F.shape[0] == 0:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..camera import Camera
+from ..geometry.camera import Camera
 from .lighting import SPEC_EXPONENT, SPEC_WEIGHT, LightRig, ambient_occlusion, modulate
 
 __all__ = ["shade", "base_colours", "power", "gather_planar"]
@@ -29,7 +29,7 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     Parameters
     ----------
     sc : the renderer's scene
-        Its ``caster`` (:class:`~spectral_relief.raycast.RayCaster`), ``faces``
+        Its ``caster`` (:class:`~spectral_relief.geometry.raycast.RayCaster`), ``faces``
         table ``(m, 12)`` (face normal, ``n0``, ``n1 - n0``, ``n2 - n0``), ``F``
         and ``radius``.
     camera : Camera
@@ -206,7 +206,7 @@ def power(x: np.ndarray, p: float) -> np.ndarray:
 
 def base_colours(sc, mat, fid: np.ndarray, uv: np.ndarray, h: np.ndarray) -> np.ndarray:
     """Unlit colours of the hits: ``(3,)`` for a plain material, else planar ``(3, q)``."""
-    from ..colormap import apply_cmap
+    from .colormap import apply_cmap
 
     if mat.scalars is None and mat.colors.ndim == 1:
         return mat.colors.astype(np.float32)

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .._validate import check_mesh_arrays
+from ..mesh import check_mesh_arrays
 from ..errors import ParameterError
-from ..camera import fit_camera
+from ..geometry.camera import fit_camera
 from .raytrace import Renderer, shared_renderer
 
 __all__ = ["save_png", "render_sheet", "eigenvector_sheet"]
@@ -73,7 +73,7 @@ def render_sheet(images, labels=None, *, columns: int | None = None, pad: int = 
     """
     from PIL import Image, ImageDraw
 
-    from ..colormap import _font
+    from .colormap import _font
 
     imgs = [np.asarray(im) for im in images]
     if not imgs:
@@ -139,7 +139,7 @@ def eigenvector_sheet(V, F, eigenvectors, indices, *, eigenvalues=None, view="z"
     -------
     (H, W, 3) uint8 array
     """
-    from ..colormap import scalar_range
+    from .colormap import scalar_range
 
     V, F = check_mesh_arrays(V, F)
     Phi = np.asarray(eigenvectors, dtype=np.float64)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera import Camera
+from ..geometry.camera import Camera
 from .shading import _Light, _light_dir, parse_light
 
 __all__ = ["LightRig", "light_rig", "ao_directions", "onb", "ambient_occlusion", "modulate"]
@@ -123,7 +123,7 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
 
     Parameters
     ----------
-    caster : spectral_relief.raycast.RayCaster
+    caster : spectral_relief.geometry.raycast.RayCaster
     P, Ng : (3, r) float32 arrays
         Planar ray origins (just off the surface, relative to the caster's centre)
         and the unit face normals the pattern's hemisphere turns around.

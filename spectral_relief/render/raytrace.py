@@ -1,7 +1,7 @@
 """The ray-cast renderer: per-pixel shading, shadow rays, ambient occlusion, on the CPU.
 
 Each image is cast through open3d's ``RaycastingScene`` (Embree) via
-:class:`spectral_relief.raycast.RayCaster`: one primary ray per pixel centre
+:class:`spectral_relief.geometry.raycast.RayCaster`: one primary ray per pixel centre
 (only where the mesh's bounding box projects; the rest is background; in
 tiles of :data:`TILE` x :data:`TILE` pixels), then, for the pixels on an edge
 (silhouette, shadow border, a jump in colour that a smooth gradient does not
@@ -20,98 +20,23 @@ from __future__ import annotations
 
 import functools
 import threading
-import zlib
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validate import check_mesh_arrays
-from ..camera import Camera, fit_camera, image_size
+from ..mesh import check_mesh_arrays
+from ..geometry.camera import Camera, image_size
 from ..errors import ParameterError
 from .hits import shade
 from .lighting import light_rig
-from .shading import vertex_normals
+from .prepared import Material, PreparedMesh, material, mesh_key, prepare_mesh, validated_dtypes
 
-__all__ = ["Renderer", "render_mesh", "shared_renderer", "silhouette_mask", "material",
-           "DEFAULT_COLOR"]
+__all__ = ["Renderer", "render_mesh", "shared_renderer", "silhouette_mask"]
 
-#: The plain material colour: a light clay, so that shading reads.
-DEFAULT_COLOR = (0.86, 0.84, 0.80)
 #: A pixel is re-sampled when its colour's second difference along a row or a column
 #: exceeds this (0-1 units, channel sum), or it differs from a neighbour in coverage or shadow.
 EDGE_CONTRAST = 0.08
 #: Rays are cast in tiles of TILE x TILE pixels (cache locality in Embree's tree).
 TILE = 16
-
-
-@dataclass(frozen=True)
-class _Scene:
-    """A mesh ready for rendering: its ray caster and normals."""
-
-    key: tuple
-    V: np.ndarray
-    F: np.ndarray
-    caster: object
-    faces: np.ndarray  # (m, 12) float32: face normal, n0, n1 - n0, n2 - n0 (one row a face)
-    radius: float
-    lo: np.ndarray  # bounding box
-    hi: np.ndarray
-    cameras: dict = field(default_factory=dict, compare=False)  # fitted, by their arguments
-
-    def fit_camera(self, **kw) -> Camera:
-        """:func:`~spectral_relief.camera.fit_camera` of the mesh, kept for the next image
-        with the same keywords (framing a 2M-vertex mesh costs a pass over its vertices)."""
-        key = repr(sorted((k, np.asarray(v).tolist() if isinstance(v, (list, tuple, np.ndarray))
-                           else v) for k, v in kw.items()))
-        cam = self.cameras.get(key)
-        if cam is None:
-            if len(self.cameras) >= 16:
-                self.cameras.clear()
-            cam = self.cameras[key] = fit_camera(self.V, **kw)
-        return cam
-
-
-@dataclass(frozen=True)
-class _Material:
-    colors: np.ndarray | None = None      # (n, 3) per vertex, or (3,) plain
-    scalars: np.ndarray | None = None     # (n,) per vertex, through cmap
-    cmap: str = "viridis"
-    vmin: float = 0.0
-    vmax: float = 1.0
-
-
-def _mesh_key(V: np.ndarray, F: np.ndarray) -> tuple:
-    # Content, not identity: a caller may rebuild equal arrays.  F is sampled
-    # (every 61st index): faces rarely change without the vertices changing.
-    v = np.ascontiguousarray(V)
-    f = np.ascontiguousarray(F.reshape(-1)[::61])
-    return (V.shape, F.shape, zlib.crc32(memoryview(v).cast("B")),
-            zlib.crc32(memoryview(f).cast("B")))
-
-
-def _validated_dtypes(V, F) -> bool:
-    """Whether ``V`` and ``F`` already have the dtypes and layout that validation returns."""
-    return (isinstance(V, np.ndarray) and isinstance(F, np.ndarray) and V.dtype == np.float64
-            and F.dtype == np.int64 and V.ndim == 2 and F.ndim == 2
-            and V.flags.c_contiguous and F.flags.c_contiguous)
-
-
-def _build_scene(V: np.ndarray, F: np.ndarray, key: tuple) -> _Scene:
-    from ..raycast import RayCaster
-
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    ln = np.linalg.norm(fn, axis=1, keepdims=True)
-    fn = np.where(ln > 0, fn / np.where(ln > 0, ln, 1.0), (0.0, 0.0, 1.0))
-    c = 0.5 * (V.min(axis=0) + V.max(axis=0))
-    radius = float(np.max(np.linalg.norm(V - c, axis=1))) or 1.0
-    faces = np.empty((F.shape[0], 12), dtype=np.float32)
-    faces[:, :3] = fn
-    corners = vertex_normals(V, F).astype(np.float32)[F]
-    # the normal at barycentric (u, v) is n0 + u (n1 - n0) + v (n2 - n0)
-    faces[:, 3:6] = corners[:, 0]
-    faces[:, 6:9] = corners[:, 1] - corners[:, 0]
-    faces[:, 9:12] = corners[:, 2] - corners[:, 0]
-    return _Scene(key, V, F, RayCaster(V, F), faces, radius, V.min(axis=0), V.max(axis=0))
 
 
 class Renderer:
@@ -142,7 +67,7 @@ class Renderer:
         self.supersample = _check_int(supersample, "supersample", 1, 8)
         self.ao_samples = _check_int(ao_samples, "ao_samples", 0, 256)
         self.normals = _check_normals(normals)
-        self._scene: _Scene | None = None
+        self._scene: PreparedMesh | None = None
         self._lock = threading.Lock()
         self.stats = {"renders": 0, "scenes": 0}
 
@@ -156,26 +81,26 @@ class Renderer:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def scene(self, V, F) -> _Scene:
+    def scene(self, V, F) -> PreparedMesh:
         """The cached scene of ``(V, F)`` (built when the mesh differs from the last one).
 
         Arrays already in the validated dtypes are recognised by their key before
         any validation: the cached scene holds the validated copy of equal content,
         so a warm render of a large mesh does not check it again."""
         sc = self._scene
-        if sc is not None and _validated_dtypes(V, F) and sc.key == _mesh_key(V, F):
+        if sc is not None and validated_dtypes(V, F) and sc.key == mesh_key(V, F):
             return sc
         V, F = check_mesh_arrays(V, F)
         if F.shape[0] == 0:
             raise ParameterError("cannot render a mesh without faces")
-        key = _mesh_key(V, F)
+        key = mesh_key(V, F)
         if sc is None or sc.key != key:
-            self._scene = _build_scene(V, F, key)
+            self._scene = prepare_mesh(V, F, key)
             self.stats["scenes"] += 1
         return self._scene
 
     # ------------------------------------------------------------------ images
-    def render_image(self, V, F, camera: Camera, *, light="raking:25", material: _Material,
+    def render_image(self, V, F, camera: Camera, *, light="raking:25", material: Material,
                      background=(1.0, 1.0, 1.0), normals: str | None = None,
                      ao_samples: int | None = None, supersample: int | None = None) -> np.ndarray:
         """Render ``(V, F)`` through ``camera`` to an ``(h, w, 3)`` uint8 image.
@@ -188,7 +113,7 @@ class Renderer:
                             background=background, normals=normals, ao_samples=ao_samples,
                             supersample=supersample)
 
-    def _render(self, sc: _Scene, camera: Camera, *, light, material: _Material, background,
+    def _render(self, sc: PreparedMesh, camera: Camera, *, light, material: Material, background,
                 normals, ao_samples, supersample) -> np.ndarray:
         normals = self.normals if normals is None else _check_normals(normals)
         ao = self.ao_samples if ao_samples is None else _check_int(ao_samples, "ao_samples", 0, 256)
@@ -235,8 +160,8 @@ class Renderer:
             img[:, c] = rgb[c]
         return img.reshape(H, W, 3)
 
-    def _supersample(self, sc: _Scene, camera: Camera, e: np.ndarray, centre: np.ndarray, rig,
-                     material: _Material, normals: str, ao: int, ss: int,
+    def _supersample(self, sc: PreparedMesh, camera: Camera, e: np.ndarray, centre: np.ndarray, rig,
+                     material: Material, normals: str, ao: int, ss: int,
                      bg: np.ndarray) -> np.ndarray:
         """Mean colours, planar ``(3, e)``, of ``ss x ss`` rays in each pixel ``e`` (flat
         indices).  Without AO, an odd grid's centre ray is the pixel's own primary ray:
@@ -275,7 +200,7 @@ class Renderer:
                     up=None, normals: str | None = None, ao_samples: int | None = None,
                     supersample: int | None = None) -> np.ndarray:
         """Render a mesh to an ``(h, w, 3)`` uint8 image; see :func:`render_mesh`."""
-        from ..colormap import colorbar_panel
+        from .colormap import colorbar_panel
 
         w, h = image_size(size)
         with self._lock:
@@ -293,38 +218,6 @@ class Renderer:
             img[:, w - bar_w:] = colorbar_panel(h, vmin=lo, vmax=hi, cmap=cmap, width=bar_w,
                                                 background=background, label=colorbar_label)
         return img
-
-
-def material(n: int, *, color=None, vertex_colors=None, scalars=None, cmap: str = "viridis",
-             vmin: float | None = None, vmax: float | None = None) -> _Material:
-    """Validate the colour options of :func:`render_mesh` for a mesh of ``n`` vertices.
-
-    Returns a material whose ``vmin``/``vmax`` are the colour map's range
-    (for ``scalars``); a plain colour is ``colors`` of shape (3,).
-    """
-    from ..colormap import _lut, scalar_range
-
-    if sum(x is not None for x in (color, vertex_colors, scalars)) > 1:
-        raise ParameterError("give at most one of color, vertex_colors and scalars")
-    if scalars is not None:
-        s = np.asarray(scalars, dtype=np.float64).reshape(-1)
-        if s.shape[0] != n:
-            raise ParameterError(f"scalars has {s.shape[0]} values but the mesh has {n} vertices")
-        lo, hi = scalar_range(s)
-        _lut(cmap)  # an unknown map fails before any ray is cast
-        return _Material(scalars=s, cmap=cmap, vmin=lo if vmin is None else float(vmin),
-                         vmax=hi if vmax is None else float(vmax))
-    if vertex_colors is not None:
-        base = np.asarray(vertex_colors, dtype=np.float64)
-        if base.shape != (n, 3):
-            raise ParameterError(f"vertex_colors must have shape ({n}, 3), got {base.shape}")
-        if base.size and np.nanmax(base) > 1.0:  # 0-255 colours
-            base = base / 255.0
-        return _Material(colors=np.clip(base, 0.0, 1.0))
-    rgb = np.asarray(DEFAULT_COLOR if color is None else color, dtype=np.float64).reshape(-1)
-    if rgb.shape != (3,):
-        raise ParameterError(f"color must be (r, g, b), got {color!r}")
-    return _Material(colors=np.clip(rgb / 255.0 if rgb.max() > 1.0 else rgb, 0.0, 1.0))
 
 
 def _footprint(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
@@ -422,7 +315,7 @@ def render_mesh(V, F, *, view="z", projection: str = "orthographic", size=(800, 
     V : (n, 3) float array
     F : (m, 3) int array
     view : str or (3,) float
-        The side the eye is on (see :func:`spectral_relief.camera.eye_direction`):
+        The side the eye is on (see :func:`spectral_relief.geometry.camera.eye_direction`):
         ``"z"``/``"front"`` (eye on +z looking toward -z), ``"-z"``, ``"x"``,
         ``"-x"``, ``"y"``, ``"-y"``, ``"iso"``, or a vector from the object
         toward the eye.  The camera frames the mesh's extent.
@@ -449,7 +342,7 @@ def render_mesh(V, F, *, view="z", projection: str = "orthographic", size=(800, 
         Default: the process-wide shared one.
     **kwargs
         ``up`` (image up vector), ``vmin``/``vmax``, ``colorbar_label``,
-        ``camera`` (a :class:`~spectral_relief.camera.Camera` to use as is),
+        ``camera`` (a :class:`~spectral_relief.geometry.camera.Camera` to use as is),
         ``normals`` (``"smooth"`` or ``"face"``), ``ao_samples`` (ambient
         occlusion rays per pixel, default 0), ``supersample`` (edge pixels
         get ``supersample**2`` rays, default 3).
@@ -473,7 +366,7 @@ def render_mesh(V, F, *, view="z", projection: str = "orthographic", size=(800, 
 
 def silhouette_mask(V, F, camera: Camera) -> np.ndarray:
     """Pixels whose centre ray hits the mesh, ``(height, width)`` bool, ray-cast with open3d."""
-    from ..raycast import RayCaster
+    from ..geometry.raycast import RayCaster
 
     O, D = camera.rays()
     t, _ = RayCaster(V, F).cast(O, D)

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validate import check_mesh_arrays
+from ..mesh import check_mesh_arrays
 from ..errors import ParameterError
-from ..camera import Camera
+from ..geometry.camera import Camera
 
 __all__ = ["vertex_normals", "parse_light", "vertex_shading", "mean_curvature", "distance_to_mesh"]
 
@@ -121,7 +121,7 @@ def vertex_shading(V, F, camera: Camera, light="raking:25", *, normals=None) -> 
     lam = np.clip(N @ L, 0.0, 1.0)
     lit = lam > 0
     if lit.any() and np.asarray(F).shape[0]:
-        from ..raycast import RayCaster
+        from ..geometry.raycast import RayCaster
 
         diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0))) or 1.0
         eps = 1e-4 * diag
@@ -144,7 +144,7 @@ def mean_curvature(V, F) -> np.ndarray:
     curvature.  Boundary vertices carry the boundary's geodesic curvature term
     and read high.
     """
-    from ..laplacian import cotangent_laplacian, mass_matrix
+    from ..operators.laplacian import cotangent_laplacian, mass_matrix
 
     V, F = check_mesh_arrays(V, F)
     L = cotangent_laplacian(V, F)
@@ -158,17 +158,7 @@ def distance_to_mesh(V, V_ref, F_ref) -> np.ndarray:
 
     Used to colour a mesh by its error against a reference.
     """
-    V = np.asarray(V, dtype=np.float64)
-    Vr, Fr = check_mesh_arrays(V_ref, F_ref)
-    try:
-        import open3d as o3d
-    except ImportError as exc:  # pragma: no cover
-        from ..errors import DependencyError
+    from ..geometry.raycast import RayCaster
 
-        raise DependencyError("distance_to_mesh needs open3d") from exc
-    c = 0.5 * (Vr.min(axis=0) + Vr.max(axis=0))
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.ascontiguousarray(Vr - c, dtype=np.float32)),
-                        o3d.core.Tensor(np.ascontiguousarray(Fr, dtype=np.uint32)))
-    d = scene.compute_distance(o3d.core.Tensor(np.ascontiguousarray(V - c, dtype=np.float32)))
-    return d.numpy().astype(np.float64)
+    V = np.asarray(V, dtype=np.float64)
+    return RayCaster(*check_mesh_arrays(V_ref, F_ref)).distance(V)

@@ -89,7 +89,7 @@ def load_arrays(path: Path):
     import numpy as np
 
     try:
-        from spectral_relief.io import load
+        from spectral_relief.meshio.io import load
     except ImportError:
         load = None
     if load is not None:
@@ -106,6 +106,6 @@ def load_arrays(path: Path):
 
 def used_part(V, F):
     """``(V, F)`` without the vertices no face uses (indices renumbered)."""
-    from spectral_relief.topology import drop_unreferenced
+    from spectral_relief.meshops.topology import drop_unreferenced
 
     return drop_unreferenced(V, F)[:2]

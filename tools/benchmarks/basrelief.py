@@ -5,7 +5,7 @@ the Stanford bunny's bas relief at 1024 and 2048 pixels, plus the worst case of
 a full 2048 x 2048 image less one background pixel (4.2 M unknowns; the
 all-pixels image itself is solved by DCT).  Solvers: the package's
 multigrid-preconditioned CG (``poisson_solve``), CHOLMOD through
-``spectral_relief.solve.factorize`` (factor + solve), and scipy's plain
+``spectral_relief.operators.solve.factorize`` (factor + solve), and scipy's plain
 ``spsolve`` (SuperLU, default COLAMD ordering) on the bunny systems; at 2048
 it runs in a child process (about 3 minutes and 5.7 GiB here), skipped when
 ``SPECTRAL_RELIEF_BENCH_SPSOLVE_MAX`` is set below 2048.
@@ -35,9 +35,9 @@ machine_line = None  # set by tools/bench: one description of the machine for ev
 
 def _system(res: int):
     """Mask and right-hand side of the bunny's bas relief at ``res`` pixels."""
-    from spectral_relief import basrelief as br
-    from spectral_relief.io import load
-    from spectral_relief.raycast import depth_map
+    from spectral_relief.basrelief import pipeline as br
+    from spectral_relief.meshio.io import load
+    from spectral_relief.geometry.depthmap import depth_map
 
     m = load(BUNNY)
     dm = depth_map(m.V, m.F, resolution=res)
@@ -58,7 +58,7 @@ def _timed(fn):
 
 
 def _mg(mask, b):
-    from spectral_relief.grid_poisson import poisson_solve
+    from spectral_relief.basrelief.poisson import poisson_solve
 
     (h, info), wall, cpu = _timed(lambda: poisson_solve(mask, b, method="multigrid", tol=1e-10))
     return h, wall, cpu, f"{info['iterations']} it, res {info['residual']:.1e}"
@@ -67,8 +67,8 @@ def _mg(mask, b):
 def _cholmod(mask, b):
     from threadpoolctl import threadpool_limits
 
-    from spectral_relief.grid_poisson import poisson_matrix
-    from spectral_relief.solve import factorize
+    from spectral_relief.basrelief.poisson import poisson_matrix
+    from spectral_relief.operators.solve import factorize
 
     A = poisson_matrix(mask).tocsc()
 
@@ -86,7 +86,7 @@ def _cholmod(mask, b):
 def _spsolve(mask, b):
     from scipy.sparse.linalg import spsolve
 
-    from spectral_relief.grid_poisson import poisson_matrix
+    from spectral_relief.basrelief.poisson import poisson_matrix
 
     A = poisson_matrix(mask).tocsc()
     x, wall, cpu = _timed(lambda: spsolve(A, b[mask]))
@@ -114,7 +114,7 @@ def _spsolve_main(n: int) -> None:
 
 
 def run(scratch: Path, quick: bool) -> str:
-    from spectral_relief.grid_poisson import poisson_solve
+    from spectral_relief.basrelief.poisson import poisson_solve
 
     sizes = [256] if quick else [1024, 2048]
     # Warm up imports and first-use costs, so they are not charged to a solver.

@@ -65,7 +65,8 @@ def run(scratch: Path, quick: bool) -> str:
 
     from spectral_relief.batch import load_job, read_manifest, run_batch
     from spectral_relief.batch.inputs import discover, output_names
-    from spectral_relief.batch.runner import _task, local_cluster
+    from spectral_relief.batch.cluster import local_cluster
+    from spectral_relief.batch.runner import _task
     from spectral_relief.batch.worker import process_input
 
     load_before = os.getloadavg()[0]

@@ -133,7 +133,7 @@ def _cli_cost(mesh: Path, scratch: Path):
     child that Python spawns itself would count this process's own pages,
     because the child borrows them until it execs (vfork).
     """
-    from spectral_relief.io import load
+    from spectral_relief.meshio.io import load
 
     n = load(mesh).n_vertices
     srz = scratch / (mesh.stem + ".srz")
@@ -143,7 +143,7 @@ def _cli_cost(mesh: Path, scratch: Path):
         with tempfile.NamedTemporaryFile("r", suffix=".rss") as rss:
             t = time.perf_counter()
             p = subprocess.run(["/usr/bin/time", "-f", "%M", "-o", rss.name, sys.executable, "-m",
-                                "spectral_relief.cli", *args], capture_output=True, cwd=ROOT, text=True)
+                                "spectral_relief.cli.main", *args], capture_output=True, cwd=ROOT, text=True)
             wall = time.perf_counter() - t
             peak = int(rss.read().split()[-1]) / 2 ** 20  # KiB -> GiB
         if p.returncode != 0:
@@ -170,7 +170,7 @@ def cost_section(meshes: list, scratch: Path) -> str:
                     f"{c['rss']:.2f} | {dcol} |")
     return "\n".join([
         "### `compress` on every shared mesh\n",
-        "`python -m spectral_relief.cli compress MESH -o X.srz -k n/10 --bits 12`, then "
+        "`python -m spectral_relief.cli.main compress MESH -o X.srz -k n/10 --bits 12`, then "
         "`decompress X.srz -o back.ply`, each in its own process: wall time of the whole command "
         "(Python start, imports, loading and saving the mesh included) and the peak resident "
         "memory of that process (`/usr/bin/time -f %M`). Error: RMS vertex distance over the "

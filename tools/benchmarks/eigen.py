@@ -31,9 +31,9 @@ def _eigen_section(scratch: Path, quick: bool) -> str:
     from scipy.sparse.linalg import eigsh
     from threadpoolctl import threadpool_limits
 
-    from spectral_relief.laplacian import laplacian
-    from spectral_relief.eigensolve import default_sigma as _default_sigma
-    from spectral_relief.spectral import compute_basis
+    from spectral_relief.operators.laplacian import laplacian
+    from spectral_relief.spectral.eigensolve import default_sigma as _default_sigma
+    from spectral_relief.spectral.compute import compute_basis
 
     budget = float(os.environ.get("SPECTRAL_BENCH_PEER_BUDGET", "900"))
     repeats = 1 if quick else int(os.environ.get("SPECTRAL_BENCH_REPEATS", "3"))

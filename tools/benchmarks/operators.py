@@ -70,13 +70,9 @@ def _verdict(wall: float, cpu: float, limit: float) -> str:
 
 
 def run(scratch: Path, quick: bool) -> str:
-    from spectral_relief.laplacian import (
-        cotangent_laplacian,
-        laplacian,
-        mass_matrix,
-        uniform_laplacian,
-    )
-    from spectral_relief.solve import ConstrainedSolver, available_backends
+    from spectral_relief.operators.laplacian import (cotangent_laplacian, laplacian, mass_matrix,
+                                                     uniform_laplacian)
+    from spectral_relief.operators.solve import ConstrainedSolver, available_backends
 
     try:
         import igl

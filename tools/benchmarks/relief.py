@@ -42,7 +42,7 @@ def _command(mesh: Path, out: Path, extra: list[str]) -> tuple[float, float, dic
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     with tempfile.TemporaryFile("w+") as fo, tempfile.TemporaryFile("w+") as fe:
         t0 = time.perf_counter()
-        p = subprocess.Popen([sys.executable, "-m", "spectral_relief.cli", "relief", str(mesh),
+        p = subprocess.Popen([sys.executable, "-m", "spectral_relief.cli.main", "relief", str(mesh),
                               "-o", str(out), *COMMON, *extra, "--json"], stdout=fo, stderr=fe,
                              env=env)
         _, status, usage = os.wait4(p.pid, 0)  # this child's own peak RSS
@@ -56,8 +56,8 @@ def _command(mesh: Path, out: Path, extra: list[str]) -> tuple[float, float, dic
 
 def _floor(mesh: Path) -> float:
     """Seconds of one factorisation of the grounded uniform Laplacian and a 3-column solve."""
-    from spectral_relief.io import load
-    from spectral_relief.laplacian import uniform_laplacian
+    from spectral_relief.meshio.io import load
+    from spectral_relief.operators.laplacian import uniform_laplacian
     from spectral_relief.relief.solvers import ExactSolver
 
     V, F = _meshes.used_part(*load(mesh))
@@ -91,8 +91,8 @@ def _table_commands(meshes: list[Path], scratch: Path) -> list[str]:
 
 
 def _table_session(mesh: Path) -> list[str]:
-    from spectral_relief.cleanup import repair
-    from spectral_relief.io import load
+    from spectral_relief.meshops.repairing import repair
+    from spectral_relief.meshio.io import load
     from spectral_relief.relief import ReliefParams, ReliefSession
 
     V, F = repair(load(mesh))[0]
@@ -139,7 +139,7 @@ def replace_k(p, k):
 
 
 def _grid_rms(a, b) -> float:
-    from spectral_relief.solid import front_height_grid
+    from spectral_relief.geometry.solid import front_height_grid
 
     ha, ma, _, _ = front_height_grid(a.surface.vertices, a.surface.faces, 512)
     hb, mb, _, _ = front_height_grid(b.surface.vertices, b.surface.faces, 512)
@@ -150,8 +150,8 @@ def _grid_rms(a, b) -> float:
 
 
 def _table_spectral(meshes: list[tuple[str, Path]]) -> list[str]:
-    from spectral_relief.cleanup import repair
-    from spectral_relief.io import load
+    from spectral_relief.meshops.repairing import repair
+    from spectral_relief.meshio.io import load
     from spectral_relief.relief import ReliefParams, ReliefSession, high_relief
 
     out = ["", "### 3. The spectral solver after the whole pipeline", "",

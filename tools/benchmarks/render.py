@@ -34,7 +34,7 @@ name, w, h = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 if name == "sphere":
     V, F, _ = sphere_on_ground(24, 12)
 else:
-    from spectral_relief.io import load
+    from spectral_relief.meshio.io import load
     m = load(name); V, F = np.asarray(m.V), np.asarray(m.F)
 out = {{"n": int(len(V)), "m": int(len(F))}}
 def timed(f):
@@ -60,7 +60,7 @@ _SHADOW = r"""
 import json, sys
 sys.path.insert(0, {root!r})
 from spectral_relief import render as R
-from spectral_relief.camera import fit_camera
+from spectral_relief.geometry.camera import fit_camera
 from spectral_relief.testing import (ground_region, midpoint_subdivide, shadow_outline_shift,
                                      sphere_on_ground)
 w, h = int(sys.argv[1]), int(sys.argv[2])

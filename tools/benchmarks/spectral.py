@@ -47,10 +47,10 @@ def _smoothing_section(quick: bool) -> str:
     import pymeshlab
     import scipy.sparse as sp
 
-    from spectral_relief.laplacian import uniform_laplacian
-    from spectral_relief.spectral import compute_basis
-    from spectral_relief.spectral_filters import smooth
-    from spectral_relief.topology import boundary_edge_count
+    from spectral_relief.operators.laplacian import uniform_laplacian
+    from spectral_relief.spectral.compute import compute_basis
+    from spectral_relief.spectral.filters import smooth
+    from spectral_relief.meshops.topology import boundary_edge_count
 
     V0, F = _meshes.load_arrays(_meshes.shared("horse.ply"))
     V0, F = _meshes.used_part(V0, F)

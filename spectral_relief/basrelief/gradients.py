@@ -1,0 +1,126 @@
+"""The gradient field of a height map and its compression (Weyrich et al. 2007, sec. 3).
+
+Gradients live on the pixel edges inside the mask, as slopes (height
+difference / pixel size); :func:`compress_magnitude` is the attenuation
+``C(x) = log(1 + alpha x) / alpha`` applied to the gradient *magnitude*
+(each edge's perpendicular component is the mean of its four neighbours, so
+tilted planes stay exact); unsharp masking of the field brings out detail.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["edge_gradients", "compress_magnitude", "compress_field", "unsharp", "normals"]
+
+
+def edge_gradients(h: np.ndarray, mask: np.ndarray, *, pixel_size: float = 1.0):
+    """Forward differences of ``h`` on the pixel edges, as slopes.
+
+    Parameters
+    ----------
+    h : (H, W) float array
+    mask : (H, W) bool array
+    pixel_size : float
+
+    Returns
+    -------
+    gx : (H, W - 1) float array
+        ``(h[:, j+1] - h[:, j]) / pixel_size``; 0 where the edge is not
+        inside the mask.
+    gy : (H - 1, W) float array
+        ``(h[i+1] - h[i]) / pixel_size`` (rows grow downward); 0 outside.
+    vx, vy : bool arrays of the same shapes
+        Edges with both pixels in the mask.
+    """
+    vx = mask[:, 1:] & mask[:, :-1]
+    vy = mask[1:, :] & mask[:-1, :]
+    with np.errstate(invalid="ignore", over="ignore"):
+        gx = np.where(vx, (h[:, 1:] - h[:, :-1]) / pixel_size, 0.0)
+        gy = np.where(vy, (h[1:, :] - h[:-1, :]) / pixel_size, 0.0)
+    return gx, gy, vx, vy
+
+
+
+def compress_magnitude(x: np.ndarray, alpha: float) -> np.ndarray:
+    """``log(1 + alpha x) / alpha`` for ``x >= 0`` (the identity when alpha is 0).
+
+    Applied to gradient *magnitudes* only: on signed values it is asymmetric
+    and undefined below ``-1/alpha``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if alpha == 0:
+        return x.copy()
+    return np.log1p(alpha * x) / alpha
+
+
+
+def _neighbour_mean(g: np.ndarray, valid: np.ndarray, shape_other: tuple[int, int],
+                    axis: int) -> np.ndarray:
+    """Mean of the (up to four) perpendicular edges around each edge of the other family.
+
+    For ``axis=1`` (``g`` = vertical edges ``gy``, ``(H-1, W)``) the result is
+    on the horizontal edges ``(H, W-1)``; for ``axis=0`` the roles swap.  Only
+    valid edges count; edges with no valid neighbour get 0.
+    """
+    gv = np.where(valid, g, 0.0)
+    w = valid.astype(np.float64)
+    if axis == 1:  # vertical edges -> horizontal edge (i, j+1/2)
+        pad_g = np.pad(gv, ((1, 1), (0, 0)))
+        pad_w = np.pad(w, ((1, 1), (0, 0)))
+        s = pad_g[:-1, :-1] + pad_g[:-1, 1:] + pad_g[1:, :-1] + pad_g[1:, 1:]
+        c = pad_w[:-1, :-1] + pad_w[:-1, 1:] + pad_w[1:, :-1] + pad_w[1:, 1:]
+    else:          # horizontal edges -> vertical edge (i+1/2, j)
+        pad_g = np.pad(gv, ((0, 0), (1, 1)))
+        pad_w = np.pad(w, ((0, 0), (1, 1)))
+        s = pad_g[:-1, :-1] + pad_g[1:, :-1] + pad_g[:-1, 1:] + pad_g[1:, 1:]
+        c = pad_w[:-1, :-1] + pad_w[1:, :-1] + pad_w[:-1, 1:] + pad_w[1:, 1:]
+    return np.divide(s, c, out=np.zeros(shape_other), where=c > 0)
+
+
+
+def compress_field(gx, gy, vx, vy, alpha: float):
+    """Compress the gradient magnitude on every edge, keeping its direction.
+
+    Each edge carries one component of the gradient; the other component is
+    the mean of the four perpendicular edges around it (the usual staggered
+    grid interpolation), so a constant gradient field stays constant, and
+    integrable, up to the image and mask borders.
+    """
+    if alpha == 0:
+        return gx, gy
+    oy = _neighbour_mean(gy, vy, gx.shape, axis=1)  # y component at horizontal edges
+    ox = _neighbour_mean(gx, vx, gy.shape, axis=0)  # x component at vertical edges
+    mx = np.hypot(gx, oy)
+    my = np.hypot(gy, ox)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fx = np.where(mx > 0, compress_magnitude(mx, alpha) / mx, 1.0)
+        fy = np.where(my > 0, compress_magnitude(my, alpha) / my, 1.0)
+    return gx * fx, gy * fy
+
+
+
+def unsharp(g: np.ndarray, valid: np.ndarray, *, strength: float, radius: float) -> np.ndarray:
+    """``g + strength (g - blur(g))`` with a Gaussian blur normalised over valid edges.
+
+    Normalised convolution keeps the zero gradients of the background and of
+    clipped silhouettes from bleeding into the detail.
+    """
+    from scipy.ndimage import gaussian_filter
+
+    w = valid.astype(np.float64)
+    num = gaussian_filter(g * w, radius, mode="constant")
+    den = gaussian_filter(w, radius, mode="constant")
+    blur = np.divide(num, den, out=np.zeros_like(num), where=den > 1e-12)
+    return np.where(valid, g + strength * (g - blur), 0.0)
+
+
+
+def normals(h: np.ndarray, mask: np.ndarray, pixel_size: float):
+    gx, gy, vx, vy = edge_gradients(h, mask, pixel_size=pixel_size)
+    ok = np.zeros(mask.shape, bool)
+    ok[:-1, :-1] = vx[:-1, :] & vy[:, :-1]
+    nx = -gx[:-1, :][ok[:-1, :-1]]
+    ny = -gy[:, :-1][ok[:-1, :-1]]
+    N = np.stack([nx, ny, np.ones_like(nx)], axis=1)
+    return N / np.linalg.norm(N, axis=1, keepdims=True), ok

@@ -1,0 +1,126 @@
+"""The Dask cluster a batch runs on, and the worker processes it leaves behind.
+
+:func:`local_cluster` starts worker processes with one thread each and native
+thread pools at one thread (``OMP_NUM_THREADS=1`` ...: DESIGN.md 8), a memory
+limit per worker (the nanny restarts a worker above 95 % of it) and a number
+of lost workers tolerated per input.  :func:`default_workers` sizes it;
+:func:`child_pids` and :func:`reap_children` make sure no worker process
+outlives the batch.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+
+from .job import Job
+
+__all__ = ["local_cluster", "default_workers", "child_pids", "reap_children", "WORKER_ENV"]
+
+
+#: Environment of local worker processes: one native thread each (DESIGN.md 8).
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
+
+
+
+def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2):
+    """A ``distributed.LocalCluster`` set up for batch work (what :func:`run_batch`
+    starts when no scheduler is given): ``n_workers`` processes with one thread
+    each, native thread pools limited to one thread, ``memory`` bytes per worker
+    (the nanny restarts a worker above 95 % of it; default: the machine's memory
+    shared out), a lost worker retried ``retries`` times per input.  The caller
+    closes it.
+    """
+    import dask
+    from distributed import LocalCluster
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    env.update(WORKER_ENV)
+    with dask.config.set({
+        "distributed.nanny.pre-spawn-environ": env,
+        # worker loss: try the input again this many times, then KilledWorker
+        "distributed.scheduler.allowed-failures": retries,
+        # one input at a time per single-threaded worker
+        "distributed.scheduler.worker-saturation": 1.0,
+        # records are tiny: no spilling; pausing could stall the batch, so only
+        # the kill at 95 % of the limit (then a retry elsewhere) remains
+        "distributed.worker.memory.target": False,
+        "distributed.worker.memory.spill": False,
+        "distributed.worker.memory.pause": False,
+        "distributed.worker.memory.terminate": 0.95,
+    }):
+        from .worker import MainThreadImports
+
+        # each worker process imports pymeshlab in its main thread when it starts
+        # (restarts included), before any task: imported in a task thread it
+        # corrupts the heap at exit (docs/architecture.md, "Reliability")
+        cluster = _recycling_cluster_class(LocalCluster)(
+            n_workers=n_workers, threads_per_worker=1, processes=True,
+            plugins={MainThreadImports()}, memory_limit=memory if memory else "auto",
+            dashboard_address=None, silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+    return cluster
+
+
+
+def _recycling_cluster_class(LocalCluster):
+    """``LocalCluster`` whose nannies are not closed when their worker goes away.
+
+    A recycled worker (:func:`.worker._recycle_if_used_up`) exits, and its
+    nanny starts a fresh process under the same name.  ``SpecCluster`` also
+    starts a timer per removed worker (``distributed.deploy.lost-worker-timeout``,
+    15 s) that closes the *nanny* for good when no worker of that name is
+    registered when it fires.  With recycling every few inputs, a timer from
+    an earlier removal fired during a later restart gap and closed a nanny:
+    the cluster shrank to one worker (seen in CI on a loaded machine,
+    ``test_worker_recycling``).  Here a removed worker is only dropped from
+    the cluster's view; the nanny, which restarts it, stays.
+    """
+    from distributed.deploy.cluster import Cluster
+
+    class BatchCluster(LocalCluster):
+        def _update_worker_status(self, op, msg):
+            Cluster._update_worker_status(self, op, msg)
+
+    return BatchCluster
+
+
+
+def default_workers(job: Job, n_inputs: int) -> int:
+    n = os.cpu_count() or 1
+    if job.memory:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        n = min(n, max(1, int(total * 0.8 // job.memory)))
+    return max(1, min(n, n_inputs))
+
+
+
+def child_pids() -> set[int]:
+    import psutil
+
+    return {c.pid for c in psutil.Process().children(recursive=True)}
+
+
+
+def reap_children(before: set[int], timeout: float = 10.0) -> None:
+    """Wait for the worker processes started since ``before`` to end (kill them
+    after ``timeout``); multiprocessing's resource tracker is left alone."""
+    import psutil
+
+    procs = []
+    for c in psutil.Process().children(recursive=True):
+        if c.pid in before:
+            continue
+        try:
+            if any("resource_tracker" in part for part in c.cmdline()):
+                continue
+        except psutil.Error:
+            continue
+        procs.append(c)
+    _, alive = psutil.wait_procs(procs, timeout=timeout)
+    for c in alive:
+        try:
+            c.kill()
+        except psutil.Error:
+            pass
+    psutil.wait_procs(alive, timeout=5)

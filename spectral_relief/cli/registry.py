@@ -1,0 +1,67 @@
+"""The sub-commands of ``spectral-relief``, by name, and the click group that loads them.
+
+Each command lives in its own module of this package and exposes a ``click``
+command named ``command``; its module is imported only when the command is
+listed or run, so ``spectral-relief --help`` stays fast.  The tables name
+modules by their full dotted path (the layer test in ``tests/test_layers.py``
+reads such strings as imports).
+
+:data:`STEP_COMMANDS` are the commands a batch step may run; ``batch`` itself
+sits above the batch package and is added by :mod:`spectral_relief.cli.main`.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import click
+
+__all__ = ["STEP_COMMANDS", "LazyGroup", "load_command", "steps_group"]
+
+STEP_COMMANDS: dict[str, str] = {
+    "basrelief": "spectral_relief.cli.basrelief",
+    "clean": "spectral_relief.cli.clean",
+    "compress": "spectral_relief.cli.compress",
+    "decompress": "spectral_relief.cli.decompress",
+    "eigen": "spectral_relief.cli.eigen",
+    "info": "spectral_relief.cli.info",
+    "relief": "spectral_relief.cli.relief",
+    "render": "spectral_relief.cli.render",
+    "smooth": "spectral_relief.cli.smooth",
+    "tune": "spectral_relief.cli.tune",
+    "view": "spectral_relief.cli.view",
+}
+
+
+def load_command(module: str) -> click.Command:
+    """The ``command`` of a command module, given its full dotted name."""
+    return importlib.import_module(module).command
+
+
+class LazyGroup(click.Group):
+    """A click group whose sub-commands are imported on first use.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        As for :class:`click.Group`.
+    table : dict of str to str
+        Command name to the full dotted name of its module.
+    """
+
+    def __init__(self, *args, table: dict[str, str], **kwargs):
+        super().__init__(*args, **kwargs)
+        self.table = dict(table)
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(self.table)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        module = self.table.get(cmd_name)
+        return None if module is None else load_command(module)
+
+
+def steps_group() -> LazyGroup:
+    """A group of the batch step commands only (what a batch worker runs)."""
+    return LazyGroup("spectral-relief", table=STEP_COMMANDS,
+                     context_settings={"help_option_names": ["-h", "--help"]})

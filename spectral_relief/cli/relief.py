@@ -1,0 +1,106 @@
+"""``spectral-relief relief``: a high relief of a 3D scene."""
+
+from __future__ import annotations
+
+import sys
+from typing import TYPE_CHECKING
+
+import click
+
+from .common import emit, json_option
+from .relief_options import help_all_option, params_from_options, relief_options
+
+if TYPE_CHECKING:
+    from ..relief.params import ReliefParams
+
+
+@click.command("relief")
+@click.argument("mesh", type=click.Path(dir_okay=False, path_type=str))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=str),
+              help="Output mesh (.stl, .ply, .obj, .off): the relief surface, or with --base "
+                   "the printable solid.")
+@relief_options
+@click.option("--surface", "surface_out", type=click.Path(dir_okay=False, path_type=str),
+              default=None, help="With --base: also write the relief surface here.")
+@click.option("--no-repair", is_flag=True, hidden=True,
+              help="Use the mesh as loaded (default: repair first).")
+@click.option("--render", "render_png", type=click.Path(dir_okay=False, path_type=str),
+              default=None, help="Also write a before/after render (PNG).")
+@json_option
+@help_all_option
+def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
+    """Turn the 3D scene MESH into a high relief and write it to OUTPUT.
+
+    The relief faces the viewer along +z of its frame; --view names the side
+    the viewer stands on (the same convention in relief, basrelief and
+    render). The advanced and spectral-solver options are listed by
+    --help-all.
+    """
+    from ..meshops.repairing import repair
+    from ..meshio.io import load, save
+    from ..meshio.outputs import IMAGE_EXTS, MESH_EXTS, check_outputs
+    from ..relief import high_relief
+    from .selfcheck import check_relief
+
+    params = params_from_options(opts)
+    # Check the outputs before any work, so nothing is computed for a file
+    # that cannot be written.
+    check_outputs(("-o", output, MESH_EXTS), ("--surface", surface_out, MESH_EXTS),
+                  ("--render", render_png, IMAGE_EXTS))
+    src = load(mesh)
+    repair_report = None
+    if not no_repair:
+        src, rep = repair(src)
+        repair_report = rep.as_dict()
+    memory_guard(mesh, src.n_vertices, params)
+    show = sys.stderr.isatty()
+    progress = (lambda stage: click.echo(f"relief: {stage} ...", err=True)) if show else None
+    res = high_relief(src.vertices, src.faces, params=params, progress=progress)
+    m = res.metrics
+    if "view_auto" in m:
+        click.echo(f"relief: view auto -> {m['view']} (least extent along "
+                   f"{m['view_auto']['axis']}, the side showing more surface)", err=True)
+    clipped = m["visible_clipped"] / max(m["visible_vertices"], 1)
+    if clipped > 0.05:
+        click.echo(f"relief: warning: the plane (offset {params.plane_offset:g}) cut off "
+                   f"{100 * clipped:.0f}% of the visible vertices", err=True)
+    main = res.solid if res.solid is not None else res.surface
+    check_relief(res.surface.vertices, depth=params.depth, name=mesh,
+                 solid_vertices=None if res.solid is None else res.solid.vertices)
+    save(main, output)
+    if surface_out:
+        save(res.surface, surface_out)
+    if render_png:
+        from ..render import render_mesh, render_sheet, save_png
+
+        before = render_mesh(src.vertices @ res.rotation.T, src.faces, view="front",
+                             light="raking:30", size=(640, 480))
+        after = render_mesh(res.surface.vertices, res.surface.faces, view="front",
+                            light="raking:30", size=(640, 480))
+        save_png(render_sheet([before, after], ["input", "relief"], columns=2), render_png)
+    report = {"input": mesh, "output": output, "repair": repair_report, **m}
+    emit(report, as_json=as_json)
+
+
+def memory_guard(name: str, n: int, params: ReliefParams) -> None:
+    """Fail before the relief allocates when it would not fit in memory.
+
+    Estimates the run of the solver that will run (``auto`` resolved as the
+    session resolves it) with :func:`spectral_relief.operators.memory.estimate_relief`
+    and raises :class:`~spectral_relief.errors.MemoryLimitError` (exit 1; in a
+    batch a failed record) when it exceeds what the machine, or the batch
+    worker's memory limit, leaves.
+    """
+    from ..operators.memory import estimate_relief, require
+    from ..relief.solvers import relief_solver_for
+    from ..relief.spectral_solver import EXACT_BASIS_MAX_N
+
+    solver, _ = relief_solver_for(n, params)
+    own = params.basis == "exact" or (params.basis == "auto" and n <= EXACT_BASIS_MAX_N)
+    spectral = estimate_relief(n, solver="spectral", basis_size=params.basis_size,
+                               proxy_vertices=params.proxy_vertices, own_basis=own)
+    est = spectral if solver == "spectral" else estimate_relief(n, solver=solver)
+    hint = "decimate the mesh (spectral-relief clean --decimate)"
+    if solver != "spectral" and spectral < est:
+        hint = "use --solver spectral or " + hint
+    require(est, what=f"{name}: relief of {n} vertices (solver {solver})", hint=hint)

@@ -1,0 +1,342 @@
+"""Combinatorial facts about a triangle mesh, computed with numpy and scipy.
+
+These are the project's own measures (edges, boundary, components,
+manifoldness, genus).  They are pure numpy, so the numeric modules can use
+them without pymeshlab; the tests check them against pymeshlab's
+``get_topological_measures``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+__all__ = ["sorted_triples", 
+    "unique_edges",
+    "edge_face_counts",
+    "vertex_components",
+    "face_components",
+    "boundary_edge_count",
+    "non_manifold_edge_count",
+    "non_manifold_vertex_count",
+    "edge_checks",
+    "edges_and_face_components",
+    "euler_characteristic",
+    "drop_unreferenced",
+]
+
+
+def drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(V, F)`` without the vertices no face uses, faces renumbered.
+
+    Returns
+    -------
+    V : (q, 3) array
+    F : (m, 3) int array
+    used : (n,) bool array
+        Which input vertices were kept (all True: ``V`` and ``F`` are the inputs).
+    """
+    F = np.asarray(F)
+    used = np.zeros(len(V), dtype=bool)
+    used[F.reshape(-1)] = True
+    if used.all():
+        return V, F, used
+    return V[used], (np.cumsum(used) - 1)[F], used
+
+
+def _half_edges(F: np.ndarray) -> np.ndarray:
+    """All 3m directed face edges as rows ``(i, j)``."""
+    F = np.asarray(F, dtype=np.int64)
+    return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]], axis=0)
+
+
+def _edge_keys(F: np.ndarray) -> tuple[np.ndarray, np.int64]:
+    """One int64 key ``min * base + max`` per directed face edge, in the order of
+    :func:`_half_edges`, and ``base`` (largest index + 1).
+
+    ``np.minimum``/``np.maximum`` of the two columns, not a row sort: sorting
+    the 13M rows of a 4.4M-face mesh one pair at a time took 3.4 s, this 0.1 s.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    i = F.T.reshape(-1)                 # F[:, 0], F[:, 1], F[:, 2]
+    j = F[:, [1, 2, 0]].T.reshape(-1)   # F[:, 1], F[:, 2], F[:, 0]
+    lo, hi = np.minimum(i, j), np.maximum(i, j)
+    base = np.int64(hi.max()) + 1 if hi.size else np.int64(1)
+    lo *= base
+    lo += hi
+    return lo, base
+
+
+def edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Undirected edges and how many faces use each.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    edges : (e, 2) int64 array
+        Sorted vertex pairs, ``edges[:, 0] < edges[:, 1]``, in lexicographic order.
+    counts : (e,) int64 array
+        Number of faces incident to each edge (1 = boundary, 2 = interior,
+        more = non-manifold).
+    """
+    key, base = _edge_keys(F)
+    if key.size == 0:
+        return np.zeros((0, 2), np.int64), np.zeros(0, np.int64)
+    # One int64 key per edge: a 1D unique is several times faster than axis=0.
+    keys, counts = np.unique(key, return_counts=True)
+    edges = np.stack([keys // base, keys % base], axis=1)
+    return edges, counts.astype(np.int64)
+
+
+def unique_edges(F: np.ndarray) -> np.ndarray:
+    """The undirected edges of ``F`` as sorted pairs, ``(e, 2)`` int64."""
+    return edge_face_counts(F)[0]
+
+
+def vertex_components(n_vertices: int, F: np.ndarray) -> tuple[int, np.ndarray]:
+    """Connected components of the vertex graph (vertices joined by face edges).
+
+    Unreferenced vertices form components of their own.
+
+    Returns
+    -------
+    count : int
+    labels : (n,) int array
+        Component index per vertex, in ``[0, count)``.
+    """
+    he = _half_edges(F)
+    A = sp.coo_matrix(
+        (np.ones(he.shape[0], dtype=np.int8), (he[:, 0], he[:, 1])),
+        shape=(n_vertices, n_vertices),
+    ).tocsr()
+    count, labels = connected_components(A, directed=False)
+    return int(count), labels
+
+
+def _shared_edge_face_pairs(F: np.ndarray, sort=None) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of faces that share an edge (consecutive faces around each edge).
+
+    ``sort``: ``(order, sorted keys)`` of :func:`_edge_keys`, when already made.
+    """
+    m = F.shape[0]
+    if sort is None:
+        key, _ = _edge_keys(F)
+        order = np.argsort(key, kind="stable")
+        ks = key[order]
+    else:
+        order, ks = sort
+    k = np.flatnonzero(ks[1:] == ks[:-1])
+    fa, fb = order[k], order[k + 1]
+    fa %= m  # half-edge j m + f belongs to face f
+    fb %= m
+    return fa, fb
+
+
+def edges_and_face_components(n_vertices: int, F: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
+    """:func:`unique_edges` and :func:`face_components` (edge connectivity) from
+    one sort of the edges: ``(edges, count, labels)``."""
+    F = np.asarray(F, dtype=np.int64)
+    m = F.shape[0]
+    if m == 0:
+        return np.zeros((0, 2), np.int64), 0, np.zeros(0, np.int64)
+    key, base = _edge_keys(F)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    fa, fb = _shared_edge_face_pairs(F, (order, ks))
+    G = sp.coo_matrix((np.ones(fa.size, np.int8), (fa, fb)), shape=(m, m))
+    count, labels = connected_components(G, directed=False)
+    first = np.r_[True, ks[1:] != ks[:-1]]
+    keys = ks[first]
+    return np.stack([keys // base, keys % base], axis=1), int(count), labels
+
+
+def face_components(
+    n_vertices: int, F: np.ndarray, *, connectivity: str = "edge"
+) -> tuple[int, np.ndarray]:
+    """Connected components of the faces.
+
+    Parameters
+    ----------
+    n_vertices : int
+    F : (m, 3) int array
+    connectivity : {"edge", "vertex"}
+        ``"edge"`` (default, as MeshLab counts parts): two faces are connected
+        when they share an edge.  ``"vertex"``: when they share a vertex, which
+        is what matters for a Laplacian's null space.
+
+    Returns
+    -------
+    count : int
+    labels : (m,) int array
+        Component index per face, in ``[0, count)``.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    m = F.shape[0]
+    if m == 0:
+        return 0, np.zeros(0, np.int64)
+    if connectivity == "vertex":
+        _, vlabels = vertex_components(n_vertices, F)
+        uniq, dense = np.unique(vlabels[F[:, 0]], return_inverse=True)
+        return int(uniq.size), dense.reshape(-1)
+    if connectivity != "edge":
+        raise ValueError(f"connectivity must be 'edge' or 'vertex', got {connectivity!r}")
+    fa, fb = _shared_edge_face_pairs(F)
+    G = sp.coo_matrix((np.ones(fa.size, np.int8), (fa, fb)), shape=(m, m))
+    count, labels = connected_components(G, directed=False)
+    return int(count), labels
+
+
+def boundary_edge_count(F: np.ndarray) -> int:
+    """Number of edges used by exactly one face."""
+    return int(np.count_nonzero(edge_face_counts(F)[1] == 1))
+
+
+def non_manifold_edge_count(F: np.ndarray) -> int:
+    """Number of edges used by more than two faces."""
+    return int(np.count_nonzero(edge_face_counts(F)[1] > 2))
+
+
+def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
+    """Number of vertices whose incident faces form more than one fan.
+
+    Two faces at a vertex belong to the same fan when they share an edge
+    through that vertex.  Vertices on non-manifold edges are counted only when
+    their fans are also split (as MeshLab counts them).
+    """
+    F = np.asarray(F, dtype=np.int64)
+    if F.shape[0] == 0:
+        return 0
+    key, _ = _edge_keys(F)
+    order = np.argsort(key)
+    return _split_fan_vertices(n_vertices, F, order, key[order])
+
+
+def _split_fan_vertices(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
+    """:func:`non_manifold_vertex_count` from the argsort of :func:`_edge_keys`
+    (``order``) and the sorted keys (``ks``)."""
+    runs = np.diff(np.flatnonzero(np.r_[True, ks[1:] != ks[:-1], True]))
+    if runs.size and runs.max() <= 2 and not np.any(
+            (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])):
+        return _split_fans_by_walk(n_vertices, F, order, ks)
+    return _split_fans_by_graph(n_vertices, F, order, ks)
+
+
+def _split_fans_by_walk(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
+    """The fan count for meshes whose edges have at most two faces and whose
+    faces have three distinct vertices: walk around every vertex at once.
+
+    Half-edge ``h = j m + f`` runs from corner j of face f to corner j + 1.
+    Leaving a corner of vertex v through one of its two half-edges at v, the
+    twin half-edge (the other face on that edge) leads to the next corner of
+    v around it; the walk stops at a boundary edge or back at its start.  v
+    is one fan when the walk from a boundary end (or from any corner, when v
+    has no boundary edge) visits all its corners and v has at most two
+    boundary edges.  The loop runs (largest valence) times over the vertices
+    still walking: O(3m) work, no 3m-node graph (at 4.4M faces 4x faster).
+    """
+    m = F.shape[0]
+    M3 = 3 * m
+    a = F.T.reshape(-1)                   # start vertex of each half-edge
+    b = F[:, [1, 2, 0]].T.reshape(-1)     # end vertex
+    same = np.flatnonzero(ks[1:] == ks[:-1])
+    tw = np.full(M3, -1, np.int64)
+    tw[order[same]] = order[same + 1]
+    tw[order[same + 1]] = order[same]
+    nxt = np.arange(M3, dtype=np.int64) + m
+    nxt[nxt >= M3] -= M3
+    prv = np.arange(M3, dtype=np.int64) - m
+    prv[prv < 0] += M3
+    corners = np.bincount(a, minlength=n_vertices)
+    bnd = np.flatnonzero(tw < 0)
+    nb = np.bincount(a[bnd], minlength=n_vertices) + np.bincount(b[bnd], minlength=n_vertices)
+    # Start at a corner with a boundary half-edge (a path's end), leaving
+    # through its other half-edge at v; without one, at any corner, leaving
+    # through its outgoing half-edge (the corner's own id).
+    start = np.full(n_vertices, -1, np.int64)
+    start[a] = np.arange(M3)
+    start[a[bnd]] = prv[bnd]   # boundary edge out of v: leave its corner the other way
+    start[b[bnd]] = nxt[bnd]   # boundary edge into v
+    walk = np.flatnonzero((corners > 0) & (nb <= 2))
+    e0 = start[walk]
+    e = e0.copy()
+    seen = np.ones(walk.size, np.int64)
+    done_seen = np.zeros(n_vertices, np.int64)
+    v = walk
+    while v.size:
+        t = tw[e]
+        stop = t < 0
+        t = np.where(stop, 0, t)
+        nxt_e = np.where(a[t] == v, prv[t], nxt[t])  # t starts at v: leave by its in-edge
+        stop |= nxt_e == e0
+        stop |= seen >= corners[v]
+        done_seen[v[stop]] = seen[stop]
+        keep = ~stop
+        v, e, e0, seen = v[keep], nxt_e[keep], e0[keep], seen[keep] + 1
+    one_fan = np.zeros(n_vertices, bool)
+    one_fan[walk] = done_seen[walk] == corners[walk]
+    return int(np.count_nonzero((corners > 0) & ~one_fan))
+
+
+def _split_fans_by_graph(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
+    """The fan count in general: connected components of the face corners."""
+    m = F.shape[0]
+    # Nodes are face corners, numbered as the half-edges of _half_edges:
+    # corner j of face f is node j m + f, and half-edge j m + f runs from it to
+    # corner j + 1 (node (j m + f + m) mod 3m).  Two half-edges on the same
+    # undirected edge link the corners that hold the same vertex.
+    a = F.T.reshape(-1)                     # vertex at each node
+    same = np.flatnonzero(ks[1:] == ks[:-1])
+    h1, h2 = order[same], order[same + 1]
+
+    def nxt(h):
+        h = h + m
+        h[h >= 3 * m] -= 3 * m
+        return h
+
+    n1, n2 = nxt(h1), nxt(h2)
+    aligned = a[h1] == a[h2]                # same direction: start matches start
+    rows = np.concatenate([h1, n1])
+    cols = np.concatenate([np.where(aligned, h2, n2), np.where(aligned, n2, h2)])
+    G = sp.coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(3 * m, 3 * m))
+    count, fan = connected_components(G, directed=False)
+    # Links only join corners of one vertex, so each fan belongs to one vertex.
+    fan_vertex = np.empty(count, np.int64)
+    fan_vertex[fan] = a
+    fans_per_vertex = np.bincount(fan_vertex, minlength=n_vertices)
+    return int(np.count_nonzero(fans_per_vertex > 1))
+
+
+def edge_checks(n_vertices: int, F: np.ndarray) -> tuple[int, int]:
+    """``(max faces on an edge, non-manifold vertex count)`` from one sort of the
+    edges (the vertex count is only computed, and only meaningful, when no
+    edge has more than two faces; otherwise it is -1)."""
+    F = np.asarray(F, dtype=np.int64)
+    if F.shape[0] == 0:
+        return 0, 0
+    key, _ = _edge_keys(F)
+    order = np.argsort(key)
+    ks = key[order]
+    starts = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1], True])
+    most = int(np.diff(starts).max())
+    if most > 2:
+        return most, -1
+    return most, _split_fan_vertices(n_vertices, F, order, ks)
+
+
+def euler_characteristic(n_vertices: int, F: np.ndarray) -> int:
+    """``V - E + F`` over referenced vertices."""
+    F = np.asarray(F, dtype=np.int64)
+    referenced = np.unique(F).size if F.size else 0
+    return int(referenced - unique_edges(F).shape[0] + F.shape[0])
+
+
+def sorted_triples(F: np.ndarray) -> np.ndarray:
+    """Each face's indices in increasing order (min, middle, max: no row sort)."""
+    a, b, c = F[:, 0], F[:, 1], F[:, 2]
+    lo = np.minimum(np.minimum(a, b), c)
+    hi = np.maximum(np.maximum(a, b), c)
+    return np.stack([lo, a + b + c - lo - hi, hi], axis=1)

@@ -1,0 +1,232 @@
+"""Tests of spectral_relief.compression (Karni-Gotsman coder, .srz files)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import icosphere, shared_mesh
+from spectral_relief import compression as C
+from spectral_relief.compression.coder import decode_chunk, encode_chunk
+from spectral_relief.errors import MeshFileError, ParameterError, SpectralReliefError
+
+
+def _bumpy(sub=3):
+    V, F = icosphere(sub)
+    r = 1 + 0.1 * np.sin(3 * V[:, 0]) * np.cos(2 * V[:, 1])
+    return V * r[:, None], F
+
+
+def test_partition_bounded_connected_and_deterministic():
+    from scipy.sparse.csgraph import connected_components
+
+    V, F = icosphere(4)  # 2562 vertices
+    lab = C.partition(V.shape[0], F, patch_size=300)
+    sizes = np.bincount(lab)
+    assert sizes.max() <= 300 and sizes.size >= 2562 // 300
+    assert np.array_equal(lab, C.partition(V.shape[0], F, patch_size=300))
+    from spectral_relief.meshops.topology import unique_edges
+
+    E = unique_edges(F)
+    for p in range(sizes.size):
+        idx = np.flatnonzero(lab == p)
+        loc = -np.ones(V.shape[0], int)
+        loc[idx] = np.arange(idx.size)
+        e = E[(lab[E[:, 0]] == p) & (lab[E[:, 1]] == p)]
+        import scipy.sparse as sp
+        G = sp.coo_matrix((np.ones(len(e)), (loc[e[:, 0]], loc[e[:, 1]])), shape=(idx.size,) * 2)
+        assert connected_components(G, directed=False)[0] == 1
+
+
+def test_partition_isolated_vertices_do_not_make_a_giant_patch():
+    # The bunny's OOM: unreferenced vertices used to pull the whole surface
+    # into patch 0.  Here 50 isolated vertices come first.
+    V, F = icosphere(4)
+    F = F + 50
+    lab = C.partition(V.shape[0] + 50, F, patch_size=200)
+    assert np.bincount(lab).max() <= 200
+
+
+def test_partition_gives_every_component_its_own_patches():
+    V1, F1 = icosphere(3)
+    V2, F2 = icosphere(2)
+    F = np.vstack([F1, F2 + V1.shape[0]])
+    lab = C.partition(V1.shape[0] + V2.shape[0], F, patch_size=200)
+    assert set(lab[:V1.shape[0]]).isdisjoint(lab[V1.shape[0]:])
+
+
+@pytest.mark.parametrize("connectivity", ["draco", "external"])
+def test_decode_equals_quantised_reconstruction(tmp_path, connectivity):
+    V, F = _bumpy(3)  # 642 vertices
+    rep = C.compress(V, F, tmp_path / "a.srz", k=150, bits=12, patch_size=100, connectivity=connectivity)
+    assert rep["n_patches"] >= 642 // 100
+    d = C.decode_srz(tmp_path / "a.srz", faces=None if connectivity == "draco" else F)
+    assert np.array_equal(d.vertices, rep["reconstruction"])
+    assert np.array_equal(d.faces, rep["faces"])
+    assert (tmp_path / "a.srz").stat().st_size == rep["bytes"]
+    # the permutation maps the decoded mesh onto the input: same faces as sets
+    perm = rep["permutation"]
+    key = lambda G: set(map(tuple, np.sort(G, axis=1).tolist()))  # noqa: E731
+    assert key(perm[d.faces]) == key(F)
+    assert rep["rms_error"] < 0.01
+    assert d.vertex_order == ("draco" if connectivity == "draco" else "input")
+
+
+def test_reconstruction_matches_independent_projection():
+    # Second implementation: one patch, basis by numpy's eigh of the graph Laplacian.
+    V, F = _bumpy(2)  # 162 vertices
+    n = V.shape[0]
+    k = 40
+    enc = C.encode(V, F, k=k, bits=24, patch_size=n, connectivity="external")
+    A = np.zeros((n, n))
+    for a, b in [(0, 1), (1, 2), (2, 0)]:
+        A[F[:, a], F[:, b]] = A[F[:, b], F[:, a]] = 1
+    w, U = np.linalg.eigh(np.diag(A.sum(1)) - A)
+    ref = U[:, :k] @ (U[:, :k].T @ V)
+    assert w[k] - w[k - 1] > 1e-6  # the cut is a spectral gap: the subspace is unique
+    np.testing.assert_allclose(enc.reconstruction, ref, atol=1e-5)
+
+
+def test_all_coefficients_near_lossless():
+    V, F = _bumpy(2)
+    enc = C.encode(V, F, k=V.shape[0], bits=24, patch_size=60)
+    assert C.rms_error(V[enc.permutation], enc.reconstruction) < 1e-6
+
+
+def test_prefix_decodes_to_a_coarser_mesh_and_reads_less(tmp_path):
+    V, F = _bumpy(4)  # 2562 vertices
+    rep = C.compress(V, F, tmp_path / "p.srz", k=1200, bits=12, patch_size=200)
+    full = C.decode_srz(tmp_path / "p.srz")
+    Vd = V[rep["permutation"]]
+    errs, reads = [], []
+    for N in (rep["n_patches"], 150, 400, None):
+        d = C.decode_srz(tmp_path / "p.srz", coefficients=N)
+        errs.append(C.rms_error(Vd, d.vertices))
+        reads.append(d.bytes_read)
+    assert errs == sorted(errs, reverse=True) and errs[0] > 3 * errs[-1]
+    assert reads[0] < reads[-1] == rep["bytes"]
+    assert np.array_equal(C.decode_srz(tmp_path / "p.srz", coefficients=10 ** 9).vertices, full.vertices)
+    # reading only the first bytes_read bytes of the file is enough for that prefix
+    d = C.decode_srz(tmp_path / "p.srz", coefficients=400)
+    (tmp_path / "cut.srz").write_bytes((tmp_path / "p.srz").read_bytes()[: d.bytes_read])
+    assert np.array_equal(C.decode_srz(tmp_path / "cut.srz", coefficients=400).vertices, d.vertices)
+    with pytest.raises(MeshFileError, match="truncated"):
+        C.decode_srz(tmp_path / "cut.srz")
+
+
+def test_rate_and_distortion_fall_and_rise(tmp_path):
+    V, F = _bumpy(4)
+    r1 = C.compress(V, F, tmp_path / "1.srz", k=300, bits=10)
+    r2 = C.compress(V, F, tmp_path / "2.srz", k=1200, bits=12)
+    assert r1["bits_per_vertex"] < r2["bits_per_vertex"]
+    assert r1["rms_error"] > r2["rms_error"]
+
+
+def test_external_connectivity_needs_the_right_faces(tmp_path):
+    V, F = _bumpy(3)
+    rep = C.compress(V, F, tmp_path / "b.srz", k=100, bits=10, patch_size=200, connectivity="external")
+    with pytest.raises(ParameterError):
+        C.decompress(tmp_path / "b.srz")
+    with pytest.raises(ParameterError):
+        C.decompress(tmp_path / "b.srz", faces=F[::-1])
+    V2, _ = C.decompress(tmp_path / "b.srz", faces=F)
+    assert np.array_equal(V2, rep["reconstruction"])
+
+
+def test_example_srz_is_valid(tmp_path):
+    data = C.example_srz()
+    assert data[:4] == C.MAGIC
+    (tmp_path / "e.srz").write_bytes(data)
+    d = C.decode_srz(tmp_path / "e.srz")
+    assert d.vertices.shape == (256, 3) and np.isfinite(d.vertices).all()
+
+
+def test_corrupt_and_truncated_files_give_one_clear_error(tmp_path):
+    data = C.example_srz()
+    p = tmp_path / "x.srz"
+    rng = np.random.default_rng(1)
+    cases = [b"nope", data[:3], data[:20], data[: len(data) // 2], data[:-1], b"\x89SRZ\x07\x00" + data[6:]]
+    for i in rng.choice(len(data), 40, replace=False):
+        b = bytearray(data)
+        b[i] ^= 1 << int(rng.integers(8))
+        cases.append(bytes(b))
+    for bad in cases:
+        p.write_bytes(bad)
+        with pytest.raises(MeshFileError) as info:
+            C.decode_srz(p)
+        msg = str(info.value)
+        assert "\n" not in msg and str(p) in msg
+    p.write_bytes(b"\x89SRZ\x07\x00" + data[6:])
+    with pytest.raises(MeshFileError, match="version 7"):
+        C.decode_srz(p)
+    with pytest.raises(MeshFileError, match="cannot read"):
+        C.decode_srz(tmp_path / "absent.srz")
+
+
+def test_bad_parameters():
+    V, F = _bumpy(1)
+    for kw in (dict(k=0), dict(k=5, bits=2), dict(k=5, patch_size=8), dict(k=5, connectivity="zip")):
+        with pytest.raises(ParameterError):
+            C.encode(V, F, **kw)
+
+
+def test_chunk_coder_round_trip():
+    rng = np.random.default_rng(0)
+    for q in (np.zeros((7, 3), int), np.rint(rng.laplace(scale=[0.3, 5, 900], size=(500, 3))).astype(int),
+              np.array([[1, -2 ** 20, 0]])):
+        assert np.array_equal(decode_chunk(encode_chunk(q), q.shape[0]), q)
+    # near the Laplace entropy: 500 symbols of scale 5 cost about log2(2 e 5) = 4.8 bits each
+    q = np.rint(rng.laplace(scale=5, size=(5000, 3))).astype(int)
+    assert len(encode_chunk(q)) * 8 / q.size < 4.9
+
+
+def test_errors_reference_values():
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]])
+    F = np.array([[0, 1, 2]])
+    diag = np.sqrt(2.0)
+    assert C.rms_error(V, V + [0.3, 0.4, 0.0]) == pytest.approx(0.5 / diag)
+    assert C.kg_error(V, V, F) == 0
+    assert C.kg_error(V, V + [0.0, 0.0, 1.0], F) == pytest.approx(np.sqrt(3.0) / 6)
+
+
+@pytest.mark.meshes
+@pytest.mark.slow
+@pytest.mark.parametrize("name, frac, bound", [("horse.ply", 0.1, 0.005), ("stanford-bunny.obj", 0.1, 0.005),
+                                               ("suzanne.obj", 2.0, 0.001), ("teapot.obj", 0.5, 0.005)])
+def test_shared_meshes_round_trip(tmp_path, name, frac, bound):
+    # suzanne (non-manifold, 3 parts) and teapot (19 parts, duplicate vertices):
+    # Draco splits and merges vertices; all coefficients (k clamped to the decoded
+    # count) must then be near lossless.
+    from spectral_relief.meshio.io import load
+
+    m = load(shared_mesh(name))
+    rep = C.compress(m.vertices, m.faces, tmp_path / "h.srz", k=int(frac * m.n_vertices), bits=12)
+    d = C.decode_srz(tmp_path / "h.srz")
+    assert np.array_equal(d.vertices, rep["reconstruction"])
+    assert rep["rms_error"] < bound
+
+
+def test_cli_compress_decompress(tmp_path, capsys):
+    import json
+
+    import spectral_relief as sr
+    from spectral_relief.cli.main import main
+
+    V, F = _bumpy(3)
+    sr.save(sr.Mesh(V, F), tmp_path / "m.ply")
+    assert main(["compress", str(tmp_path / "m.ply"), "-o", str(tmp_path / "m.srz"), "-k", "200",
+                 "--bits", "12", "--patch-size", "200", "--permutation", str(tmp_path / "perm.npy"),
+                 "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["bits_per_vertex"] == pytest.approx(8 * (tmp_path / "m.srz").stat().st_size / V.shape[0])
+    perm = np.load(tmp_path / "perm.npy")
+    assert main(["decompress", str(tmp_path / "m.srz"), "-o", str(tmp_path / "d.ply"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["vertex_order"] == "draco" and out["coefficients"] == out["total_coefficients"]
+    d = sr.load(tmp_path / "d.ply")
+    assert d.n_vertices == V.shape[0]
+    assert C.rms_error(V[perm], d.vertices) == pytest.approx(rep["rms_error"], rel=1e-4)  # float32 PLY
+    assert main(["decompress", str(tmp_path / "m.srz"), "-o", str(tmp_path / "c.ply"),
+                 "--coefficients", "20", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["coefficients"] == max(20, rep["n_patches"])
+    assert main(["decompress", str(tmp_path / "nope.srz"), "-o", str(tmp_path / "e.ply")]) == 1
