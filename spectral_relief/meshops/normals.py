@@ -1,14 +1,51 @@
 """The geometry kernel of a triangle mesh: face areas and normals, vertex normals.
 
 Every module that needs a normal or an area takes it from here, so that a
-degenerate face or vertex gets the same answer everywhere.
+degenerate face or vertex gets the same answer everywhere: a face of zero
+area and a vertex whose faces have no area (or that no face uses) have no
+normal.  :func:`face_normals` and :func:`vertex_normals` return a zero
+vector there, or ``fallback`` when the caller needs a unit vector (the
+renderer shades such a point as if it faced the viewer, +z).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["face_areas"]
+__all__ = ["face_cross", "face_areas", "face_normals", "vertex_normals"]
+
+_BLOCK = 1 << 16  # faces per block: the temporaries stay in cache
+
+
+def face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``(V1 - V0) x (V2 - V0)`` of every face: twice its area times its unit normal.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    (m, 3) float64 array
+        A transposed view of a ``(3, m)`` array: each coordinate is contiguous,
+        which is what per-coordinate sums over faces want.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F)
+    m = F.shape[0]
+    out = np.empty((3, m))
+    # Blocks of faces keep the temporaries in cache: at 4.4M faces 1.5x faster
+    # than whole-array gathers and np.cross.
+    for s in range(0, m, _BLOCK):
+        f = F[s:s + _BLOCK]
+        p0 = V[f[:, 0]]
+        u = V[f[:, 1]] - p0
+        v = V[f[:, 2]] - p0
+        out[0, s:s + _BLOCK] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
+        out[1, s:s + _BLOCK] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
+        out[2, s:s + _BLOCK] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+    return out.T
 
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -25,3 +62,46 @@ def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
         e2 = V[f[:, 2]] - V[f[:, 0]]
         out[a:a + f.shape[0]] = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
     return out
+
+
+def _unit(N: np.ndarray, fallback) -> np.ndarray:
+    norm = np.linalg.norm(N, axis=1, keepdims=True)
+    out = np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
+    if fallback is not None:
+        out[norm[:, 0] == 0] = np.asarray(fallback, dtype=np.float64)
+    return out
+
+
+def face_normals(V: np.ndarray, F: np.ndarray, *, fallback=None) -> np.ndarray:
+    """Unit normal of every face, ``(m, 3)``, oriented by the corner order.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    fallback : (3,) float array, optional
+        The normal given to faces of zero area; default a zero vector.
+    """
+    return _unit(np.ascontiguousarray(face_cross(V, F)), fallback)
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray, *, fallback=None) -> np.ndarray:
+    """Area-weighted unit vertex normals, ``(n, 3)``.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    fallback : (3,) float array, optional
+        The normal of a vertex that no face of non-zero area uses; default a
+        zero vector (the metrics leave such vertices out).
+    """
+    V = np.asarray(V, dtype=np.float64)
+    F = np.asarray(F, dtype=np.int64)
+    fn = face_cross(V, F)  # 2 * area * normal
+    n = V.shape[0]
+    idx = F.reshape(-1)
+    # bincount per coordinate: much faster than np.add.at on large meshes
+    N = np.stack([np.bincount(idx, weights=np.repeat(fn[:, c], 3), minlength=n)
+                  for c in range(3)], axis=1)
+    return _unit(N, fallback)

@@ -8,36 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["vertex_normals", "normal_deviation", "depth_order_preserved",
+__all__ = ["normal_deviation", "depth_order_preserved",
            "differential_residual", "depth_range", "PeakMemory"]
-
-
-def _face_cross(V: np.ndarray, F: np.ndarray, block: int = 1 << 16) -> np.ndarray:
-    """``(V1 - V0) x (V2 - V0)`` of every face (twice its area times its normal),
-    as a ``(3, m)`` array, in blocks of faces: the temporaries stay in cache
-    (at 4.4M faces 1.5x faster than whole-array gathers and ``np.cross``)."""
-    m = F.shape[0]
-    out = np.empty((3, m))
-    for s in range(0, m, block):
-        f = F[s:s + block]
-        p0 = V[f[:, 0]]
-        u = V[f[:, 1]] - p0
-        v = V[f[:, 2]] - p0
-        out[0, s:s + block] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
-        out[1, s:s + block] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
-        out[2, s:s + block] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
-    return out
-
-
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals, ``(n, 3)`` (zero for unreferenced vertices)."""
-    fn = _face_cross(V, F)  # 2 * area * normal
-    n = V.shape[0]
-    idx = F.reshape(-1)
-    N = np.stack([np.bincount(idx, weights=np.repeat(fn[c], 3), minlength=n)
-                  for c in range(3)], axis=1)
-    norm = np.linalg.norm(N, axis=1, keepdims=True)
-    return np.divide(N, norm, out=np.zeros_like(N), where=norm > 0)
 
 
 def normal_deviation(N_ref: np.ndarray, N: np.ndarray, mask=None) -> dict:

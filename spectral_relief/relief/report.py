@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..meshops.normals import face_cross, vertex_normals
 from . import metrics as _m
 from .attenuation import visible_vertices
 from .quality import adjacency, dimple_depths, height_grid_figures
@@ -25,8 +26,8 @@ def contour_vertices(V: np.ndarray, F: np.ndarray, eye: np.ndarray) -> np.ndarra
     -------
     (n,) bool array
     """
-    A, B, C = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    facing = np.einsum("ij,ij->i", np.cross(B - A, C - A), (A + B + C) / 3.0 - eye)
+    centroids = (V[F[:, 0]] + V[F[:, 1]] + V[F[:, 2]]) / 3.0
+    facing = np.einsum("ij,ij->i", face_cross(V, F), centroids - eye)
     n = V.shape[0]
     pos = np.zeros(n, bool)
     neg = np.zeros(n, bool)
@@ -56,10 +57,10 @@ def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, gr
     if not light:
         E = sc.edges
         if "normals_in" not in cache:
-            cache["normals_in"] = _m.vertex_normals(Vin, Fs)  # translation-invariant
+            cache["normals_in"] = vertex_normals(Vin, Fs)  # translation-invariant
             cache["adjacency"] = adjacency(sc.sub.size, E)
         N_in, A = cache["normals_in"], cache["adjacency"]
-        N_out = _m.vertex_normals(Xc, Fs)
+        N_out = vertex_normals(Xc, Fs)
         diff_res = _m.differential_residual(L, Xc, delta, kept)
         normal_dev = _m.normal_deviation(N_in, N_out, kept & vis_s)
         order = _m.depth_order_preserved(E, z_in, Xc[:, 2], kept)

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..geometry.camera import Camera, fit_camera
+from ..meshops.normals import face_normals
 from .shading import vertex_normals
 
 __all__ = ["PreparedMesh", "Material", "material", "mesh_key", "validated_dtypes",
@@ -84,9 +85,7 @@ def validated_dtypes(V, F) -> bool:
 def prepare_mesh(V: np.ndarray, F: np.ndarray, key: tuple) -> PreparedMesh:
     from ..geometry.raycast import RayCaster
 
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    ln = np.linalg.norm(fn, axis=1, keepdims=True)
-    fn = np.where(ln > 0, fn / np.where(ln > 0, ln, 1.0), (0.0, 0.0, 1.0))
+    fn = face_normals(V, F, fallback=(0.0, 0.0, 1.0))
     c = 0.5 * (V.min(axis=0) + V.max(axis=0))
     radius = float(np.max(np.linalg.norm(V - c, axis=1))) or 1.0
     faces = np.empty((F.shape[0], 12), dtype=np.float32)

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..meshops.normals import vertex_normals as _kernel_vertex_normals
+
 from ..mesh import check_mesh_arrays
 from ..errors import ParameterError
 from ..geometry.camera import Camera
@@ -17,21 +19,10 @@ __all__ = ["vertex_normals", "parse_light", "vertex_shading", "mean_curvature", 
 # --------------------------------------------------------------------------- shading
 
 def vertex_normals(V, F) -> np.ndarray:
-    """Area-weighted unit vertex normals, ``(n, 3)``; isolated vertices get +z."""
-    V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # length = 2 x area
-    N = np.zeros_like(V)
-    # bincount per coordinate: much faster than np.add.at on large meshes
-    idx = F.reshape(-1)
-    rep = np.repeat(fn, 3, axis=0)
-    for a in range(3):
-        N[:, a] = np.bincount(idx, weights=rep[:, a], minlength=V.shape[0])
-    n = np.linalg.norm(N, axis=1, keepdims=True)
-    bad = n[:, 0] == 0
-    N[bad] = (0.0, 0.0, 1.0)
-    n[bad] = 1.0
-    return N / n
+    """Area-weighted unit vertex normals for shading, ``(n, 3)``: the kernel's
+    (:func:`spectral_relief.meshops.normals.vertex_normals`), with +z where a
+    vertex has no normal, so that every shaded point has a unit normal."""
+    return _kernel_vertex_normals(V, F, fallback=(0.0, 0.0, 1.0))
 
 
 @dataclass(frozen=True)

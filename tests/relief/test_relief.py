@@ -5,6 +5,7 @@ import pytest
 
 import spectral_relief as sr
 from spectral_relief import MeshError, ParameterError
+from spectral_relief.meshops.normals import vertex_normals
 from spectral_relief.relief import metrics as M
 from spectral_relief.meshops import describe, repair
 from spectral_relief.operators.laplacian import uniform_laplacian
@@ -223,7 +224,7 @@ def _linear_baseline(V, F, visible, depth):
     lin[:, 2] *= depth / Vin[:, 2].max()
     L = uniform_laplacian(Vin, F)
     return (M.differential_residual(L, lin, L @ Vin, lin[:, 2] >= 0),
-            M.normal_deviation(M.vertex_normals(Vin, F), M.vertex_normals(lin, F), visible)["mean_deg"])
+            M.normal_deviation(vertex_normals(Vin, F), vertex_normals(lin, F), visible)["mean_deg"])
 
 
 @pytest.mark.meshes
