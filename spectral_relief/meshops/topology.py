@@ -12,7 +12,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-__all__ = ["sorted_triples", 
+__all__ = [
+    "sorted_triples",
+    "adjacency",
     "unique_edges",
     "edge_face_counts",
     "vertex_components",
@@ -340,3 +342,29 @@ def sorted_triples(F: np.ndarray) -> np.ndarray:
     lo = np.minimum(np.minimum(a, b), c)
     hi = np.maximum(np.maximum(a, b), c)
     return np.stack([lo, a + b + c - lo - hi, hi], axis=1)
+
+
+def adjacency(n: int, E: np.ndarray) -> sp.csr_matrix:
+    """The vertex adjacency matrix of undirected edges: ones, symmetric.
+
+    Parameters
+    ----------
+    n : int
+        Number of vertices.
+    E : (e, 2) int array
+        Undirected edges, each once (:func:`unique_edges`); self-loops are dropped.
+
+    Returns
+    -------
+    (n, n) scipy.sparse.csr_matrix
+        ``A[i, j] = 1`` where ``{i, j}`` is an edge; int32 indices below 2**31
+        vertices (they halve the memory traffic of what is built on it).
+    """
+    E = np.asarray(E, dtype=np.int64)
+    E = E[E[:, 0] != E[:, 1]]
+    idx = np.int32 if n < 2**31 - 1 else np.int64
+    r = np.concatenate([E[:, 0], E[:, 1]]).astype(idx)
+    c = np.concatenate([E[:, 1], E[:, 0]]).astype(idx)
+    A = sp.csr_matrix((np.ones(r.size), (r, c)), shape=(n, n))
+    A.data[:] = 1.0
+    return A

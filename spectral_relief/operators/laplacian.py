@@ -46,6 +46,7 @@ import scipy.sparse as sp
 
 from ..mesh import check_mesh_arrays
 from ..errors import ParameterError
+from ..meshops.topology import adjacency
 
 __all__ = [
     "COT_MAX",
@@ -180,13 +181,7 @@ def uniform_laplacian(V, F, *, edges=None) -> sp.csr_matrix:
     V, F = _check(V, F)
     n = V.shape[0]
     if edges is not None:
-        # Each undirected edge once: both directions, no duplicates to sum.
-        E = np.asarray(edges, dtype=np.int64)
-        E = E[E[:, 0] != E[:, 1]]
-        idx = _index_dtype(n)
-        A = sp.csr_matrix((np.ones(2 * E.shape[0]),
-                           (np.r_[E[:, 0], E[:, 1]].astype(idx), np.r_[E[:, 1], E[:, 0]].astype(idx))),
-                          shape=(n, n))
+        A = adjacency(n, edges)  # each undirected edge once: no duplicates to sum
     else:
         I = F.reshape(-1)
         J = F[:, [1, 2, 0]].reshape(-1)

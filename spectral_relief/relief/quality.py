@@ -13,7 +13,9 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["roughness", "needle_count", "adjacency", "dimple_depths", "height_grid_figures"]
+from ..meshops.topology import adjacency, unique_edges
+
+__all__ = ["roughness", "needle_count", "dimple_depths", "height_grid_figures"]
 
 
 def roughness(height: np.ndarray, mask: np.ndarray, *, blur: float = 0.01) -> float:
@@ -59,19 +61,7 @@ def needle_count(height: np.ndarray, mask: np.ndarray, *, share: float = 0.02) -
     return int(np.count_nonzero(mask & (h > neigh + share * rng)))
 
 
-def adjacency(n: int, E: np.ndarray) -> sp.csr_matrix:
-    """The vertex adjacency (ones, symmetric) of the undirected edges ``E`` (e, 2)."""
-    idx = np.int32 if n < 2**31 - 1 else np.int64
-    r = np.concatenate([E[:, 0], E[:, 1]]).astype(idx)
-    c = np.concatenate([E[:, 1], E[:, 0]]).astype(idx)
-    A = sp.csr_matrix((np.ones(r.size), (r, c)), shape=(n, n))
-    A.data[:] = 1.0
-    return A
-
-
 def _adjacency(n: int, F: np.ndarray) -> sp.csr_matrix:
-    from ..meshops.topology import unique_edges
-
     return adjacency(n, unique_edges(F))
 
 

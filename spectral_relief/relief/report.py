@@ -7,7 +7,8 @@ import numpy as np
 from ..meshops.normals import face_cross, vertex_normals
 from . import metrics as _m
 from .attenuation import visible_vertices
-from .quality import adjacency, dimple_depths, height_grid_figures
+from ..meshops.topology import adjacency
+from .quality import dimple_depths, height_grid_figures
 
 __all__ = ["relief_metrics", "contour_vertices"]
 
