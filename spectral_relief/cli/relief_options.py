@@ -61,6 +61,11 @@ _OPTIONS = [
     (("--base",), dict(type=float, default=None,
                        help="Write a printable solid on a backing plate this thick (output units)."),
      False),
+    (("--solid",), dict(type=click.Choice(["heightfield", "undercut"]), default=D["solid"],
+                        show_default=True,
+                        help="With --base: heightfield (what the viewer sees on the plate, undercuts "
+                             "filled; for milling) or undercut (the relief surface itself, overhangs "
+                             "kept; for 3D printing)."), False),
     (("--view",), dict(default=D["view"], show_default=True, callback=parse_view,
                        help="The side the viewer stands on: auto (the axis of least extent, the side "
                             "showing more surface), front|back|left|right|top|bottom, or X,Y,Z "

@@ -4,11 +4,10 @@
   and cuts the triangles that cross it, so the relief meets the plane on a
   clean curve.  New vertices are shared between the two triangles of a cut
   edge, so the cut keeps the mesh connected.
-- :func:`relief_solid` closes the relief into a watertight, manifold solid
-  with a flat backing plate: the relief's front envelope as seen by the
-  viewer (ray cast straight along -z on a regular grid) on top of a plate of
-  the given thickness.  See the notes there for why the solid is built from
-  the envelope rather than from the relief mesh itself.
+- :func:`front_height_grid` samples the relief's front envelope as seen by
+  the viewer (ray cast straight along -z on a regular grid): the heights of
+  the heightfield solid (:mod:`~spectral_relief.geometry.printable`, which
+  closes a relief into a printable solid) and of the quality figures.
 """
 
 from __future__ import annotations
@@ -18,9 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..mesh import check_mesh_arrays
-from ..errors import MeshError, ParameterError
 
-__all__ = ["clip_at_plane", "ClipResult", "relief_solid", "front_height_grid", "is_watertight"]
+__all__ = ["clip_at_plane", "ClipResult", "front_height_grid", "is_watertight"]
 
 
 @dataclass(frozen=True)
@@ -144,63 +142,6 @@ def clip_at_plane(V, F, *, check: bool = True) -> ClipResult:
     kept = used[:n]
     return ClipResult(vertices=Vall[used], faces=remap[Fn], kept=kept,
                       vertex_map=remap[:n], cut_vertices=int(used[n:].sum()))
-
-
-def relief_solid(V, F, *, base: float, resolution: int = 512, grid=None) -> tuple[np.ndarray, np.ndarray]:
-    """Close a relief (in front of ``z = 0``) into a watertight solid with a backing plate.
-
-    Parameters
-    ----------
-    V : (n, 3) float array
-    F : (m, 3) int array
-        The relief, ``z >= 0`` (clip it first).
-    base : float
-        Plate thickness (> 0), below ``z = 0``.
-    resolution : int, default 512
-        Grid points on the long side of the relief's footprint (>= 8).
-    grid : tuple, optional
-        ``front_height_grid(V, F, resolution)`` when already computed.
-
-    Returns
-    -------
-    V, F : arrays
-        A watertight, edge-manifold, outward-oriented solid.  Its top is the
-        relief's front envelope sampled on the grid; where the grid sees no
-        relief the top is the plate (``z = 0``); the plate spans the relief's
-        x-y bounding box and reaches down to ``z = -base``.
-
-    Notes
-    -----
-    A high relief from a real scan is not a closed surface: the scene's parts
-    are cut open at the plane, open scans end in free boundaries above it,
-    and the reconstruction may let parts touch or pass through each other.
-    Stitching such a surface to a plate needs a boolean union that fails on
-    exactly these inputs.  The front envelope (what the viewer and a 3-axis
-    tool see) is always a height field, and a height field on a plate is
-    watertight by construction, so the solid is built from it; undercuts are
-    filled.  The relief surface itself, with its overhangs, is the pipeline's
-    other output.
-    """
-    from .heightfield import heightfield_mesh
-
-    V, F = check_mesh_arrays(V, F)
-    if F.shape[0] == 0:
-        raise MeshError("the relief has no faces: nothing to close into a solid")
-    if not (np.isfinite(base) and base > 0):
-        raise ParameterError(f"base (plate thickness) must be > 0, got {base}")
-    resolution = int(resolution)
-    if resolution < 8:
-        raise ParameterError(f"resolution must be >= 8, got {resolution}")
-    height, _, pixel, lo = front_height_grid(V, F, resolution) if grid is None else grid
-    height = np.maximum(height, 0.0)
-    Vs, Fs = heightfield_mesh(height, pixel_size=pixel, base=float(base))
-    # heightfield_mesh puts the plate below min(height); the plate top is z = 0.
-    zmin = float(height.min())
-    if zmin > 0:
-        Vs[Vs[:, 2] == zmin - base, 2] = -base
-    Vs[:, 0] += lo[0]
-    Vs[:, 1] += lo[1]  # heightfield_mesh's row i sits at y = (H - 1 - i) * pixel
-    return Vs, Fs
 
 
 def front_height_grid(V, F, resolution: int = 512) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:

@@ -123,7 +123,7 @@ def snap_to_plane(X: np.ndarray, movable: np.ndarray, tol: float) -> np.ndarray:
 
 def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float | None,
                   detail_scale: float, detail: float, base: float | None, solid_resolution: int,
-                  split=None, s_max: float = 1.0, couple=None, timings: dict, say,
+                  solid: str = "heightfield", split=None, s_max: float = 1.0, couple=None, timings: dict, say,
                   visible: np.ndarray | None = None, hidden=None) -> tuple:
     """Depth budget, clip at the plane, optional solid.
 
@@ -137,13 +137,17 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     (:func:`~spectral_relief.relief.occlusion.keep_hidden_behind`), by
     ``clearance`` times the visible depth range (at least 1e-3 of it).
 
+    ``solid`` is the kind of printable solid made when ``base`` is given
+    (:func:`~spectral_relief.geometry.printable.relief_solid`).
+
     Returns ``(Xc, clip, surface, solid, grid, budget_info)``: the
     compressed relief on the scene's vertices, the clip, the surface and
     solid in output units, the solid's height grid
     (:func:`~spectral_relief.geometry.solid.front_height_grid`, None without a solid)
     and what the budget did.
     """
-    from ..geometry.solid import clip_at_plane, front_height_grid, relief_solid
+    from ..geometry.printable import relief_solid
+    from ..geometry.solid import clip_at_plane, front_height_grid
 
     clock = time.perf_counter
     t0 = clock()
@@ -174,12 +178,12 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
         raise MeshError("nothing of the relief is left in front of the plane")
     surface = Mesh(clip.vertices * scale, clip.faces)
     timings["clip"] = clock() - t0
-    solid = grid = None
+    kind, solid, grid = solid, None, None
     if base is not None:
         t0 = clock()
         say("solid")
         grid = front_height_grid(surface.vertices, surface.faces, solid_resolution)
-        Vsol, Fsol = relief_solid(surface.vertices, surface.faces, base=base,
+        Vsol, Fsol = relief_solid(surface.vertices, surface.faces, base=base, kind=kind,
                                   resolution=solid_resolution, grid=grid)
         solid = Mesh(Vsol, Fsol)
         timings["solid"] = clock() - t0

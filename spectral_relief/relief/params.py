@@ -14,7 +14,7 @@ __all__ = ["ReliefParams", "SESSION_FIELDS", "SPECTRAL_FIELDS"]
 # Fields a session can change without preparing the scene again.
 SESSION_FIELDS = frozenset({
     "k", "beta", "depth", "plane_offset", "weight", "seed", "width", "base",
-    "solid_resolution", "detail_scale", "detail", "denoise", "connect", "pseudo_weight",
+    "solid", "solid_resolution", "detail_scale", "detail", "denoise", "connect", "pseudo_weight",
     "clearance", "constraints", "reseat", "keep_hidden", "backend",
     "basis_size", "spectral_compression", "refine", "refine_patch"})
 # The spectral solver's knobs (documented in one place: docs/solvers.md).
@@ -28,6 +28,7 @@ _CHOICES = {
     "backend": ("auto", "cholmod", "superlu"),
     "solver": ("auto", "direct", "exact", "spectral"),
     "basis": ("auto", "exact", "proxy"),
+    "solid": ("heightfield", "undercut"),
     "proxy_method": ("clustering", "clustering+quadric", "quadric"),
 }
 _RENAMED = {"full": "direct", "reduced": "spectral"}
@@ -95,6 +96,15 @@ class ReliefParams:
     base : float, optional
         Thickness of the backing plate of the printable solid (> 0), in the
         output's units.  None: no solid.
+    solid : {"heightfield", "undercut"}, default "heightfield"
+        The kind of printable solid ``base`` makes
+        (:func:`~spectral_relief.geometry.printable.relief_solid`).
+        ``heightfield``: the front envelope seen by the viewer on the plate,
+        undercuts filled (millable with a 3-axis tool), its walls on the
+        relief surface's own outline (exact, no stair-steps).
+        ``undercut``: the relief surface itself, overhangs kept, closed by
+        walls dropped from its boundary into the plate (for 3D printing; it
+        needs an edge-manifold, consistently oriented surface).
     laplacian : {"uniform", "cotan"}, default "uniform"
         Operator of the differential coordinates (the seed uses uniform).
     constraints : {"soft", "hard"}, default "soft"
@@ -143,7 +153,8 @@ class ReliefParams:
         Depth compression: features smaller than this fraction of the
         bounding-box diagonal count as detail.
     solid_resolution : int, default 512
-        Grid points on the long side of the solid's relief surface (>= 8).
+        Height samples on the long side of the heightfield solid's top (>= 8);
+        its outline does not depend on it.
     reseat : bool, default True
         With ``plane_offset`` 0, translate the reconstructed relief along z so
         that its deepest visible vertex lies on the plane again (the
@@ -189,6 +200,7 @@ class ReliefParams:
     depth: float | None = None
     width: float | None = None
     base: float | None = None
+    solid: str = "heightfield"
     laplacian: str = "uniform"
     constraints: str = "soft"
     weight: float = 10.0

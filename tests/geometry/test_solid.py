@@ -3,7 +3,8 @@ import pytest
 
 from spectral_relief import ParameterError
 from spectral_relief.meshops import topology
-from spectral_relief.geometry.solid import clip_at_plane, is_watertight, relief_solid
+from spectral_relief.geometry.printable import relief_solid
+from spectral_relief.geometry.solid import clip_at_plane, is_watertight
 from conftest import icosphere
 
 
