@@ -275,7 +275,7 @@ class ReliefSession:
             s_max = 1.0 - float(p.spectral_compression)
         Xc, clip, surface, solid, grid, budget = cut_and_close(
             X, sc.faces, scale=scale, depth=p.depth, detail_scale=p.detail_scale, detail=p.detail,
-            base=p.base, solid_resolution=p.solid_resolution, split=split, s_max=s_max,
+            base=p.base, solid=p.solid, solid_resolution=p.solid_resolution, split=split, s_max=s_max,
             # With push the parts are already in order with a gap; coupling their bases
             # at the overlap pairs then dents the front part at each pair (the notches
             # along the demo torus's rim), so the budget scales each part's own base.
