@@ -132,43 +132,113 @@ def heightfield_solid(V, F, *, base: float, resolution: int = 512,
     vertically.  Grid points that no ray hit (outside the outline, or on a
     rim thinner than a cell) take the height of the nearest point of the
     outline's edges, so the walls rise to the surface's height where the
-    surface ends, not to a grid neighbour's.  A step inside the outline
-    (one part in front of another) is still a slope one cell wide.
-    """
-    from scipy.spatial import cKDTree
+    surface ends, not to a grid neighbour's.
 
+    Each connected part (the :data:`MAX_PARTS` - 1 largest; the rest
+    together) is a column of its own, its height field cut by its own
+    outline; their union is the front envelope, so the step where one part
+    stands in front of another is a vertical wall on the front part's
+    outline too.  A step within one part (an ear in front of the head it
+    belongs to) is still a slope one cell wide.
+    """
     V, F = _check(V, F, base)
     resolution = int(resolution)
     if resolution < 8:
         raise ParameterError(f"resolution must be >= 8, got {resolution}")
-    E = contour_edges(V, F)
-    outline = outline_polygons(V, F, edges=E)
     height, mask, pixel, lo = front_height_grid(V, F, resolution) if grid is None else grid
+    group = _part_groups(V, F)
+    count = int(group.max()) + 1
+    pieces = []
+    for g in range(count):
+        Fg = F if count == 1 else F[group == g]
+        E = contour_edges(V, Fg)
+        if E.shape[0] == 0:
+            continue                     # seen edge-on only: covers no area
+        Vt, Ft = _column_grid(V, Fg, E, height, mask, pixel, lo, base, alone=count == 1)
+        outline = outline_polygons(V, Fg, edges=E)
+        pieces.append(booleans.intersection(
+            booleans.to_solid(Vt, Ft),
+            booleans.prism(outline, -base, float(Vt[:, 2].max()) + 1.0)))
+    if not pieces:
+        raise MeshError("the mesh covers no area seen from +z: it has no outline")
+    return booleans.solid_arrays(booleans.union(pieces + [_plate(V, base)]))
+
+
+#: Parts of the relief that :func:`heightfield_solid` cuts on their own outlines;
+#: the smaller ones beyond these share one.
+MAX_PARTS = 32
+
+
+def _part_groups(V, F) -> np.ndarray:
+    """Group per face: its connected part, the largest MAX_PARTS - 1 on their own."""
+    from ..meshops.topology import vertex_components
+
+    _, vlab = vertex_components(V.shape[0], F)
+    _, part = np.unique(vlab[F[:, 0]], return_inverse=True)
+    part = part.reshape(-1)
+    size = np.bincount(part)
+    rank = np.empty(size.size, np.int64)
+    rank[np.argsort(-size, kind="stable")] = np.arange(size.size)
+    return np.minimum(rank, MAX_PARTS - 1)[part]
+
+
+def _column_grid(V, Fg, E, height, mask, pixel, lo, base, *, alone: bool):
+    """The height field of one part over its bounding box (a cell of margin),
+    closed down to -base / 2.
+
+    Where the part is hit, its own front envelope: the grid's 3 x 3 medians
+    (``height``, ``mask``) where they are the part's, else a ray cast at the
+    part alone (``alone``: the mesh is this part, the medians are its own).
+    Elsewhere, the height of the nearest point of its outline's edges, so
+    that the cut by its outline leaves a vertical wall.
+    """
+    from scipy import ndimage
+    from scipy.spatial import cKDTree
+
+    from .raycast import RayCaster
+
     H, W = height.shape
-    # One cell of margin: no side of the height field on the outline or the plate's side.
-    h = np.zeros((H + 2, W + 2))
-    h[1:-1, 1:-1] = np.where(mask, height, 0.0)
-    m = np.zeros(h.shape, bool)
-    m[1:-1, 1:-1] = mask
+    used = np.unique(Fg)
+    plo, phi = V[used].min(axis=0), V[used].max(axis=0)
+    # Grid columns j0..j1 and rows i0..i1 (row 0 at the top, y = lo[1] + (H - 1 - i) * pixel)
+    # covering the part's box with one cell of margin; they may reach one cell
+    # past the grid.
+    j0 = int(np.floor((plo[0] - lo[0]) / pixel)) - 1
+    j1 = int(np.ceil((phi[0] - lo[0]) / pixel)) + 1
+    i0 = H - 1 - (int(np.ceil((phi[1] - lo[1]) / pixel)) + 1)
+    i1 = H - 1 - (int(np.floor((plo[1] - lo[1]) / pixel)) - 1)
+    ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+    x = lo[0] + pixel * jj
+    y = lo[1] + pixel * (H - 1 - ii)
+    inside = (ii >= 0) & (ii < H) & (jj >= 0) & (jj < W)
+    ic, jc = np.clip(ii, 0, H - 1), np.clip(jj, 0, W - 1)
+    med, hit = np.where(inside, height[ic, jc], 0.0), inside & mask[ic, jc]
+    if alone:
+        h, seen = med, hit
+    else:
+        top = float(phi[2]) + 1.0
+        t, _ = RayCaster(V, Fg).cast(np.stack([x.ravel(), y.ravel(), np.full(x.size, top)], 1),
+                                     np.array([0.0, 0.0, -1.0]))
+        t = t.reshape(x.shape)
+        seen = np.isfinite(t)
+        h = np.where(seen, top - np.where(seen, t, 0.0), 0.0)
+        # The medians are this part's where every ray of the 3 x 3 pattern
+        # could only have hit it: the part is hit at the point and its
+        # neighbours, and the envelope is its height there.
+        core = ndimage.binary_erosion(seen, np.ones((3, 3), bool), border_value=0)
+        same = core & hit & (np.abs(med - h) <= pixel)
+        h = np.where(same, med, h)
     P = _outline_heights(V, E, pixel)
-    ii, jj = np.nonzero(~m)  # row, column of each point without a hit
-    x = lo[0] + pixel * (jj - 1)
-    y = lo[1] + pixel * (H - ii)  # row i of the padded grid sits at y = lo[1] + (H - i) * pixel
-    _, near = cKDTree(P[:, :2]).query(np.stack([x, y], axis=1))
-    h[ii, jj] = P[near, 2]
+    ri, rj = np.nonzero(~seen)
+    _, near = cKDTree(P[:, :2]).query(np.stack([x[ri, rj], y[ri, rj]], axis=1))
+    h = h.copy()
+    h[ri, rj] = P[near, 2]
     h = np.maximum(h, 0.0)
-    top = float(h.max())
-    Vt, Ft = heightfield_mesh(h, pixel_size=pixel, base=float(h.min()) + base)
-    Vt[:, 0] += lo[0] - pixel
-    Vt[:, 1] += lo[1] - pixel
-    # One Boolean: the height field (bottom at -base, a cell wider than the
-    # relief) cut by the outline's prism joined to the plate's box, both of
-    # which reach below -base, so the bottom stays the height field's and
-    # the sides the box's.  Outside the outline the heights are >= 0, so the
-    # cut leaves the plate's top at z = 0.
-    keep = booleans.union([booleans.prism(outline, -base - 1.0, top + 1.0),
-                           _plate(V, base, below=1.0)])
-    return booleans.solid_arrays(booleans.intersection(booleans.to_solid(Vt, Ft), keep))
+    Vt, Ft = heightfield_mesh(h, pixel_size=pixel, base=float(h.min()) + 0.5 * base)
+    Vt[:, 0] += lo[0] + pixel * j0
+    Vt[:, 1] += lo[1] + pixel * (H - 1 - i1)
+    return Vt, Ft
+
 
 def undercut_solid(V, F, *, base: float) -> tuple[np.ndarray, np.ndarray]:
     """The relief surface itself, undercuts kept, closed and joined to a plate.

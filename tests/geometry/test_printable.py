@@ -46,16 +46,18 @@ def crossings(inside, coords):
     return 0.5 * (coords[k] + coords[k + 1])
 
 
-def outline_error(Vs, Fs, Vr, Fr, step=0.005, lines=15):
+def outline_error(Vs, Fs, Vr, Fr, step=0.005, lines=15, level=None):
     """Largest distance between the outline crossings of the surface and of the
     solid along lines in x and in y, ray cast straight down every ``step``.
 
     The surface is inside where a ray hits it; the solid where it is hit
-    above its plate (z > 1e-3: open3d casts in float32).  Computed from the two meshes alone."""
+    above its plate (z > 1e-3: open3d casts in float32).  With ``level``,
+    both are inside where the first hit is above that height (the outline of
+    what stands above it).  Computed from the two meshes alone."""
     surf, sol = RayCaster(Vr, Fr), RayCaster(Vs, Fs)
     lo, hi = Vr.min(0), Vr.max(0)
     top = float(Vs[:, 2].max()) + 1.0
-    worst = 0.0
+    worst, found = 0.0, 0
     for axis in (0, 1):
         t = np.arange(lo[axis] - 1.0, hi[axis] + 1.0, step)
         for c in np.linspace(lo[1 - axis], hi[1 - axis], lines + 2)[1:-1]:
@@ -63,10 +65,15 @@ def outline_error(Vs, Fs, Vr, Fr, step=0.005, lines=15):
             O[:, axis], O[:, 1 - axis], O[:, 2] = t, c, top
             ts, _ = surf.cast(O, [0, 0, -1.0])
             tq, _ = sol.cast(O, [0, 0, -1.0])
-            a = crossings(np.isfinite(ts), t)
-            b = crossings(top - tq > 1e-3, t)
-            assert a.size == b.size and a.size > 0
-            worst = max(worst, np.abs(np.sort(a) - np.sort(b)).max())
+            if level is None:
+                a, b = crossings(np.isfinite(ts), t), crossings(top - tq > 1e-3, t)
+            else:
+                a, b = crossings(top - ts > level, t), crossings(top - tq > level, t)
+            assert a.size == b.size
+            if a.size:
+                worst = max(worst, np.abs(np.sort(a) - np.sort(b)).max())
+                found += a.size
+    assert found > 20
     return worst
 
 
@@ -76,6 +83,21 @@ def test_heightfield_outline_follows_the_surface(width):
     Vs, Fs = heightfield_solid(Vr, Fr, base=2.0, resolution=256)
     # Crossings are located to one sample (5 um) on either mesh.
     assert outline_error(Vs, Fs, Vr, Fr) <= 0.05
+    assert is_watertight(Vs, Fs) and manifold_by_open3d(Vs, Fs)
+
+
+def test_heightfield_step_between_parts_is_on_the_front_part_outline():
+    # A disc floating 10 mm above a ground sheet that covers the whole
+    # relief: the disc's outline is a step inside the outline of the whole.
+    from conftest import grid
+
+    Vg, Fg = grid(40, 30, size=1.0)
+    Vg = Vg * [120.0, 90.0, 0] + [-60.0, -45.0, 1.0]
+    Vd, Fd = blob(50.0)
+    Vd = Vd * [1, 1, 0.2] + [5.0, 3.0, 10.0]
+    V, F = np.vstack([Vg, Vd]), np.vstack([Fg, Fd + len(Vg)])
+    Vs, Fs = heightfield_solid(V, F, base=2.0, resolution=256)
+    assert outline_error(Vs, Fs, V, F, level=5.0) <= 0.05
     assert is_watertight(Vs, Fs) and manifold_by_open3d(Vs, Fs)
 
 
