@@ -173,12 +173,14 @@ def _part_groups(V, F) -> np.ndarray:
     """Group per face: its connected part, the largest MAX_PARTS - 1 on their own."""
     from ..meshops.topology import vertex_components
 
-    _, vlab = vertex_components(V.shape[0], F)
-    _, part = np.unique(vlab[F[:, 0]], return_inverse=True)
-    part = part.reshape(-1)
-    size = np.bincount(part)
-    rank = np.empty(size.size, np.int64)
-    rank[np.argsort(-size, kind="stable")] = np.arange(size.size)
+    count, vlab = vertex_components(V.shape[0], F)
+    part = vlab[F[:, 0]]
+    if count == 1:
+        return np.zeros(F.shape[0], np.int64)
+    # Parts by size in faces (unused vertices are parts without faces, last).
+    size = np.bincount(part, minlength=count)
+    rank = np.empty(count, np.int64)
+    rank[np.argsort(-size, kind="stable")] = np.arange(count)
     return np.minimum(rank, MAX_PARTS - 1)[part]
 
 
@@ -198,7 +200,8 @@ def _column_grid(V, Fg, E, height, mask, pixel, lo, base, *, alone: bool):
     from .raycast import RayCaster
 
     H, W = height.shape
-    used = np.unique(Fg)
+    used = np.zeros(V.shape[0], bool)
+    used[Fg.reshape(-1)] = True         # a mask, not np.unique: 6 s on 9M indices
     plo, phi = V[used].min(axis=0), V[used].max(axis=0)
     # Grid columns j0..j1 and rows i0..i1 (row 0 at the top, y = lo[1] + (H - 1 - i) * pixel)
     # covering the part's box with one cell of margin; they may reach one cell
