@@ -25,8 +25,11 @@ class SpectralReliefError(Exception):
 
 
 class MeshError(SpectralReliefError, ValueError):
-    """A mesh is invalid: bad shape, dtype, index range, non-finite coordinates,
-    or a topology that the operation cannot handle."""
+    """A mesh is invalid.
+
+    Bad shape, dtype, index range, non-finite coordinates, or a topology that
+    the operation cannot handle.
+    """
 
 
 class MeshFileError(MeshError, OSError):
@@ -58,5 +61,7 @@ class DependencyError(SpectralReliefError, ImportError):
 
 
 class MemoryLimitError(SpectralReliefError, MemoryError):
-    """A run would need more memory than the machine (or the worker's limit) has;
-    raised before the allocation, with the estimate and what is available."""
+    """A run would need more memory than the machine (or the worker's limit) has.
+
+    Raised before the allocation, with the estimate and what is available.
+    """

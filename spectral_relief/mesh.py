@@ -1,5 +1,6 @@
-"""The :class:`Mesh` type, an immutable validated pair of arrays ``(V, F)``, and the
-validation of mesh arrays at the package boundary.
+"""The :class:`Mesh` type and the validation of mesh arrays at the boundary.
+
+A :class:`Mesh` is an immutable validated pair of arrays ``(V, F)``.
 
 Coordinates become float64 ``(n, 3)``, faces int64 ``(m, 3)``; each check
 raises :class:`~spectral_relief.errors.MeshError` with a message that names
@@ -23,7 +24,26 @@ def _where(name: str | None) -> str:
 
 
 def as_vertices(V, *, name: str | None = None) -> np.ndarray:
-    """Return ``V`` as a C-contiguous float64 ``(n, 3)`` array of finite values."""
+    """Return ``V`` as a C-contiguous float64 ``(n, 3)`` array of finite values.
+
+    Parameters
+    ----------
+    V : (n, 3) array_like
+        Vertex coordinates, of any numeric dtype.
+    name : str, optional
+        Where the array came from (a file name), put in front of error messages.
+
+    Returns
+    -------
+    (n, 3) float64 array
+        ``V`` itself when it already has this form, else a converted copy.
+
+    Raises
+    ------
+    MeshError
+        When ``V`` is not numeric, not of shape ``(n, 3)``, or holds NaN or
+        infinite coordinates.
+    """
     try:
         arr = np.asarray(V, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -41,7 +61,29 @@ def as_vertices(V, *, name: str | None = None) -> np.ndarray:
 
 
 def as_faces(F, n_vertices: int, *, name: str | None = None) -> np.ndarray:
-    """Return ``F`` as a C-contiguous int64 ``(m, 3)`` array of indices in ``[0, n)``."""
+    """Return ``F`` as a C-contiguous int64 ``(m, 3)`` array of indices in ``[0, n)``.
+
+    Parameters
+    ----------
+    F : (m, 3) array_like
+        Triangles as vertex indices; an integer dtype, or floats holding whole
+        numbers. An empty array becomes ``(0, 3)``.
+    n_vertices : int
+        The number of vertices ``n`` the indices refer to.
+    name : str, optional
+        Where the array came from (a file name), put in front of error messages.
+
+    Returns
+    -------
+    (m, 3) int64 array
+        The faces.
+
+    Raises
+    ------
+    MeshError
+        When ``F`` is not of shape ``(m, 3)``, its values are not integers, or
+        an index is outside ``[0, n_vertices)``.
+    """
     arr = np.asarray(F)
     if arr.size == 0:
         arr = arr.reshape(0, 3)
@@ -66,7 +108,29 @@ def as_faces(F, n_vertices: int, *, name: str | None = None) -> np.ndarray:
 
 
 def check_mesh_arrays(V, F, *, name: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Validate a pair ``(V, F)``; return them as float64 and int64 arrays."""
+    """Validate a pair ``(V, F)``; return them as float64 and int64 arrays.
+
+    Parameters
+    ----------
+    V : (n, 3) array_like
+        Vertex coordinates.
+    F : (m, 3) array_like
+        Triangles as vertex indices in ``[0, n)``.
+    name : str, optional
+        Where the arrays came from (a file name), put in front of error messages.
+
+    Returns
+    -------
+    V : (n, 3) float64 array
+        As :func:`as_vertices` returns it.
+    F : (m, 3) int64 array
+        As :func:`as_faces` returns it.
+
+    Raises
+    ------
+    MeshError
+        When either array is invalid (see :func:`as_vertices`, :func:`as_faces`).
+    """
     Vc = as_vertices(V, name=name)
     Fc = as_faces(F, Vc.shape[0], name=name)
     return Vc, Fc
@@ -128,14 +192,23 @@ class Mesh:
 
     @property
     def n_vertices(self) -> int:
+        """Number of vertices ``n``."""
         return int(self.vertices.shape[0])
 
     @property
     def n_faces(self) -> int:
+        """Number of triangles ``m``."""
         return int(self.faces.shape[0])
 
     def content_hash(self) -> str:
-        """SHA-256 of the vertex and face arrays (hex), for caches keyed by content."""
+        """Hash the vertex and face arrays, for caches keyed by content.
+
+        Returns
+        -------
+        str
+            The SHA-256 hex digest of the vertex count, the vertex bytes and the
+            face bytes (the name does not count).
+        """
         h = hashlib.sha256()
         h.update(np.int64(self.vertices.shape[0]).tobytes())
         h.update(self.vertices.tobytes())
@@ -143,7 +216,23 @@ class Mesh:
         return h.hexdigest()
 
     def with_vertices(self, vertices) -> "Mesh":
-        """A new mesh with the same faces and new vertex coordinates."""
+        """Return a new mesh with the same faces and new vertex coordinates.
+
+        Parameters
+        ----------
+        vertices : (n, 3) float array
+            The new coordinates, one row per vertex of this mesh.
+
+        Returns
+        -------
+        Mesh
+            A mesh with these vertices, this mesh's faces and its name.
+
+        Raises
+        ------
+        MeshError
+            When ``vertices`` is invalid for these faces.
+        """
         return Mesh(vertices, self.faces, name=self.name)
 
     def __iter__(self):

@@ -39,7 +39,8 @@ def _as_image(a, name: str) -> np.ndarray:
     if arr.ndim == 2:
         arr = arr[:, :, None]
     if arr.ndim != 3 or arr.shape[2] not in (1, 3, 4):
-        raise ParameterError(f"{name} must be an (h, w), (h, w, 3) or (h, w, 4) image, got {arr.shape}")
+        raise ParameterError(
+            f"{name} must be an (h, w), (h, w, 3) or (h, w, 4) image, got {arr.shape}")
     if arr.dtype != np.uint8:
         raise ParameterError(f"{name} must be uint8, got {arr.dtype}")
     return arr
@@ -53,8 +54,25 @@ def _luma(img: np.ndarray) -> np.ndarray:
 
 
 def ssim(actual, expected, *, sigma: float = 1.5) -> float:
-    """Mean structural similarity of two uint8 images' luminance (Wang et al. 2004,
-    Gaussian window of ``sigma`` pixels, K1 = 0.01, K2 = 0.03); 1 for equal images."""
+    """Compute the mean SSIM of two images' luminance (Wang et al. 2004, K1 0.01, K2 0.03).
+
+    Parameters
+    ----------
+    actual, expected : (h, w), (h, w, 3) or (h, w, 4) uint8 arrays
+        The two images, of the same height and width.
+    sigma : float
+        Standard deviation of the Gaussian window, pixels.
+
+    Returns
+    -------
+    float
+        The mean SSIM (1 for equal images).
+
+    Raises
+    ------
+    ParameterError
+        When an image is not uint8 of one of these shapes, or the shapes differ.
+    """
     from scipy.ndimage import gaussian_filter
 
     x = _luma(_as_image(actual, "actual"))
@@ -80,12 +98,27 @@ def _blurred_diff(a: np.ndarray, e: np.ndarray, blur: float) -> np.ndarray:
 
 
 def image_difference(actual, expected, *, pixel_tol: int = 16, blur: float = 1.0) -> dict:
-    """Statistics of ``actual - expected`` (uint8 images of the same shape).
+    """Compute statistics of ``actual - expected``.
 
-    Returns a dict with ``rms`` (RMS over all channels, in 0-255 units),
-    ``max`` (largest channel difference), ``bad_fraction`` (share of pixels
-    where the difference, blurred by a Gaussian of ``blur`` pixels (0: not
-    blurred), exceeds ``pixel_tol`` in some channel) and ``ssim``.
+    Parameters
+    ----------
+    actual, expected : (h, w[, c]) uint8 arrays
+        The two images, of the same shape (c is 1, 3 or 4).
+    pixel_tol : int
+        A pixel is *bad* when its blurred difference exceeds this in a channel.
+    blur : float
+        Gaussian blur of the difference, pixels (0: not blurred).
+
+    Returns
+    -------
+    dict
+        ``rms`` (over all channels, 0-255 units), ``max`` (largest channel
+        difference), ``bad_fraction`` (share of bad pixels), ``ssim``.
+
+    Raises
+    ------
+    ParameterError
+        When an image is not uint8 of a valid shape, or the shapes differ.
     """
     a = _as_image(actual, "actual")
     e = _as_image(expected, "expected")
@@ -169,7 +202,16 @@ def assert_images_close(actual, expected, *, min_ssim: float = 0.98, pixel_tol: 
 
 
 def load_png(path) -> np.ndarray:
-    """Read a PNG as an ``(h, w, 3)`` uint8 array."""
+    """Read a PNG as an ``(h, w, 3)`` uint8 array.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    (h, w, 3) uint8 array
+    """
     from PIL import Image
 
     with Image.open(path) as im:
@@ -177,7 +219,7 @@ def load_png(path) -> np.ndarray:
 
 
 def regenerate_images() -> bool:
-    """Whether reference images should be rewritten (``SPECTRAL_RELIEF_REGEN_IMAGES=1``)."""
+    """Return True when reference images are to be rewritten (``REGEN_ENV`` is 1/true/yes)."""
     return os.environ.get(REGEN_ENV, "").strip().lower() in ("1", "true", "yes")
 
 
@@ -185,11 +227,32 @@ def check_reference_image(actual, reference_path, *, diff_dir=None, regenerate: 
                           **tolerances) -> dict:
     """Compare ``actual`` with the reference PNG at ``reference_path``.
 
-    With regeneration on (``regenerate=True`` or ``SPECTRAL_RELIEF_REGEN_IMAGES=1``)
-    the image is written as the new reference and the comparison is skipped
-    (the return value says so); a missing reference fails otherwise.  On a
-    mismatch the diff image goes to ``diff_dir`` (default: next to the
-    reference, named ``NAME.diff.png``).
+    With regeneration on, the image is written as the new reference and the
+    comparison is skipped; a missing reference fails otherwise.
+
+    Parameters
+    ----------
+    actual : (h, w[, c]) uint8 array
+    reference_path : str or os.PathLike
+        The reference PNG.
+    diff_dir : str or os.PathLike, optional
+        Folder of the diff image on a mismatch (default: beside the reference,
+        named ``NAME.diff.png``).
+    regenerate : bool, optional
+        Write ``actual`` as the new reference (default: :func:`regenerate_images`).
+    **tolerances
+        Passed on to :func:`assert_images_close`.
+
+    Returns
+    -------
+    dict
+        ``{"written": path}`` when the reference was rewritten, else the
+        statistics of :func:`image_difference`.
+
+    Raises
+    ------
+    ImageDifference
+        When the reference is missing or the images differ beyond the tolerances.
     """
     ref = Path(reference_path)
     regen = regenerate_images() if regenerate is None else bool(regenerate)
@@ -210,8 +273,18 @@ def check_reference_image(actual, reference_path, *, diff_dir=None, regenerate: 
 def midpoint_subdivide(V, F, times: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Split every triangle into four at its edge midpoints, ``times`` times.
 
-    The surface does not move (new vertices lie on the old edges), so shadows
-    cast by the result must not move either.
+    The surface does not move, so shadows cast by the result must not move either.
+
+    Parameters
+    ----------
+    V, F : (n, 3) float and (m, 3) int arrays
+    times : int
+        Number of subdivisions.
+
+    Returns
+    -------
+    V, F : (n', 3) float64 and (m * 4**times, 3) int64 arrays
+        The old vertices then the edge midpoints; the triangles of the subdivided mesh.
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -229,14 +302,26 @@ def midpoint_subdivide(V, F, times: int = 1) -> tuple[np.ndarray, np.ndarray]:
 
 def sphere_on_ground(nx: int = 24, ny: int = 12, *, sphere_subdivisions: int = 3
                      ) -> tuple[np.ndarray, np.ndarray, int]:
-    """A sphere (radius 0.5, resting 0.05 above the plane) on a flat 4 x 2 ground
-    grid of ``nx x ny`` vertices in z = 0: the shadow test scene (the issue's
-    24 x 12 grid).  Returns ``(V, F, n_ground_faces)``; ground faces come first.
+    """Build the shadow test scene: a sphere (radius 0.5) 0.05 above a 4 x 2 ground in z = 0.
+
+    Parameters
+    ----------
+    nx, ny : int
+        Ground grid vertices along x and y (the issue's grid is 24 x 12).
+    sphere_subdivisions : int
+        Midpoint subdivisions of the icosahedron the sphere starts from.
+
+    Returns
+    -------
+    V, F : (n, 3) float64 and (m, 3) int64 arrays
+        The scene; ground vertices and faces come first.
+    n_ground_faces : int
     """
     xs, ys = np.meshgrid(np.linspace(-2.0, 2.0, nx), np.linspace(-1.0, 1.0, ny), indexing="ij")
     Vg = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
     idx = np.arange(nx * ny).reshape(nx, ny)
-    a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     Fg = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
     t = (1.0 + 5 ** 0.5) / 2.0
     Vs = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
@@ -251,13 +336,28 @@ def sphere_on_ground(nx: int = 24, ny: int = 12, *, sphere_subdivisions: int = 3
 
 
 def shadow_outline_shift(a, b, region) -> float:
-    """Mean distance in pixels between the shadow outlines of two renders of a flat
-    ground, over the pixels in ``region`` ((h, w) bool: ground only, no occluder).
+    """Measure the mean distance between the shadow outlines of two renders of a ground.
 
     Each pixel's shadow coverage is read from its luminance between the lit and
     the shadowed ground's levels (so anti-aliased edges count with their
     sub-pixel position); the area between the two outlines divided by the
     outline's length is the mean shift along it.
+
+    Parameters
+    ----------
+    a, b : (h, w[, c]) uint8 arrays
+    region : (h, w) bool array
+        The pixels to compare: ground only, no occluder.
+
+    Returns
+    -------
+    float
+        The mean shift, pixels.
+
+    Raises
+    ------
+    ParameterError
+        When the region shows no shadow, or an image is invalid.
     """
     la, lb = _luma(_as_image(a, "a")), _luma(_as_image(b, "b"))
     region = np.asarray(region, dtype=bool)
@@ -274,8 +374,22 @@ def shadow_outline_shift(a, b, region) -> float:
 
 
 def ground_region(V, F, n_ground_faces: int, camera, *, margin: int = 2) -> np.ndarray:
-    """Pixels whose centre ray hits one of the first ``n_ground_faces`` faces,
-    ``margin`` pixels away from any other pixel, ``(h, w)`` bool."""
+    """Find the pixels whose centre ray hits the ground, away from anything else.
+
+    Parameters
+    ----------
+    V, F : (n, 3) float and (m, 3) int arrays
+        The scene; its first ``n_ground_faces`` triangles are the ground.
+    n_ground_faces : int
+    camera : Camera
+        The camera whose pixel-centre rays are cast.
+    margin : int
+        Pixels of erosion away from any non-ground pixel.
+
+    Returns
+    -------
+    (h, w) bool array
+    """
     from scipy.ndimage import binary_erosion
 
     from .geometry.raycast import RayCaster
