@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import Literal
 
 from ..errors import MeshFileError
 
@@ -18,12 +19,28 @@ __all__ = ["atomic_path"]
 
 
 def atomic_path(path) -> "_AtomicPath":
-    """Context manager yielding a temporary path next to ``path``.
+    """Return a context manager yielding a temporary path next to ``path``.
 
     Write to the yielded path; on success it is renamed over ``path``, on any
     exception it is removed, so ``path`` is either untouched or complete.
     The temporary name keeps the extension, for writers that choose the
     format by extension.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The final file.
+
+    Returns
+    -------
+    context manager
+        Its ``__enter__`` makes a private temporary folder beside ``path`` and
+        returns the temporary file's :class:`~pathlib.Path` in it.
+
+    Raises
+    ------
+    MeshFileError
+        On entering, when the folder of ``path`` does not exist.
     """
     return _AtomicPath(Path(path))
 
@@ -46,7 +63,7 @@ class _AtomicPath:
         self.tmp = self.tmpdir / self.target.name
         return self.tmp
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type, exc, tb) -> Literal[False]:
         try:
             if exc_type is None:
                 os.chmod(self.tmp, 0o666 & ~_umask())
@@ -62,8 +79,11 @@ class _AtomicPath:
 
 
 def _umask() -> int:
-    """The process umask, read without changing it (os.umask would set it,
-    process-wide, for a moment that other threads could write files in)."""
+    """Read the process umask without changing it.
+
+    ``os.umask`` would set it, process-wide, for a moment that other threads
+    could write files in.
+    """
     try:
         for line in Path("/proc/self/status").read_text().splitlines():
             if line.startswith("Umask:"):

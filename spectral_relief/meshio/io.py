@@ -23,14 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import MeshError, MeshFileError
+from ..mesh import Mesh
 from . import meshlab as _meshlab
 from .atomic import atomic_path
 from .filecheck import MeshWarning, check_against_file, precheck_off, precheck_stl
 from .objcheck import precheck_obj
 from .plycheck import precheck_ply
 from .plyread import read_simple_ply
-from ..errors import MeshError, MeshFileError
-from ..mesh import Mesh
 
 __all__ = ["load", "save", "format_of", "SUPPORTED_FORMATS", "MeshWarning", "atomic_path"]
 
@@ -38,7 +38,17 @@ SUPPORTED_FORMATS = ("obj", "ply", "stl", "off")
 
 
 def format_of(path: Path) -> str:
-    """The mesh format of ``path`` from its extension (``"obj"``, ``"ply"``, ...).
+    """Return the mesh format of ``path`` from its extension (``"obj"``, ``"ply"``, ...).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The mesh file.
+
+    Returns
+    -------
+    str
+        The lower-case extension without the dot.
 
     Raises
     ------
@@ -219,4 +229,5 @@ def _save_meshset(ms, tmp: Path, kwargs: dict) -> None:
         try:
             ms.save_current_mesh(str(tmp), **{k: v for k, v in kwargs.items() if k == "binary"})
         except Exception as exc:
-            raise MeshFileError(f"{tmp}: pymeshlab could not write the file ({' '.join(str(exc).split())})") from first
+            raise MeshFileError(f"{tmp}: pymeshlab could not write the file "
+                                f"({' '.join(str(exc).split())})") from first

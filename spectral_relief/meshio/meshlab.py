@@ -11,8 +11,8 @@ import numpy as np
 
 from ..errors import DependencyError, SpectralReliefError
 
-__all__ = ["pymeshlab", "error_reason", "meshset_from_arrays", "arrays_from_meshset", "apply_filter",
-           "topological_measures", "MeshLabError"]
+__all__ = ["pymeshlab", "error_reason", "meshset_from_arrays", "arrays_from_meshset",
+           "apply_filter", "topological_measures", "MeshLabError"]
 
 
 class MeshLabError(SpectralReliefError, RuntimeError):
@@ -20,7 +20,18 @@ class MeshLabError(SpectralReliefError, RuntimeError):
 
 
 def pymeshlab():
-    """Import and return the pymeshlab module, or raise DependencyError."""
+    """Import and return the pymeshlab module.
+
+    Returns
+    -------
+    module
+        ``pymeshlab``.
+
+    Raises
+    ------
+    DependencyError
+        When pymeshlab is not installed.
+    """
     try:
         import pymeshlab as _pml
     except ImportError as exc:  # pragma: no cover - pymeshlab is a hard dependency
@@ -30,7 +41,20 @@ def pymeshlab():
 
 
 def meshset_from_arrays(V: np.ndarray, F: np.ndarray):
-    """A MeshSet holding one mesh built from ``V`` and ``F``."""
+    """Build a pymeshlab MeshSet holding one mesh made of ``V`` and ``F``.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+        Vertex coordinates (passed as float64).
+    F : (m, 3) int array
+        Triangles (passed as int32, as pymeshlab wants).
+
+    Returns
+    -------
+    pymeshlab.MeshSet
+        The new MeshSet; its current mesh is ``(V, F)``.
+    """
     pml = pymeshlab()
     ms = pml.MeshSet()
     ms.add_mesh(pml.Mesh(vertex_matrix=np.asarray(V, dtype=np.float64),
@@ -39,11 +63,21 @@ def meshset_from_arrays(V: np.ndarray, F: np.ndarray):
 
 
 def arrays_from_meshset(ms, *, compact: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """The current mesh of ``ms`` as ``(V, F)`` arrays.
+    """Return the current mesh of ``ms`` as ``(V, F)`` arrays.
 
-    With ``compact`` (after filters), elements that filters marked deleted are
-    dropped.  A freshly loaded mesh is read without compaction, so that faces
-    with out-of-range indices reach validation instead of vanishing.
+    Parameters
+    ----------
+    ms : pymeshlab.MeshSet
+        The MeshSet; its current mesh is compacted in place when ``compact``.
+    compact : bool
+        Drop the elements that filters marked deleted (after filters).  A freshly
+        loaded mesh is read without compaction, so that faces with out-of-range
+        indices reach validation instead of vanishing.
+
+    Returns
+    -------
+    V : (n, 3) float64 array
+    F : (m, 3) int64 array
     """
     m = ms.current_mesh()
     if compact:
@@ -69,7 +103,8 @@ _FILTER_ALIASES = {
     "close_holes": ["meshing_close_holes", "close_holes"],
     "quadric_decimation": ["meshing_decimation_quadric_edge_collapse",
                            "simplification_quadric_edge_collapse_decimation"],
-    "clustering_decimation": ["meshing_decimation_clustering", "simplification_clustering_decimation"],
+    "clustering_decimation": ["meshing_decimation_clustering",
+                              "simplification_clustering_decimation"],
     "subdivide_midpoint": ["meshing_surface_subdivision_midpoint", "subdivision_surfaces_midpoint"],
     "subdivide_loop": ["meshing_surface_subdivision_loop", "subdivision_surfaces_loop"],
 }
@@ -77,6 +112,20 @@ _FILTER_ALIASES = {
 
 def apply_filter(ms, name: str, **params):
     """Run the filter known here as ``name`` on ``ms``, whatever its pymeshlab name.
+
+    Parameters
+    ----------
+    ms : pymeshlab.MeshSet
+        The MeshSet the filter changes.
+    name : str
+        Our name of the filter (a key of the alias table), or a pymeshlab name.
+    **params
+        The filter's keyword arguments.
+
+    Returns
+    -------
+    object
+        What the pymeshlab filter returns (often a dict of measures).
 
     Raises
     ------
@@ -90,17 +139,40 @@ def apply_filter(ms, name: str, **params):
         try:
             return fn(**params)
         except Exception as exc:  # pymeshlab raises its own PyMeshLabException
-            raise MeshLabError(f"pymeshlab filter {candidate} failed: {' '.join(str(exc).split())}") from exc
-    raise MeshLabError(f"this pymeshlab has no filter for {name!r} (tried {_FILTER_ALIASES.get(name)})")
+            raise MeshLabError(
+                f"pymeshlab filter {candidate} failed: {' '.join(str(exc).split())}") from exc
+    raise MeshLabError(
+        f"this pymeshlab has no filter for {name!r} (tried {_FILTER_ALIASES.get(name)})")
 
 
 def topological_measures(ms) -> dict:
-    """pymeshlab's own topological measures of the current mesh."""
+    """Return pymeshlab's own topological measures of the current mesh.
+
+    Parameters
+    ----------
+    ms : pymeshlab.MeshSet
+
+    Returns
+    -------
+    dict
+        The measures pymeshlab reports (genus, boundary edges, ...).
+    """
     return dict(ms.get_topological_measures())
 
 
 def error_reason(text: str) -> str:
-    """The reason a pymeshlab exception gives, in a few words (for messages)."""
+    """Extract the reason a pymeshlab exception gives, in a few words (for messages).
+
+    Parameters
+    ----------
+    text : str
+        The exception's text.
+
+    Returns
+    -------
+    str
+        Its "Error details" line, else its last line, else "malformed file".
+    """
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     for ln in lines:
         if ln.lower().startswith("error details:"):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -71,7 +72,7 @@ def precheck_obj(path: Path) -> None:
         raise MeshFileError(
             f"{path}: line {line}: a face names vertex {bad.decode('latin-1')!r}, which is not "
             "a vertex number; fix the face line") from None
-    first_f = _LINE_F.search(data).start()
+    first_f = cast("re.Match[bytes]", _LINE_F.search(data)).start()
     n_before_first = len(_LINE_V.findall(data, 0, first_f))
     n_total = len(_LINE_V.findall(data))
     if idx.min() >= 1 and idx.max() <= n_before_first:

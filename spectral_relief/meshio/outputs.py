@@ -54,15 +54,41 @@ def check_output(path, exts, *, option: str = "-o") -> Path:
 
 
 def check_outputs(*specs) -> None:
-    """:func:`check_output` for each ``(option, path, exts)``; a ``None`` path is skipped."""
+    """Run :func:`check_output` for each ``(option, path, exts)``; skip ``None`` paths.
+
+    Parameters
+    ----------
+    *specs : tuple of (str, path or None, sequence of str)
+        The option name, the output path and its allowed extensions.
+    """
     for option, path, exts in specs:
         if path is not None:
             check_output(path, exts, option=option)
 
 
 def check_output_folder(folder, *, option: str, create: bool = False) -> Path:
-    """Raise ParameterError unless ``folder`` exists (or, with ``create``, its
-    nearest existing ancestor does) and is writable."""
+    """Check that an output folder exists (or can be created) and is writable.
+
+    Parameters
+    ----------
+    folder : str or os.PathLike
+        The folder.
+    option : str
+        The option that named it, for messages.
+    create : bool
+        The folder may be missing if its nearest existing ancestor is writable.
+
+    Returns
+    -------
+    pathlib.Path
+        ``folder`` as a path.
+
+    Raises
+    ------
+    ParameterError
+        When the folder (or, with ``create``, its nearest existing ancestor)
+        does not exist, is not a folder or is not writable.
+    """
     f = Path(folder)
     probe = f
     if create:

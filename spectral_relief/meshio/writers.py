@@ -41,8 +41,10 @@ def write_ply_binary(path: Path, V: np.ndarray, F: np.ndarray) -> None:
 
 
 def write_stl_binary(path: Path, V: np.ndarray, F: np.ndarray) -> None:
-    """Write ``(V, F)`` as binary STL: an 80-byte header, the count, one
-    50-byte record per facet (unit normal, three corners, float32).
+    """Write ``(V, F)`` as binary STL.
+
+    An 80-byte header, the count, one 50-byte record per facet (unit normal,
+    three corners, float32).
 
     Parameters
     ----------

@@ -8,9 +8,9 @@ check finds something to repair); ``simplify`` decimates it (quadric
 collapse or vertex clustering).
 """
 
-from .simplify import cluster_vertices, decimate
 from .description import MeshDescription, describe
 from .repairing import RepairReport, repair
+from .simplify import cluster_vertices, decimate
 
 __all__ = ["describe", "repair", "decimate", "cluster_vertices", "MeshDescription",
            "RepairReport"]

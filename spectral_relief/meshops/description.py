@@ -7,6 +7,7 @@ pymeshlab's own topological measures in the tests.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -51,6 +52,7 @@ class MeshDescription:
     area: float
 
     def as_dict(self) -> dict:
+        """Return the description as a plain dict (for JSON)."""
         from dataclasses import asdict
 
         return asdict(self)
@@ -58,7 +60,7 @@ class MeshDescription:
 
 
 def describe(mesh: Mesh) -> MeshDescription:
-    """Counts and measures of a mesh: topology, defects, size.
+    """Count and measure a mesh: topology, defects, size.
 
     Parameters
     ----------
@@ -103,7 +105,8 @@ def describe(mesh: Mesh) -> MeshDescription:
         degenerate_faces=degenerate, duplicate_vertices=dup,
         is_two_manifold=manifold, is_closed=bool(boundary.shape[0] == 0),
         genus=genus, euler_characteristic=chi,
-        bbox_min=tuple(float(x) for x in lo), bbox_max=tuple(float(x) for x in hi),
+        bbox_min=cast("tuple[float, float, float]", tuple(float(x) for x in lo)),
+        bbox_max=cast("tuple[float, float, float]", tuple(float(x) for x in hi)),
         bbox_diagonal=scale, area=float(areas.sum()),
     )
 

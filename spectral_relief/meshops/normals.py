@@ -49,7 +49,17 @@ def face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
 
 
 def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """Area of every triangle, ``(m,)``."""
+    """Compute the area of every triangle.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    (m,) float64 array
+    """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F)
     out = np.empty(F.shape[0])
@@ -73,7 +83,7 @@ def _unit(N: np.ndarray, fallback) -> np.ndarray:
 
 
 def face_normals(V: np.ndarray, F: np.ndarray, *, fallback=None) -> np.ndarray:
-    """Unit normal of every face, ``(m, 3)``, oriented by the corner order.
+    """Compute the unit normal of every face, oriented by the corner order.
 
     Parameters
     ----------
@@ -81,12 +91,16 @@ def face_normals(V: np.ndarray, F: np.ndarray, *, fallback=None) -> np.ndarray:
     F : (m, 3) int array
     fallback : (3,) float array, optional
         The normal given to faces of zero area; default a zero vector.
+
+    Returns
+    -------
+    (m, 3) float64 array
     """
     return _unit(np.ascontiguousarray(face_cross(V, F)), fallback)
 
 
 def vertex_normals(V: np.ndarray, F: np.ndarray, *, fallback=None) -> np.ndarray:
-    """Area-weighted unit vertex normals, ``(n, 3)``.
+    """Compute area-weighted unit vertex normals.
 
     Parameters
     ----------
@@ -95,6 +109,10 @@ def vertex_normals(V: np.ndarray, F: np.ndarray, *, fallback=None) -> np.ndarray
     fallback : (3,) float array, optional
         The normal of a vertex that no face of non-zero area uses; default a
         zero vector (the metrics leave such vertices out).
+
+    Returns
+    -------
+    (n, 3) float64 array
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)

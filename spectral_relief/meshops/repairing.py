@@ -32,6 +32,7 @@ class RepairReport:
     steps: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
+        """Return the report as a plain dict (for JSON)."""
         from dataclasses import asdict
 
         return asdict(self)
@@ -42,10 +43,11 @@ def _duplicate_rows(A: np.ndarray) -> bool:
 
     A 64-bit hash of each row's bits, sorted: distinct hashes prove distinct
     rows; only when two hashes collide are the rows compared exactly (a
-    lexsort).  On the 2.2M-vertex bunny the lexsort alone took 2.6 s.
+    lexsort, much slower alone: docs/benchmarks.md, timing notes).
     """
     if A.shape[0] < 2:
         return False
+    bits: np.ndarray
     if A.dtype.kind == "f":
         bits = np.ascontiguousarray(A, dtype=np.float64) + 0.0  # -0.0 == 0.0: one pattern
     else:
@@ -65,15 +67,19 @@ def _duplicate_rows(A: np.ndarray) -> bool:
 
 
 def repair_needed(V: np.ndarray, F: np.ndarray) -> list[str]:
-    """The steps of :func:`repair` that would change the mesh, found in numpy.
+    """List the steps of :func:`repair` that would change the mesh, found in numpy.
 
     Checks what each pymeshlab step of the repair acts on: vertices at the
     same position, faces on the same three vertices, faces of zero area
     (repeated indices included), unreferenced vertices, edges with more than
     two faces and vertices whose faces form more than one fan.  An empty list
     means the repair would return the mesh unchanged, so :func:`repair`
-    skips pymeshlab (on a clean 556k-vertex mesh the checks take about half
-    of what the pymeshlab passes took).
+    skips pymeshlab (faster than its passes: docs/benchmarks.md, timing notes).
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
 
     Returns
     -------

@@ -6,6 +6,8 @@ meshes (DESIGN.md 11).
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from ..errors import MeshError, ParameterError
@@ -18,7 +20,7 @@ __all__ = ["decimate", "cluster_vertices"]
 
 
 def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray]:
-    """Vertex clustering on a uniform grid (Rossignac and Borrel 1993).
+    """Cluster vertices on a uniform grid (Rossignac and Borrel 1993).
 
     Every vertex moves to the mean of the (face-referenced) vertices in its
     grid cell; a face survives when its three vertices fall in three
@@ -37,6 +39,11 @@ def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndar
     -------
     Vc : (q, 3) float array
     Fc : (p, 3) int array
+
+    Raises
+    ------
+    ParameterError
+        When ``cell`` is not positive and finite, or too small for the extent.
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
@@ -46,7 +53,8 @@ def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndar
     lo = V.min(axis=0)
     cells_per_axis = np.floor((V.max(axis=0) - lo) / cell) + 1.0
     if not np.all(np.isfinite(cells_per_axis)) or float(np.sum(np.log2(cells_per_axis))) > 62:
-        raise ParameterError(f"cell size {cell:g} is too small for this mesh's extent; use a larger one")
+        raise ParameterError(
+            f"cell size {cell:g} is too small for this mesh's extent; use a larger one")
     ijk = np.floor((V - lo) / cell).astype(np.int64)
     dims = ijk.max(axis=0) + 1
     key = (ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]
@@ -62,7 +70,8 @@ def cluster_vertices(V: np.ndarray, F: np.ndarray, cell: float) -> tuple[np.ndar
     first = np.minimum.reduceat(order, np.flatnonzero(new_row)) if order.size else order
     Fc = Fc[np.sort(first)]
     count = np.bincount(label, minlength=q).astype(np.float64)
-    Vc = np.stack([np.bincount(label, weights=V[:, d], minlength=q) for d in range(3)], axis=1)
+    Vc: np.ndarray = np.stack(
+        [np.bincount(label, weights=V[:, d], minlength=q) for d in range(3)], axis=1)
     Vc /= count[:, None]
     Fc = Fc[face_areas(Vc, Fc) > 0]  # three cells in a row: no area
     Vc, Fc, _ = drop_unreferenced(Vc, Fc)
@@ -129,7 +138,7 @@ def decimate(
             # Faces scale with the square of the cells per unit length; the
             # area over the target face count sets a cell edge.
             area = float(face_areas(mesh.vertices, mesh.faces).sum())
-            cell_size = float(np.sqrt(2.0 * area / max(target_faces, 1)))
+            cell_size = float(np.sqrt(2.0 * area / max(cast(int, target_faces), 1)))
         # Our own clustering, not pymeshlab's: at 2.2M vertices its filter took
         # 7.8 s plus 3.1 s to copy the mesh in; this takes 0.46 s.
         V, F = cluster_vertices(mesh.vertices, mesh.faces, cell_size)
@@ -138,7 +147,7 @@ def decimate(
         return Mesh(V, F, name=mesh.name)
     ms = _meshlab.meshset_from_arrays(mesh.vertices, mesh.faces)
     _meshlab.apply_filter(
-        ms, "quadric_decimation", targetfacenum=int(target_faces),
+        ms, "quadric_decimation", targetfacenum=int(cast(int, target_faces)),
         preserveboundary=preserve_boundary, preservetopology=preserve_topology,
         preservenormal=True, optimalplacement=True, planarquadric=True, autoclean=True)
     _meshlab.apply_filter(ms, "remove_null_faces")

@@ -30,7 +30,7 @@ __all__ = [
 
 
 def drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(V, F)`` without the vertices no face uses, faces renumbered.
+    """Drop the vertices no face uses from ``(V, F)`` ((n, 3), (m, 3)); renumber the faces.
 
     Returns
     -------
@@ -54,11 +54,11 @@ def _half_edges(F: np.ndarray) -> np.ndarray:
 
 
 def _edge_keys(F: np.ndarray) -> tuple[np.ndarray, np.int64]:
-    """One int64 key ``min * base + max`` per directed face edge, in the order of
-    :func:`_half_edges`, and ``base`` (largest index + 1).
+    """Key each directed face edge by ``min * base + max`` (int64), with ``base``.
 
-    ``np.minimum``/``np.maximum`` of the two columns, not a row sort: sorting
-    the 13M rows of a 4.4M-face mesh one pair at a time took 3.4 s, this 0.1 s.
+    Keys come in the order of :func:`_half_edges`; ``base`` is the largest
+    index + 1.  ``np.minimum``/``np.maximum`` of the two columns, not a row
+    sort: much faster (docs/benchmarks.md, timing notes).
     """
     F = np.asarray(F, dtype=np.int64)
     i = F.T.reshape(-1)                 # F[:, 0], F[:, 1], F[:, 2]
@@ -95,14 +95,24 @@ def edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def unique_edges(F: np.ndarray) -> np.ndarray:
-    """The undirected edges of ``F`` as sorted pairs, ``(e, 2)`` int64."""
+    """Return the undirected edges of ``F`` ((m, 3) int array) as sorted pairs.
+
+    Returns
+    -------
+    (e, 2) int64 array
+    """
     return edge_face_counts(F)[0]
 
 
 def vertex_components(n_vertices: int, F: np.ndarray) -> tuple[int, np.ndarray]:
-    """Connected components of the vertex graph (vertices joined by face edges).
+    """Label the connected components of the vertex graph (vertices joined by face edges).
 
     Unreferenced vertices form components of their own.
+
+    Parameters
+    ----------
+    n_vertices : int
+    F : (m, 3) int array
 
     Returns
     -------
@@ -139,8 +149,15 @@ def _shared_edge_face_pairs(F: np.ndarray, sort=None) -> tuple[np.ndarray, np.nd
 
 
 def edges_and_face_components(n_vertices: int, F: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
-    """:func:`unique_edges` and :func:`face_components` (edge connectivity) from
-    one sort of the edges: ``(edges, count, labels)``."""
+    """Return :func:`unique_edges` and :func:`face_components` from one sort of the edges.
+
+    Returns
+    -------
+    edges : (e, 2) int64 array
+    count : int
+    labels : (m,) int array
+        Component per face, edge connectivity.
+    """
     F = np.asarray(F, dtype=np.int64)
     m = F.shape[0]
     if m == 0:
@@ -159,7 +176,7 @@ def edges_and_face_components(n_vertices: int, F: np.ndarray) -> tuple[np.ndarra
 def face_components(
     n_vertices: int, F: np.ndarray, *, connectivity: str = "edge"
 ) -> tuple[int, np.ndarray]:
-    """Connected components of the faces.
+    """Label the connected components of the faces.
 
     Parameters
     ----------
@@ -175,6 +192,11 @@ def face_components(
     count : int
     labels : (m,) int array
         Component index per face, in ``[0, count)``.
+
+    Raises
+    ------
+    ValueError
+        When ``connectivity`` is neither "edge" nor "vertex".
     """
     F = np.asarray(F, dtype=np.int64)
     m = F.shape[0]
@@ -193,17 +215,17 @@ def face_components(
 
 
 def boundary_edge_count(F: np.ndarray) -> int:
-    """Number of edges used by exactly one face."""
+    """Count the edges used by exactly one face of ``F`` ((m, 3) int array)."""
     return int(np.count_nonzero(edge_face_counts(F)[1] == 1))
 
 
 def non_manifold_edge_count(F: np.ndarray) -> int:
-    """Number of edges used by more than two faces."""
+    """Count the edges used by more than two faces of ``F`` ((m, 3) int array)."""
     return int(np.count_nonzero(edge_face_counts(F)[1] > 2))
 
 
 def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
-    """Number of vertices whose incident faces form more than one fan.
+    """Count the vertices whose incident faces of ``F`` form more than one fan.
 
     Two faces at a vertex belong to the same fan when they share an edge
     through that vertex.  Vertices on non-manifold edges are counted only when
@@ -218,8 +240,7 @@ def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
 
 
 def _split_fan_vertices(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
-    """:func:`non_manifold_vertex_count` from the argsort of :func:`_edge_keys`
-    (``order``) and the sorted keys (``ks``)."""
+    """Count split fans from the argsort ``order`` of :func:`_edge_keys` and its keys ``ks``."""
     runs = np.diff(np.flatnonzero(np.r_[True, ks[1:] != ks[:-1], True]))
     if runs.size and runs.max() <= 2 and not np.any(
             (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])):
@@ -228,9 +249,10 @@ def _split_fan_vertices(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: n
 
 
 def _split_fans_by_walk(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
-    """The fan count for meshes whose edges have at most two faces and whose
-    faces have three distinct vertices: walk around every vertex at once.
+    """Count split fans by walking around every vertex at once.
 
+    For meshes whose edges have at most two faces and whose faces have three
+    distinct vertices.
     Half-edge ``h = j m + f`` runs from corner j of face f to corner j + 1.
     Leaving a corner of vertex v through one of its two half-edges at v, the
     twin half-edge (the other face on that edge) leads to the next corner of
@@ -284,7 +306,7 @@ def _split_fans_by_walk(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: n
 
 
 def _split_fans_by_graph(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
-    """The fan count in general: connected components of the face corners."""
+    """Count split fans in general: connected components of the face corners."""
     m = F.shape[0]
     # Nodes are face corners, numbered as the half-edges of _half_edges:
     # corner j of face f is node j m + f, and half-edge j m + f runs from it to
@@ -313,9 +335,15 @@ def _split_fans_by_graph(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: 
 
 
 def edge_checks(n_vertices: int, F: np.ndarray) -> tuple[int, int]:
-    """``(max faces on an edge, non-manifold vertex count)`` from one sort of the
-    edges (the vertex count is only computed, and only meaningful, when no
-    edge has more than two faces; otherwise it is -1)."""
+    """Check the edges of ``F`` ((m, 3) int array, ``n_vertices`` vertices) with one sort.
+
+    Returns
+    -------
+    most : int
+        The largest number of faces on an edge.
+    split : int
+        The non-manifold vertex count; -1 when ``most > 2`` (not computed).
+    """
     F = np.asarray(F, dtype=np.int64)
     if F.shape[0] == 0:
         return 0, 0
@@ -330,14 +358,14 @@ def edge_checks(n_vertices: int, F: np.ndarray) -> tuple[int, int]:
 
 
 def euler_characteristic(n_vertices: int, F: np.ndarray) -> int:
-    """``V - E + F`` over referenced vertices."""
+    """Return ``V - E + F`` of ``F`` ((m, 3) int array) over its referenced vertices."""
     F = np.asarray(F, dtype=np.int64)
     referenced = np.unique(F).size if F.size else 0
     return int(referenced - unique_edges(F).shape[0] + F.shape[0])
 
 
 def sorted_triples(F: np.ndarray) -> np.ndarray:
-    """Each face's indices in increasing order (min, middle, max: no row sort)."""
+    """Return each face's indices in increasing order, ``(m, 3)`` (min, middle, max)."""
     a, b, c = F[:, 0], F[:, 1], F[:, 2]
     lo = np.minimum(np.minimum(a, b), c)
     hi = np.maximum(np.maximum(a, b), c)
@@ -345,7 +373,7 @@ def sorted_triples(F: np.ndarray) -> np.ndarray:
 
 
 def adjacency(n: int, E: np.ndarray) -> sp.csr_matrix:
-    """The vertex adjacency matrix of undirected edges: ones, symmetric.
+    """Build the vertex adjacency matrix of undirected edges: ones, symmetric.
 
     Parameters
     ----------
