@@ -10,9 +10,12 @@ from .raycast import RayCaster
 __all__ = ["auto_view"]
 
 
-def auto_view(V: np.ndarray, F: np.ndarray, *, samples: int = 20000, seed: int = 0) -> tuple[str, dict]:
-    """The view ``auto`` stands for: the bounding-box axis of least extent,
-    facing the side that shows more surface.
+def auto_view(V: np.ndarray, F: np.ndarray, *, samples: int = 20000, seed: int = 0
+              ) -> tuple[str, dict]:
+    """Choose the view ``auto`` stands for.
+
+    The bounding-box axis of least extent, facing the side that shows more
+    surface.
 
     Of the two sides of that axis, the one whose visible vertices (sampled,
     ray cast from far away on that side) carry more area wins; a tie keeps

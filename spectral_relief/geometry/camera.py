@@ -45,13 +45,13 @@ def _unit(v, what: str, given) -> np.ndarray:
 
 
 def _lookup(view) -> tuple[np.ndarray, np.ndarray | None]:
-    """(unit eye direction, default up or None) of a view name, ``"x,y,z"`` text or vector."""
+    """Return (unit eye direction, default up or None) of a name, ``"x,y,z"`` or vector."""
     if isinstance(view, str):
         key = view.strip().lower()
         key = key[1:] if key.startswith("+") else key
         if key in NAMED_VIEWS:
-            d, up = NAMED_VIEWS[key]
-            return _unit(d, "view", view), np.asarray(up, dtype=np.float64)
+            named, up = NAMED_VIEWS[key]
+            return _unit(named, "view", view), np.asarray(up, dtype=np.float64)
         try:
             d = np.array([float(s) for s in key.split(",")], dtype=np.float64)
         except ValueError:
@@ -63,12 +63,13 @@ def _lookup(view) -> tuple[np.ndarray, np.ndarray | None]:
         try:
             d = np.asarray(view, dtype=np.float64).reshape(3)
         except (TypeError, ValueError):
-            raise ParameterError(f"view must be a name or a vector (x, y, z), got {view!r}") from None
+            raise ParameterError(
+                f"view must be a name or a vector (x, y, z), got {view!r}") from None
     return _unit(d, "view vector", view), None
 
 
 def eye_direction(view) -> np.ndarray:
-    """Unit vector from the object toward the eye for a view.
+    """Return the unit vector from the object toward the eye for a view.
 
     Parameters
     ----------
@@ -125,7 +126,7 @@ def basis_from_forward(forward, up=None) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def view_basis(view, up=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The ``(forward, right, up)`` unit vectors of a view; ``forward = -eye_direction(view)``.
+    """Return the unit ``(forward, right, up)`` of a view; ``forward = -eye_direction(view)``.
 
     Parameters
     ----------
@@ -195,14 +196,17 @@ class Camera:
 
     @property
     def width(self) -> int:
+        """Image width, pixels."""
         return int(self.shape[1])
 
     @property
     def height(self) -> int:
+        """Image height, pixels."""
         return int(self.shape[0])
 
     @property
     def eye(self) -> np.ndarray:
+        """Camera position ``(3,)`` float64 (the origin of perspective rays)."""
         return np.asarray(self.origin, dtype=np.float64)
 
     @property
@@ -214,7 +218,7 @@ class Camera:
                 oy + H * self.step / 2)
 
     def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Unit ``(forward, right, up)`` vectors."""
+        """Return the unit ``(forward, right, up)`` vectors."""
         return self.forward, self.right, self.up
 
     def rays_at(self, rows, cols, *, shift=None, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
@@ -227,10 +231,13 @@ class Camera:
         ``dtype``, so float32 rays keep their precision.
         """
         H, W = self.shape
-        x = self.offset[0] + (np.asarray(cols, dtype=np.float64).reshape(-1) - (W - 1) / 2.0) * self.step
-        y = self.offset[1] - (np.asarray(rows, dtype=np.float64).reshape(-1) - (H - 1) / 2.0) * self.step
+        cf = np.asarray(cols, dtype=np.float64).reshape(-1)
+        rf = np.asarray(rows, dtype=np.float64).reshape(-1)
+        x = self.offset[0] + (cf - (W - 1) / 2.0) * self.step
+        y = self.offset[1] - (rf - (H - 1) / 2.0) * self.step
         x, y = x.astype(dtype)[:, None], y.astype(dtype)[:, None]
-        o = np.asarray(self.origin, dtype=np.float64) - (0.0 if shift is None else np.asarray(shift))
+        o = np.asarray(self.origin, dtype=np.float64) - (
+            0.0 if shift is None else np.asarray(shift))
         o, f = o.astype(dtype), np.asarray(self.forward, dtype=dtype)
         r, u = np.asarray(self.right, dtype=dtype), np.asarray(self.up, dtype=dtype)
         if self.projection == "orthographic":
@@ -238,9 +245,11 @@ class Camera:
         return np.broadcast_to(o, (x.shape[0], 3)), f + x * r + y * u
 
     def ray_block(self, rows, cols, *, shift=None) -> np.ndarray:
-        """Float32 rays ``(len(rows) * len(cols), 6)`` (origin, then direction) through the
-        centres of a block of pixels, row-major: the same values as :meth:`rays_at`
-        with ``dtype=np.float32`` on that grid, without its per-ray temporaries.
+        """Return float32 rays (origin, then direction) through a block of pixel centres.
+
+        Row-major, ``(len(rows) * len(cols), 6)``: the same values as
+        :meth:`rays_at` with ``dtype=np.float32`` on that grid, without its
+        per-ray temporaries.
 
         Parameters
         ----------
@@ -250,10 +259,13 @@ class Camera:
             Subtracted from the origins before the float32 conversion.
         """
         H, W = self.shape
-        x = self.offset[0] + (np.asarray(cols, dtype=np.float64).reshape(-1) - (W - 1) / 2.0) * self.step
-        y = self.offset[1] - (np.asarray(rows, dtype=np.float64).reshape(-1) - (H - 1) / 2.0) * self.step
+        cf = np.asarray(cols, dtype=np.float64).reshape(-1)
+        rf = np.asarray(rows, dtype=np.float64).reshape(-1)
+        x = self.offset[0] + (cf - (W - 1) / 2.0) * self.step
+        y = self.offset[1] - (rf - (H - 1) / 2.0) * self.step
         x, y = x.astype(np.float32)[:, None], y.astype(np.float32)[:, None]
-        o = np.asarray(self.origin, dtype=np.float64) - (0.0 if shift is None else np.asarray(shift))
+        o = np.asarray(self.origin, dtype=np.float64) - (
+            0.0 if shift is None else np.asarray(shift))
         o, f = o.astype(np.float32), np.asarray(self.forward, dtype=np.float32)
         r, u = np.asarray(self.right, dtype=np.float32), np.asarray(self.up, dtype=np.float32)
         out = np.empty((y.shape[0], x.shape[0], 6), dtype=np.float32)
@@ -309,7 +321,7 @@ def image_size(size) -> tuple[int, int]:
 def fit_camera(V, *, view="z", projection: str = "orthographic", size=(800, 600),
                margin: float = 0.05, fov: float = 30.0, reserve_right: int = 0,
                up=None) -> Camera:
-    """The camera that looks at ``V`` from ``view`` and frames it in the image.
+    """Build the camera that looks at ``V`` from ``view`` and frames it in the image.
 
     Parameters
     ----------
@@ -341,7 +353,8 @@ def fit_camera(V, *, view="z", projection: str = "orthographic", size=(800, 600)
     V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
     w, h = image_size(size)
     if projection not in ("orthographic", "perspective"):
-        raise ParameterError(f"projection must be 'orthographic' or 'perspective', got {projection!r}")
+        raise ParameterError(
+            f"projection must be 'orthographic' or 'perspective', got {projection!r}")
     if not 0 <= reserve_right < w - 8:
         raise ParameterError(f"reserve_right={reserve_right} leaves no room in a {w} px wide image")
     f, r, u = view_basis(view, up)

@@ -23,7 +23,7 @@ __all__ = ["Camera", "DepthMap", "depth_map", "view_direction"]
 
 
 def view_direction(view) -> np.ndarray:
-    """The unit direction the camera looks along (from the eye toward the object).
+    """Return the unit direction the camera looks along (from the eye toward the object).
 
     Kept for the relief and bas-relief callers; it is ``-camera.eye_direction(view)``:
     a view (a name such as ``"front"``, a string ``"x,y,z"`` or a 3-vector)
@@ -64,7 +64,8 @@ class DepthMap:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return tuple(self.depth.shape)  # type: ignore[return-value]
+        """Image shape ``(h, w)``."""
+        return tuple(self.depth.shape)
 
     def height(self) -> np.ndarray:
         """Height toward the viewer, ``max(depth) - depth`` on the mask, 0 elsewhere."""

@@ -15,6 +15,7 @@ pixel_size``, so the image's up is +y and its heights are +z.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -162,7 +163,7 @@ def write_png16(path, height, *, pixel_size: float, units: str = "mm",
             "Software": "spectral_relief"}
     for k, v in meta.items():
         info.add_text(k, v)
-    kwargs = {"pnginfo": info}
+    kwargs: dict[str, Any] = {"pnginfo": info}
     per_inch = {"mm": 25.4, "cm": 2.54, "m": 0.0254, "in": 1.0}.get(units)
     if per_inch is not None:
         dpi = per_inch / float(pixel_size)

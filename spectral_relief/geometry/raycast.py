@@ -129,8 +129,10 @@ class RayCaster:
         return t, ids
 
     def _ray_block(self, origins, directions) -> np.ndarray:
-        """The checked ``(r, 6)`` float32 block of :meth:`cast`'s arguments, origins
-        relative to :attr:`center` (ParameterError as documented there)."""
+        """Check :meth:`cast`'s arguments into an ``(r, 6)`` float32 block.
+
+        Origins relative to :attr:`center` (ParameterError as documented there).
+        """
         O = np.asarray(origins, dtype=np.float64)
         D = np.asarray(directions, dtype=np.float64)
         if O.ndim == 1:
@@ -188,12 +190,12 @@ class RayCaster:
         return t, ids, uv
 
     def crossed_faces(self, origins, directions, *, tmax: float = np.inf) -> np.ndarray:
-        """Every triangle that some ray crosses before ``tmax`` (in units of its
-        direction's length), as sorted unique indices into ``F``.
+        """Find every triangle that some ray crosses before ``tmax``.
 
-        ``origins`` and ``directions`` as in :meth:`cast` (a (3,) row broadcasts;
-        the same checks); one batch through Embree's all-hits query
-        (``list_intersections``).
+        ``tmax`` is in units of each direction's length; the result holds sorted
+        unique indices into ``F``.  ``origins`` and ``directions`` as in
+        :meth:`cast` (a (3,) row broadcasts; the same checks); one batch through
+        Embree's all-hits query (``list_intersections``).
         """
         rays = self._ray_block(origins, directions)
         r = rays.shape[0]
@@ -208,13 +210,15 @@ class RayCaster:
         return np.unique(ids[ok])
 
     def occluded_block(self, rays: np.ndarray, *, tfar: float = np.inf) -> np.ndarray:
-        """Whether each ray of a trusted float32 ``(r, 6)`` block (see :meth:`cast_block`)
-        hits the mesh before ``tfar`` (in units of its direction's length), ``(r,)`` bool.
+        """Test whether each ray of a trusted float32 ``(r, 6)`` block hits the mesh.
 
-        One batch; shadow and ambient-occlusion rays use it.
+        ``rays`` as for :meth:`cast_block`; ``tfar`` in units of each direction's
+        length; returns ``(r,)`` bool.  One batch; shadow and ambient-occlusion
+        rays use it.
         """
         o3d = open3d_module()
-        hit = _native(f"occlusion test failed on {len(rays)} rays", self._scene.test_occlusions,
+        hit = _native(f"occlusion test failed on {len(rays)} rays",
+                      self._scene.test_occlusions,
                       o3d.core.Tensor.from_numpy(np.ascontiguousarray(rays)), tfar=float(tfar))
         return hit.numpy().astype(bool)
 
@@ -225,7 +229,7 @@ class RayCaster:
         return np.ascontiguousarray(Q - self._center, dtype=np.float32)
 
     def closest_points(self, points) -> tuple[np.ndarray, np.ndarray]:
-        """The closest point of the mesh to each query point, all in one batch.
+        """Find the closest point of the mesh to each query point, all in one batch.
 
         Parameters
         ----------

@@ -125,7 +125,8 @@ class Factor:
         """
         A = _as_csc(A)
         if A.shape != self.shape:
-            raise ParameterError(f"Factor.refactor: A has shape {A.shape}, this factor is {self.shape}")
+            raise ParameterError(
+                f"Factor.refactor: A has shape {A.shape}, this factor is {self.shape}")
         if self.backend == "cholmod" and self.method == "cholesky":
             cholmod = _cholmod()
             with warnings.catch_warnings():
@@ -177,7 +178,7 @@ def _factor_cholmod(A: sp.csc_matrix) -> Factor:
             # is detected here (CHOLMOD's "auto" may pick a simplicial LDL^T).
             f = cholmod.cholesky(A, mode="supernodal", ordering_method="amd")
             method = "cholesky"
-        except cholmod.CholmodNotPositiveDefiniteError:
+        except cholmod.CholmodNotPositiveDefiniteError as not_pd:
             # Indefinite (shifted) matrix: simplicial LDL^T, no pivoting.
             try:
                 f = cholmod.cholesky(A, mode="simplicial", ordering_method="amd")
@@ -186,7 +187,7 @@ def _factor_cholmod(A: sp.csc_matrix) -> Factor:
             d = f.D()
             if not np.all(np.isfinite(d)) or np.any(d == 0):
                 raise SolverError(f"the {n} x {n} matrix is singular (a zero pivot in its "
-                                  "L D L^T factorisation)")
+                                  "L D L^T factorisation)") from not_pd
             method = "ldl"
         except cholmod.CholmodError as exc:
             raise SolverError(f"CHOLMOD could not factor the {n} x {n} matrix: {exc}") from exc
@@ -241,7 +242,8 @@ def factorize(A, *, backend: str = "auto", threads: int | None = None) -> Factor
     array([0.5, 0.5, 0.5])
     """
     if backend not in ("auto",) + _BACKENDS:
-        raise ParameterError(f"factorize: backend must be one of 'auto', 'cholmod', 'superlu', got {backend!r}")
+        raise ParameterError(
+            f"factorize: backend must be one of 'auto', 'cholmod', 'superlu', got {backend!r}")
     if not sp.issparse(A):
         A = sp.csc_matrix(np.asarray(A, dtype=np.float64))
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
@@ -249,8 +251,9 @@ def factorize(A, *, backend: str = "auto", threads: int | None = None) -> Factor
     if backend == "auto":
         backend = available_backends()[0]
     if backend == "cholmod" and _cholmod() is None:
-        raise DependencyError("backend 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5'; "
-                              "on Debian it needs apt-get install libsuitesparse-dev)")
+        raise DependencyError("backend 'cholmod' needs scikit-sparse (pip install "
+                              "'scikit-sparse<0.5'; on Debian it needs apt-get install "
+                              "libsuitesparse-dev)")
     A = _as_csc(A)
     if A.shape[0] == 0:
         return Factor(backend, "empty", 0, lambda B: np.zeros_like(B), None)

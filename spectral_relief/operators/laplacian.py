@@ -39,13 +39,13 @@ relying on the clamp.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..mesh import check_mesh_arrays
 from ..errors import ParameterError
+from ..mesh import check_mesh_arrays
 from ..meshops.topology import adjacency
 
 __all__ = [
@@ -76,8 +76,8 @@ def _face_terms(V: np.ndarray, F: np.ndarray, *, want_cot: bool, mass: str | Non
     Corner k is opposite edge k, i.e. the edge between the two other corners.
     """
     m = F.shape[0]
-    cot_out = np.empty((m, 3)) if want_cot else None
-    area_out = np.empty((m, 3)) if mass else None
+    cot_out: Any = np.empty((m, 3)) if want_cot else None  # (m, 3) array or None
+    area_out: Any = np.empty((m, 3)) if mass else None
     for s in range(0, m, _BLOCK):
         P = V[F[s:s + _BLOCK]]  # (b, 3 corners, 3 coords)
         b = P.shape[0]
@@ -276,8 +276,9 @@ def mass_matrix(V, F, *, kind: Literal["voronoi", "barycentric"] = "voronoi") ->
     return _lumped(V.shape[0], F, area)
 
 
-def laplacian(V, F, *, kind: Literal["uniform", "cotan"] = "cotan") -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """The pair ``(L, M)`` for the eigenproblem ``L phi = lambda M phi``.
+def laplacian(V, F, *, kind: Literal["uniform", "cotan"] = "cotan"
+              ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Build the pair ``(L, M)`` for the eigenproblem ``L phi = lambda M phi``.
 
     Parameters
     ----------

@@ -36,8 +36,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from .backends import Factor, available_backends, factorize
 from ..errors import ParameterError, SolverError
+from .backends import Factor, available_backends, factorize
 
 __all__ = ["ConstrainedSolver", "Factor", "factorize", "available_backends"]
 
@@ -72,7 +72,8 @@ def _pseudo_laplacian(n: int, E: np.ndarray, w2: np.ndarray) -> tuple[sp.csr_mat
     return B, P
 
 
-def _split(K: sp.csr_matrix, free: np.ndarray, C: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+def _split(K: sp.csr_matrix, free: np.ndarray, C: np.ndarray
+           ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """Blocks ``K_ff`` and ``K_fC`` (columns in the order of ``C``) of a CSR matrix.
 
     One masked pass over the entries; measured ~10x faster than scipy's fancy
@@ -181,14 +182,15 @@ class ConstrainedSolver:
             if E.size == 0:
                 E = np.zeros((0, 2), np.int64)
             if E.ndim != 2 or E.shape[1] != 2 or E.dtype.kind not in "iu":
-                raise ParameterError(f"ConstrainedSolver: pseudo_edges must be a (p, 2) int array, got "
-                                     f"shape {E.shape}, dtype {E.dtype}")
+                raise ParameterError("ConstrainedSolver: pseudo_edges must be a (p, 2) int array, "
+                                     f"got shape {E.shape}, dtype {E.dtype}")
             E = E.astype(np.int64)
             _as_index_array(E.reshape(-1), n, "ConstrainedSolver: pseudo_edges")
             if np.any(E[:, 0] == E[:, 1]):
                 raise ParameterError("ConstrainedSolver: a pseudo-edge joins a vertex to itself")
             try:
-                om = np.broadcast_to(np.asarray(pseudo_weight, dtype=np.float64), (E.shape[0],)).copy()
+                om = np.broadcast_to(np.asarray(pseudo_weight, dtype=np.float64),
+                                     (E.shape[0],)).copy()
             except ValueError as exc:
                 raise ParameterError("ConstrainedSolver: pseudo_weight must be a number or one per "
                                      f"pseudo-edge ({E.shape[0]})") from exc
@@ -211,7 +213,7 @@ class ConstrainedSolver:
             K = L if P is None else sp.csr_matrix(L + P)
             free = np.ones(n, dtype=bool)
             free[C] = False
-            self.free = np.flatnonzero(free)
+            self.free: np.ndarray | None = np.flatnonzero(free)
             self._A, self._coupling = _split(K, self.free, C)  # K_ff, K_fC
         else:
             self.free = None
@@ -272,7 +274,8 @@ class ConstrainedSolver:
         targets = np.asarray(targets, dtype=np.float64)
         n, c = self.n, self.constrained.size
         if delta.ndim not in (1, 2) or delta.shape[0] != n:
-            raise ParameterError(f"solve: delta has shape {delta.shape}, expected ({n},) or ({n}, d)")
+            raise ParameterError(
+                f"solve: delta has shape {delta.shape}, expected ({n},) or ({n}, d)")
         if targets.shape != (c,) + delta.shape[1:]:
             raise ParameterError(f"solve: targets have shape {targets.shape}, expected "
                                  f"{(c,) + delta.shape[1:]} (one row per constrained vertex)")
