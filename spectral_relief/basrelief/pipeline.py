@@ -204,8 +204,8 @@ def bas_relief(V, F, *, params: BasReliefParams | None = None) -> BasReliefResul
     t0 = time.perf_counter()
     view = params.view
     if isinstance(view, str) and view.strip().lower() == "auto":
-        from ..mesh import check_mesh_arrays
         from ..geometry.autoview import auto_view
+        from ..mesh import check_mesh_arrays
 
         view, _ = auto_view(*check_mesh_arrays(V, F))
     dm = depth_map(V, F, view=view, up=params.up, resolution=params.resolution,

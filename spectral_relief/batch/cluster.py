@@ -104,7 +104,8 @@ def child_pids() -> set[int]:
 
 def reap_children(before: set[int], timeout: float = 10.0) -> None:
     """Wait for the worker processes started since ``before`` to end (kill them
-    after ``timeout``); multiprocessing's resource tracker is left alone."""
+    after ``timeout``); multiprocessing's resource tracker is left alone.
+    """
     import psutil
 
     procs = []

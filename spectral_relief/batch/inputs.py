@@ -34,7 +34,8 @@ _GLOB_CHARS = set("*?[")
 class Input:
     """One input mesh: its absolute ``path``, the ``key`` the manifest records it
     under (relative to the job's folder when inside it) and the sub-folder
-    ``reldir`` of the output folder its outputs go to."""
+    ``reldir`` of the output folder its outputs go to.
+    """
 
     path: Path
     key: str

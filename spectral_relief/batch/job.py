@@ -54,9 +54,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ParameterError
+from ..meshio.outputs import check_output_folder
 from .jobtext import find_line, parse_size
 from .steps import MESH_EXTENSIONS, Step, StepParser, label_steps
-from ..meshio.outputs import check_output_folder
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -150,7 +150,8 @@ def load_job(path) -> Job:
 
 def parse_job(text: str, *, path="job.toml") -> Job:
     """Validate the job given as TOML ``text``; ``path`` names it in errors and
-    anchors its relative paths.  See :func:`load_job`."""
+    anchors its relative paths.  See :func:`load_job`.
+    """
     path = Path(path)
     try:
         data = tomllib.loads(text)

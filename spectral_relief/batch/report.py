@@ -114,7 +114,8 @@ def key_metrics(record: dict) -> dict[str, float]:
 
 def _columns(records: list[dict]) -> list[str]:
     """The metric columns: the lead metrics of the last step reporting them, else the
-    last step's top-level numbers; at most :data:`MAX_METRIC_COLUMNS`."""
+    last step's top-level numbers; at most :data:`MAX_METRIC_COLUMNS`.
+    """
     seen: dict[str, int] = {}
     for r in records:
         for k in key_metrics(r):

@@ -25,8 +25,13 @@ from typing import Callable
 from .cluster import child_pids, default_workers, local_cluster, reap_children
 from .inputs import Input, discover, output_names
 from .job import Job
-from .manifest import (MANIFEST_NAME, ManifestWriter, read_manifest, record_is_complete,
-                       write_manifest)
+from .manifest import (
+    MANIFEST_NAME,
+    ManifestWriter,
+    read_manifest,
+    record_is_complete,
+    write_manifest,
+)
 from .worker import is_partial
 
 __all__ = ["run_batch", "remove_partials", "BatchSummary", "REPORT_NAME", "THUMBS_DIR"]
@@ -319,7 +324,8 @@ def _main_thread() -> bool:
 def _clean_unrecorded(job: Job, tasks: list[dict]) -> None:
     """Remove outputs of inputs whose work was cut off: a task may have renamed
     its files just before the cluster stopped, without a record to vouch for
-    them.  (These inputs were submitted because no valid record existed.)"""
+    them.  (These inputs were submitted because no valid record existed.)
+    """
     root = job.output_folder
     for task in tasks:
         for s in task["steps"]:

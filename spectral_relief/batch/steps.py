@@ -21,7 +21,8 @@ __all__ = ["Step", "StepParser", "label_steps"]
 
 class StepParser:
     """The step half of the job parser: ``self.fail`` and ``self.text`` come from
-    :class:`spectral_relief.batch.job` 's parser, which derives from this."""
+    :class:`spectral_relief.batch.job` 's parser, which derives from this.
+    """
 
     text: str
 
@@ -38,6 +39,7 @@ class StepParser:
         if not isinstance(run, str):
             self.fail("step", "run", f"'run' must be a command name, got {run!r}", i)
         import click
+
         from ..cli.registry import steps_group
 
         steps = steps_group()

@@ -22,7 +22,8 @@ RELIEF_STEPS = ("relief", "basrelief")
 def process_with_before(task: dict) -> dict:
     """:func:`process_input`, then the input's own thumbnail when ``task["thumbnail_before"]``
     (``{"path", "size"}``) is set and the input succeeded; failures only note it
-    (``record["thumbnail_before_error"]``)."""
+    (``record["thumbnail_before_error"]``).
+    """
     record = process_input(task)
     spec = task.get("thumbnail_before")
     if not spec or record.get("status") != "ok":

@@ -78,7 +78,8 @@ def part_name(final: Path) -> Path:
 
 def is_partial(path: Path) -> bool:
     """True for temporary files of the batch (``.X.part.EXT``) and of io.save
-    (``.X.NNN.tmp.EXT``): never results, always safe to remove."""
+    (``.X.NNN.tmp.EXT``): never results, always safe to remove.
+    """
     n = path.name
     return n.startswith(".") and (".part" in n or ".tmp" in n)
 
@@ -229,7 +230,8 @@ def write_thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict, *
                     key: str = "thumbnail") -> None:
     """Render a small image of ``mesh_path`` (``spec``: ``{"path", "size"}``
     under ``out_root``) for the report and set ``record[key]``; failures only
-    note it (``record[key + "_error"]``)."""
+    note it (``record[key + "_error"]``).
+    """
     try:
         from .. import render
         from ..meshio.io import load
@@ -254,7 +256,8 @@ def write_thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict, *
 
 def _used_up(task: dict) -> str | None:
     """Why this worker process should be replaced before running another input
-    (None: it may go on).  pymeshlab leaks over long loops (DESIGN.md section 8)."""
+    (None: it may go on).  pymeshlab leaks over long loops (DESIGN.md section 8).
+    """
     n, mem = task.get("tasks_per_worker"), task.get("recycle_memory")
     if n and _TASKS_DONE >= n:
         return f"recycling after {_TASKS_DONE} inputs"

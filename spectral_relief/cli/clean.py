@@ -25,11 +25,12 @@ from .common import emit, json_option
 @json_option
 def command(mesh, output, target_faces, ratio, method, min_component, close_holes, ascii_, as_json):
     """Repair MESH (duplicates, degenerate faces, non-manifold parts), optionally
-    decimate it, and write the result to OUTPUT."""
-    from ..meshops import decimate, describe, repair
+    decimate it, and write the result to OUTPUT.
+    """
     from ..errors import ParameterError
-    from ..meshio.outputs import MESH_EXTS, check_output
     from ..meshio.io import load, save
+    from ..meshio.outputs import MESH_EXTS, check_output
+    from ..meshops import decimate, describe, repair
 
     if target_faces is not None and ratio is not None:
         raise ParameterError("give either --decimate FACES or --ratio R, not both")

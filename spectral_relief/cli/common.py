@@ -74,7 +74,7 @@ def progress_enabled() -> bool:
 
 
 def parse_vector(ctx, param, value):
-    """click callback: ``"x,y,z"`` -> a tuple of three floats (None stays None)."""
+    """Click callback: ``"x,y,z"`` -> a tuple of three floats (None stays None)."""
     if value is None:
         return None
     try:
@@ -87,7 +87,7 @@ def parse_vector(ctx, param, value):
 
 
 def parse_view(ctx, param, value):
-    """click callback for ``--view``: a name stays a name, ``"x,y,z"`` becomes a vector."""
+    """Click callback for ``--view``: a name stays a name, ``"x,y,z"`` becomes a vector."""
     if value is None or "," not in value:
         return value
     return parse_vector(ctx, param, value)

@@ -37,8 +37,8 @@ def _scalars(mesh, spec: str, view):
     """Per-vertex scalars, colour map, symmetric range and label for --color."""
     import numpy as np
 
-    from ..geometry.camera import eye_direction
     from ..errors import ParameterError
+    from ..geometry.camera import eye_direction
 
     kind, _, arg = spec.partition(":")
     kind = kind.strip().lower()
@@ -105,8 +105,8 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
 
     from ..meshio.io import load
     from ..meshio.outputs import IMAGE_EXTS, check_output
-    from .selfcheck import check_foreground
     from ..render import parse_light, render_mesh, render_sheet, save_png
+    from .selfcheck import check_foreground
 
     t0 = time.perf_counter()
     parse_light(light)  # bad options fail before the mesh is loaded

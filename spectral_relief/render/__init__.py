@@ -18,8 +18,14 @@ from .filament import FilamentRenderer
 from .images import eigenvector_sheet, render_sheet, save_png
 from .prepared import DEFAULT_COLOR
 from .raytrace import Renderer, render_mesh, shared_renderer, silhouette_mask
-from .shading import (_Light, distance_to_mesh, mean_curvature, parse_light,  # noqa: F401
-                      vertex_normals, vertex_shading)
+from .shading import (  # noqa: F401
+    _Light,
+    distance_to_mesh,
+    mean_curvature,
+    parse_light,
+    vertex_normals,
+    vertex_shading,
+)
 
 __all__ = ["Camera", "Renderer", "FilamentRenderer", "render_mesh", "save_png", "render_sheet",
            "eigenvector_sheet", "fit_camera", "silhouette_mask", "vertex_normals",

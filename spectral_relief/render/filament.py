@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mesh import check_mesh_arrays
 from ..errors import ParameterError, RenderError
 from ..geometry.camera import Camera, fit_camera
 from ..geometry.camera import image_size as _size
+from ..mesh import check_mesh_arrays
 from .prepared import material
 from .shading import vertex_shading
 

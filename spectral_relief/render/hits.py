@@ -167,7 +167,8 @@ def gather_planar(table: np.ndarray, idx: np.ndarray, *, chunk: int = 16384) -> 
 
     A row is one cache line, so gathering rows costs one miss per hit where a planar
     table costs ``k`` (2.2M-vertex bunny: 75 -> 21 ms CPU for 411k hits); numpy's
-    transposing copy of the whole gather is fast only while it stays in cache."""
+    transposing copy of the whole gather is fast only while it stays in cache.
+    """
     out = np.empty((table.shape[1], idx.size), dtype=table.dtype)
     for s in range(0, idx.size, chunk):
         e = min(s + chunk, idx.size)
@@ -178,7 +179,8 @@ def gather_planar(table: np.ndarray, idx: np.ndarray, *, chunk: int = 16384) -> 
 def _rays_from(P: np.ndarray, idx: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Rays ``(n, 6)`` from the planar points ``P[:, idx]`` along one ``direction``, written
     column by column (a ``[P; 1]^T M`` product through BLAS measured 1-5x slower, and its
-    threads compete with Embree's)."""
+    threads compete with Embree's).
+    """
     S = np.empty((idx.size, 6), dtype=np.float32)
     Pk = np.take(P, idx, axis=1)
     for c in range(3):
@@ -189,7 +191,8 @@ def _rays_from(P: np.ndarray, idx: np.ndarray, direction: np.ndarray) -> np.ndar
 
 def power(x: np.ndarray, p: float) -> np.ndarray:
     """``x ** p`` for a float32 array; by repeated squaring when ``p`` is a whole number
-    (numpy's float32 ``pow`` is a scalar libm call, about 4x slower than the products)."""
+    (numpy's float32 ``pow`` is a scalar libm call, about 4x slower than the products).
+    """
     n = int(p)
     if n != p or not 1 <= n <= 256:
         return np.power(x, np.float32(p))

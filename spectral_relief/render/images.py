@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..mesh import check_mesh_arrays
 from ..errors import ParameterError
 from ..geometry.camera import fit_camera
+from ..mesh import check_mesh_arrays
 from .raytrace import Renderer, shared_renderer
 
 __all__ = ["save_png", "render_sheet", "eigenvector_sheet"]

@@ -80,7 +80,8 @@ def light_rig(light, camera: Camera) -> LightRig:
 def onb(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit tangents ``(t, b)`` completing planar unit normals ``n`` (3, r) to
     orthonormal frames (Duff et al. 2017, branchless), planar ``(3, r)`` in ``n``'s
-    floating dtype."""
+    floating dtype.
+    """
     one = np.ones(1, dtype=n.dtype)
     sign = np.where(n[2] >= 0, one, -one)
     a = -1.0 / (sign + n[2])
@@ -101,7 +102,8 @@ def onb(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def ao_directions(count: int) -> np.ndarray:
     """A fixed cosine-weighted pattern of ``count`` hemisphere directions ``(count, 3)``
-    around +z (a golden-angle spiral), the same on every run."""
+    around +z (a golden-angle spiral), the same on every run.
+    """
     i = np.arange(count) + 0.5
     r = np.sqrt(i / count)
     phi = i * math.pi * (3.0 - math.sqrt(5.0))
@@ -111,7 +113,8 @@ def ao_directions(count: int) -> np.ndarray:
 def pixel_rotation(pixel: np.ndarray, width: int) -> np.ndarray:
     """A fixed per-pixel rotation angle of the AO pattern (interleaved gradient
     noise, Jimenez 2014), so that neighbouring pixels sample different
-    directions and AO reads as fine grain rather than bands."""
+    directions and AO reads as fine grain rather than bands.
+    """
     x = (pixel % width).astype(np.float64)
     y = (pixel // width).astype(np.float64)
     return 2.0 * math.pi * np.modf(52.9829189 * np.modf(0.06711056 * x + 0.00583715 * y)[0])[0]

@@ -42,7 +42,8 @@ class PreparedMesh:
 
     def fit_camera(self, **kw) -> Camera:
         """:func:`~spectral_relief.geometry.camera.fit_camera` of the mesh, kept for the next image
-        with the same keywords (framing a 2M-vertex mesh costs a pass over its vertices)."""
+        with the same keywords (framing a 2M-vertex mesh costs a pass over its vertices).
+        """
         key = repr(sorted((k, np.asarray(v).tolist() if isinstance(v, (list, tuple, np.ndarray))
                            else v) for k, v in kw.items()))
         cam = self.cameras.get(key)

@@ -23,9 +23,9 @@ import threading
 
 import numpy as np
 
-from ..mesh import check_mesh_arrays
-from ..geometry.camera import Camera, image_size
 from ..errors import ParameterError
+from ..geometry.camera import Camera, image_size
+from ..mesh import check_mesh_arrays
 from .hits import shade
 from .lighting import light_rig
 from .prepared import Material, PreparedMesh, material, mesh_key, prepare_mesh, validated_dtypes
@@ -86,7 +86,8 @@ class Renderer:
 
         Arrays already in the validated dtypes are recognised by their key before
         any validation: the cached scene holds the validated copy of equal content,
-        so a warm render of a large mesh does not check it again."""
+        so a warm render of a large mesh does not check it again.
+        """
         sc = self._scene
         if sc is not None and validated_dtypes(V, F) and sc.key == mesh_key(V, F):
             return sc
@@ -108,7 +109,8 @@ class Renderer:
         Primary rays are cast only through the pixels that the mesh's bounding box
         covers (the others are background), in tiles of :data:`TILE` x
         :data:`TILE` pixels: neighbouring rays meet the same part of Embree's
-        tree, which keeps its nodes in cache (AO rays follow the same order)."""
+        tree, which keeps its nodes in cache (AO rays follow the same order).
+        """
         return self._render(self.scene(V, F), camera, light=light, material=material,
                             background=background, normals=normals, ao_samples=ao_samples,
                             supersample=supersample)
@@ -165,7 +167,8 @@ class Renderer:
                      bg: np.ndarray) -> np.ndarray:
         """Mean colours, planar ``(3, e)``, of ``ss x ss`` rays in each pixel ``e`` (flat
         indices).  Without AO, an odd grid's centre ray is the pixel's own primary ray:
-        its colour ``centre`` (planar ``(3, e)``) is reused rather than cast again."""
+        its colour ``centre`` (planar ``(3, e)``) is reused rather than cast again.
+        """
         offs = (np.arange(ss) + 0.5) / ss - 0.5
         oy, ox = (a.reshape(-1) for a in np.meshgrid(offs, offs, indexing="ij"))
         n = ss * ss
@@ -223,7 +226,8 @@ class Renderer:
 def _footprint(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
     """Pixel rows ``[r0, r1)`` and columns ``[c0, c1)`` that can see the box ``[lo, hi]``:
     its eight corners projected, with a pixel's margin (the whole image when a
-    corner lies behind a perspective eye)."""
+    corner lies behind a perspective eye).
+    """
     H, W = camera.shape
     corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), axis=-1).reshape(-1, 3)
     rows, cols, depth = camera.project(corners)
@@ -237,7 +241,8 @@ def _footprint(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int
 
 def _put_planar(dst: np.ndarray, idx: np.ndarray, src: np.ndarray) -> None:
     """``dst[:, idx] = src`` for planar ``(3, n)`` arrays, one row at a time (numpy's
-    2-D fancy assignment takes a slow general path, about 5x slower)."""
+    2-D fancy assignment takes a slow general path, about 5x slower).
+    """
     for c in range(dst.shape[0]):
         dst[c][idx] = src[c]
 
@@ -246,7 +251,8 @@ def _put_planar(dst: np.ndarray, idx: np.ndarray, src: np.ndarray) -> None:
 def _tile_order(rows: int, cols: int, tile: int) -> np.ndarray:
     """Row-major indices of a ``rows x cols`` block, reordered tile by tile (``tile x tile``
     pixels, row-major within a tile and between tiles), ``(rows * cols,)`` int, read-only
-    (kept for the next image of the same footprint: a sheet's views share it)."""
+    (kept for the next image of the same footprint: a sheet's views share it).
+    """
     tr, tc = -(-rows // tile), -(-cols // tile)
     grid = np.full((tr * tile, tc * tile), -1, dtype=np.int64)
     grid[:rows, :cols] = np.arange(rows * cols).reshape(rows, cols)
@@ -261,7 +267,8 @@ def _edges(signal: np.ndarray, hit: np.ndarray, shadow: np.ndarray) -> np.ndarra
     coverage or shadow, and those whose ``signal`` (a colour's channel sum) departs from
     the mean of its two neighbours along a row or a column by more than
     :data:`EDGE_CONTRAST` / 2.  A second difference: a jump marks the pixels on both
-    of its sides, a smooth shading gradient (which needs no anti-aliasing) none."""
+    of its sides, a smooth shading gradient (which needs no anti-aliasing) none.
+    """
     edge = np.zeros(hit.shape, dtype=bool)
     key = hit.view(np.uint8) + 2 * shadow.view(np.uint8)
     dy, dx = key[1:] != key[:-1], key[:, 1:] != key[:, :-1]

@@ -1,5 +1,6 @@
 """Light presets, vertex normals, the Filament path's per-vertex lighting, and
-per-vertex fields used as colours (mean curvature, distance to a reference)."""
+per-vertex fields used as colours (mean curvature, distance to a reference).
+"""
 
 from __future__ import annotations
 
@@ -8,11 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..meshops.normals import vertex_normals as _kernel_vertex_normals
-
-from ..mesh import check_mesh_arrays
 from ..errors import ParameterError
 from ..geometry.camera import Camera
+from ..mesh import check_mesh_arrays
+from ..meshops.normals import vertex_normals as _kernel_vertex_normals
 
 __all__ = ["vertex_normals", "parse_light", "vertex_shading", "mean_curvature", "distance_to_mesh"]
 
@@ -21,7 +21,8 @@ __all__ = ["vertex_normals", "parse_light", "vertex_shading", "mean_curvature", 
 def vertex_normals(V, F) -> np.ndarray:
     """Area-weighted unit vertex normals for shading, ``(n, 3)``: the kernel's
     (:func:`spectral_relief.meshops.normals.vertex_normals`), with +z where a
-    vertex has no normal, so that every shaded point has a unit normal."""
+    vertex has no normal, so that every shaded point has a unit normal.
+    """
     return _kernel_vertex_normals(V, F, fallback=(0.0, 0.0, 1.0))
 
 
@@ -71,7 +72,8 @@ def parse_light(light) -> _Light:
 
 def _light_dir(camera: Camera, elevation: float, azimuth: float) -> np.ndarray:
     """Unit vector toward a light ``elevation`` degrees above the image plane, from
-    ``azimuth`` degrees counter-clockwise from the image's right."""
+    ``azimuth`` degrees counter-clockwise from the image's right.
+    """
     f, r, u = camera.axes()
     el, az = math.radians(elevation), math.radians(azimuth)
     return math.cos(el) * (math.cos(az) * r + math.sin(az) * u) - math.sin(el) * f
