@@ -15,13 +15,17 @@ __all__ = ["edge_gradients", "compress_magnitude", "compress_field", "unsharp", 
 
 
 def edge_gradients(h: np.ndarray, mask: np.ndarray, *, pixel_size: float = 1.0):
-    """Forward differences of ``h`` on the pixel edges, as slopes.
+    """Compute forward differences of ``h`` on the pixel edges, as slopes.
 
     Parameters
     ----------
     h : (H, W) float array
+        Height per pixel; values outside the mask may be anything (also
+        non-finite), they are not used.
     mask : (H, W) bool array
-    pixel_size : float
+        Object pixels.
+    pixel_size : float, default 1.0
+        Size of one pixel in the units of ``h``.
 
     Returns
     -------
@@ -43,10 +47,22 @@ def edge_gradients(h: np.ndarray, mask: np.ndarray, *, pixel_size: float = 1.0):
 
 
 def compress_magnitude(x: np.ndarray, alpha: float) -> np.ndarray:
-    """``log(1 + alpha x) / alpha`` for ``x >= 0`` (the identity when alpha is 0).
+    """Attenuate magnitudes by ``log(1 + alpha x) / alpha`` (the identity when alpha is 0).
 
     Applied to gradient *magnitudes* only: on signed values it is asymmetric
     and undefined below ``-1/alpha``.
+
+    Parameters
+    ----------
+    x : float array, any shape
+        Magnitudes, ``>= 0``.
+    alpha : float
+        Compression strength, ``>= 0``.
+
+    Returns
+    -------
+    float64 array of the shape of ``x``
+        A new array, also when ``alpha`` is 0.
     """
     x = np.asarray(x, dtype=np.float64)
     if alpha == 0:
@@ -79,13 +95,33 @@ def _neighbour_mean(g: np.ndarray, valid: np.ndarray, shape_other: tuple[int, in
 
 
 
-def compress_field(gx, gy, vx, vy, alpha: float):
+def compress_field(gx: np.ndarray, gy: np.ndarray, vx: np.ndarray, vy: np.ndarray,
+                   alpha: float) -> tuple[np.ndarray, np.ndarray]:
     """Compress the gradient magnitude on every edge, keeping its direction.
 
     Each edge carries one component of the gradient; the other component is
     the mean of the four perpendicular edges around it (the usual staggered
     grid interpolation), so a constant gradient field stays constant, and
     integrable, up to the image and mask borders.
+
+    Parameters
+    ----------
+    gx : (H, W - 1) float array
+        Slopes on the horizontal edges (:func:`edge_gradients`).
+    gy : (H - 1, W) float array
+        Slopes on the vertical edges.
+    vx : (H, W - 1) bool array
+        Horizontal edges that count as neighbours (inside the mask, not
+        clipped as silhouettes).
+    vy : (H - 1, W) bool array
+        Vertical edges that count as neighbours.
+    alpha : float
+        Compression strength of :func:`compress_magnitude`, ``>= 0``.
+
+    Returns
+    -------
+    gx, gy : float arrays of the input shapes
+        The compressed slopes; the inputs themselves when ``alpha`` is 0.
     """
     if alpha == 0:
         return gx, gy
@@ -101,10 +137,27 @@ def compress_field(gx, gy, vx, vy, alpha: float):
 
 
 def unsharp(g: np.ndarray, valid: np.ndarray, *, strength: float, radius: float) -> np.ndarray:
-    """``g + strength (g - blur(g))`` with a Gaussian blur normalised over valid edges.
+    """Sharpen a gradient field: ``g + strength (g - blur(g))`` on the valid edges.
 
-    Normalised convolution keeps the zero gradients of the background and of
-    clipped silhouettes from bleeding into the detail.
+    The Gaussian blur is normalised over the valid edges: normalised
+    convolution keeps the zero gradients of the background and of clipped
+    silhouettes from bleeding into the detail.
+
+    Parameters
+    ----------
+    g : (h, w) float array
+        One family of edge slopes (``gx`` or ``gy``).
+    valid : (h, w) bool array
+        The edges that take part.
+    strength : float
+        Gain of the detail term, ``>= 0``.
+    radius : float
+        Standard deviation of the Gaussian, in pixels, ``> 0``.
+
+    Returns
+    -------
+    (h, w) float64 array
+        The sharpened slopes, 0 on the edges that are not valid.
     """
     from scipy.ndimage import gaussian_filter
 
@@ -116,7 +169,29 @@ def unsharp(g: np.ndarray, valid: np.ndarray, *, strength: float, radius: float)
 
 
 
-def normals(h: np.ndarray, mask: np.ndarray, pixel_size: float):
+def normals(h: np.ndarray, mask: np.ndarray, pixel_size: float) -> tuple[np.ndarray, np.ndarray]:
+    """Compute unit normals of a height map at the pixels whose right and lower edges are valid.
+
+    The normal of pixel ``(i, j)`` is ``(-gx, -gy, 1)`` normalised, from its
+    right edge and its lower edge (:func:`edge_gradients`); ``gy`` grows with
+    the row index, downward in the image.
+
+    Parameters
+    ----------
+    h : (H, W) float array
+        Height per pixel.
+    mask : (H, W) bool array
+        Object pixels.
+    pixel_size : float
+        Size of one pixel in the units of ``h``.
+
+    Returns
+    -------
+    N : (k, 3) float64 array
+        Unit normals of the ``k`` pixels marked in ``ok``, in row-major order.
+    ok : (H, W) bool array
+        Pixels that have a normal (the last row and column never do).
+    """
     gx, gy, vx, vy = edge_gradients(h, mask, pixel_size=pixel_size)
     ok = np.zeros(mask.shape, bool)
     ok[:-1, :-1] = vx[:-1, :] & vy[:, :-1]

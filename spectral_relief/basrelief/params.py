@@ -51,6 +51,7 @@ class BasReliefParams:
     resolution : int, default 512
         Pixels on the long side of the depth map, 8-16384.
     projection : {"orthographic", "perspective"}, default "orthographic"
+        Camera of the depth map.
     fov : float, default 30.0
         Perspective only: full angle in degrees under which the scene's
         bounding sphere is seen, in (0, 170).

@@ -11,9 +11,9 @@ the background held at 0 -> scaling to the requested relief height.
 The Poisson solve uses the package's own solver, a multigrid-preconditioned
 conjugate gradient (:func:`poisson_solve`): Galerkin coarse grids built from
 bilinear interpolation restricted to the mask, damped-Jacobi smoothing, a
-direct solve on the coarsest grid.  It needs no optional dependency; on the
-2048 x 2048 bunny map (2.3 M unknowns) it took 4.2 s against 18 s for CHOLMOD
-and 178 s for plain ``spsolve`` (docs/benchmarks/basrelief.md).  When the
+direct solve on the coarsest grid.  It needs no optional dependency and is
+faster than CHOLMOD and plain ``spsolve`` on large maps
+(docs/benchmarks/basrelief.md; docs/benchmarks/docstring_timings.md).  When the
 mask covers the whole image (no background) the problem is the pure Neumann
 Poisson problem, solved exactly by a discrete cosine transform.
 """
@@ -62,7 +62,12 @@ def bas_relief_from_depth(depth, mask=None, *, params: BasReliefParams | None = 
     ------
     ParameterError
         Bad shapes, an empty mask, non-finite depth on the mask.
+    MeshError
+        The scene is flat seen from this view (depth range below ``FLAT_TOL``
+        of the outline's size).
     SolverError
+        The Poisson solve did not converge (``partial`` holds its last
+        iterate).
 
     Examples
     --------
@@ -177,17 +182,30 @@ def bas_relief(V, F, *, params: BasReliefParams | None = None) -> BasReliefResul
     Parameters
     ----------
     V : (n, 3) float array
+        Vertex positions, in model units.
     F : (m, 3) int array
+        Triangles, indices into ``V``.
     params : BasReliefParams, optional
+        Default ``BasReliefParams()``; ``view="auto"`` picks the view with
+        :func:`~spectral_relief.geometry.autoview.auto_view`.
 
     Returns
     -------
     BasReliefResult
-        With ``depth_map`` set and ``metrics["depth_map_time_s"]``.
+        With ``depth_map`` set and ``metrics["depth_map_time_s"]``,
+        ``metrics["model_pixel_size"]`` and ``metrics["view"]`` (the view
+        used, a name or three floats).
 
     Raises
     ------
-    MeshError, ParameterError, RenderError, SolverError
+    MeshError
+        Invalid mesh arrays, or a scene that is flat from this view.
+    ParameterError
+        A view or camera setting the depth map rejects.
+    RenderError
+        The ray casting failed (open3d).
+    SolverError
+        The Poisson solve did not converge.
 
     Examples
     --------
