@@ -35,15 +35,29 @@ def _lut(cmap: str) -> np.ndarray:
     try:
         return CMAPS[cmap]
     except KeyError:
-        raise ParameterError(f"unknown colour map {cmap!r}; choose one of {sorted(CMAPS)}") from None
+        raise ParameterError(
+            f"unknown colour map {cmap!r}; choose one of {sorted(CMAPS)}") from None
 
 
 def scalar_range(scalars: np.ndarray, *, symmetric: bool = False) -> tuple[float, float]:
-    """The (low, high) range used to colour ``scalars``.
+    """Find the (low, high) range used to colour ``scalars``.
 
     ``symmetric`` centres the range on 0 (``-max|s|, max|s|``), which is how a
     signed field such as an eigenvector should be read.  A constant field gets
     a range of width 1 around its value, so it maps to the middle colour.
+
+    Parameters
+    ----------
+    scalars : (n,) float array
+        Values per vertex; NaN and infinite values are left out.
+    symmetric : bool, default False
+        Centre the range on 0.
+
+    Returns
+    -------
+    lo, hi : float
+        ``lo < hi``; ``(-0.5, 0.5)`` when no value is finite (or, with
+        ``symmetric``, all are 0).
     """
     s = np.asarray(scalars, dtype=np.float64)
     finite = s[np.isfinite(s)]
@@ -65,7 +79,8 @@ def apply_cmap(scalars, *, cmap: str = "viridis", vmin: float | None = None,
     Parameters
     ----------
     scalars : (n,) float array
-    cmap : str
+        One value per vertex (any shape is flattened).
+    cmap : str, default "viridis"
         One of :data:`CMAPS`.
     vmin, vmax : float, optional
         The range mapped onto the ends of the map (default: the data's range);
@@ -74,6 +89,11 @@ def apply_cmap(scalars, *, cmap: str = "viridis", vmin: float | None = None,
     Returns
     -------
     (n, 3) float64 array in [0, 1]
+
+    Raises
+    ------
+    ParameterError
+        When ``cmap`` is not a key of :data:`CMAPS`.
     """
     s = np.asarray(scalars, dtype=np.float64).reshape(-1)
     lut = _lut(cmap)
@@ -107,7 +127,33 @@ def _fmt(v: float) -> str:
 def colorbar_panel(height: int, *, vmin: float, vmax: float, cmap: str = "viridis",
                    width: int | None = None, background=(1.0, 1.0, 1.0),
                    label: str | None = None) -> np.ndarray:
-    """A vertical colour bar with its end values, as an ``(height, width, 3)`` uint8 image."""
+    """Draw a vertical colour bar with its end values (and 0 when the range spans it).
+
+    Parameters
+    ----------
+    height : int
+        Image height in pixels.
+    vmin, vmax : float
+        The values written at the bottom and top of the bar.
+    cmap : str, default "viridis"
+        One of :data:`CMAPS`.
+    width : int, optional
+        Image width in pixels; default ``max(60, height // 6)``.
+    background : (3,) floats in [0, 1], default white
+        Panel colour.
+    label : str, optional
+        Text under the bar, in a font shrunk until it fits the width.
+
+    Returns
+    -------
+    (height, width, 3) uint8 array
+        A new RGB image.
+
+    Raises
+    ------
+    ParameterError
+        When ``cmap`` is not a key of :data:`CMAPS`.
+    """
     from PIL import Image, ImageDraw
 
     width = int(width or max(60, height // 6))

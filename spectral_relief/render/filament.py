@@ -1,5 +1,7 @@
-"""The Filament path: :class:`FilamentRenderer`, a restartable worker process around
-open3d's offscreen rasteriser, with lighting baked per vertex.
+"""The Filament path: :class:`FilamentRenderer`, with lighting baked per vertex.
+
+The renderer is a restartable worker process around open3d's offscreen
+rasteriser.
 
 No longer the default (see :mod:`spectral_relief.render.raytrace`): kept so
 that ``tools/bench render`` can compare the two, and for machines where a
@@ -18,6 +20,7 @@ import sys
 import tempfile
 import threading
 from pathlib import Path
+from typing import IO, cast
 
 import numpy as np
 
@@ -32,7 +35,20 @@ __all__ = ["FilamentRenderer", "worker_camera"]
 
 
 def worker_camera(camera: Camera) -> dict:
-    """The camera as the render worker's dict (eye, centre, up, near/far, window at near)."""
+    """Describe the camera as the render worker's dict.
+
+    Parameters
+    ----------
+    camera : Camera
+
+    Returns
+    -------
+    dict
+        ``projection``, ``eye``, ``center`` (halfway between the near and far
+        planes along the view), ``up`` (lists of 3 floats), ``near``, ``far``
+        (1e-3 and 1e3 when the camera has none) and ``window`` (left, right,
+        bottom, top at the near plane for a perspective camera).
+    """
     left, right, bottom, top = camera.window
     near = camera.near if camera.near is not None else 1e-3
     far = camera.far if camera.far is not None else 1e3
@@ -85,7 +101,7 @@ class FilamentRenderer:
         self.start_timeout = float(start_timeout)
         self.max_renders = int(max_renders)
         self._proc: subprocess.Popen | None = None
-        self._log = None
+        self._log: IO[bytes] | None = None
         self._size: tuple[int, int] | None = None
         self._count = 0
         self._lock = threading.Lock()
@@ -98,7 +114,8 @@ class FilamentRenderer:
         # Headless EGL on Mesa (open3d's CPU-rendering docs); harmless elsewhere.
         env.setdefault("EGL_PLATFORM", "surfaceless")
         pkg_parent = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = pkg_parent + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        env["PYTHONPATH"] = pkg_parent + (os.pathsep + env["PYTHONPATH"]
+                                          if env.get("PYTHONPATH") else "")
         self._log = tempfile.TemporaryFile()
         try:
             self._proc = subprocess.Popen(
@@ -132,7 +149,7 @@ class FilamentRenderer:
                 pass
             for s in (proc.stdin, proc.stdout):
                 try:
-                    s.close()
+                    cast(IO[bytes], s).close()  # both are pipes
                 except OSError:  # pragma: no cover
                     pass
         if self._log is not None:
@@ -182,7 +199,8 @@ class FilamentRenderer:
     def _read(self, timeout: float, what: str) -> dict:
         import time
 
-        fd = self._proc.stdout.fileno()
+        # called by _start and _request once the worker has been started with pipes
+        fd = cast(IO[bytes], cast(subprocess.Popen, self._proc).stdout).fileno()
         deadline = time.monotonic() + timeout
 
         def read_exact(n: int) -> bytes:
@@ -196,7 +214,7 @@ class FilamentRenderer:
                     continue
                 chunk = os.read(fd, n - len(buf))
                 if not chunk:
-                    code = self._proc.wait(timeout=5)
+                    code = cast(subprocess.Popen, self._proc).wait(timeout=5)
                     tail = self._log_tail()
                     raise RenderError(f"the renderer exited with code {code} while {what}"
                                       + (f": {tail}" if tail else ""))
@@ -218,8 +236,30 @@ class FilamentRenderer:
         return self._read(self.timeout, "rendering")
 
     # -- rendering
-    def render_colors(self, V, F, colors, camera: Camera, *, background=(1.0, 1.0, 1.0)) -> np.ndarray:
-        """Rasterise a mesh with given per-vertex colours (no lighting), ``(h, w, 3)`` uint8."""
+    def render_colors(self, V, F, colors, camera: Camera, *,
+                      background=(1.0, 1.0, 1.0)) -> np.ndarray:
+        """Rasterise a mesh with given per-vertex colours (no lighting).
+
+        Parameters
+        ----------
+        V : (n, 3) float array
+        F : (m, 3) int array
+        colors : (n, 3) float array
+            Colour per vertex, clipped to [0, 1].
+        camera : Camera
+            Its size is the image's (a new size restarts the worker).
+        background : (3,) floats in [0, 1], default white
+
+        Returns
+        -------
+        (h, w, 3) uint8 array
+
+        Raises
+        ------
+        RenderError
+            When the worker fails twice (a crash, a hang or an error), once
+            on a fresh worker, or returns an image of the wrong shape.
+        """
         # The worker draws in float32: centre the model on the camera's target
         # first, so precision does not depend on where the model sits.
         wc = worker_camera(camera)
@@ -233,7 +273,7 @@ class FilamentRenderer:
         size = (camera.width, camera.height)
         with self._lock:
             last = None
-            for attempt in range(2):
+            for _attempt in range(2):
                 try:
                     reply = self._request(size, msg)
                 except RenderError as exc:
@@ -258,7 +298,32 @@ class FilamentRenderer:
                     vmin: float | None = None, vmax: float | None = None,
                     colorbar_label: str | None = None, camera: Camera | None = None,
                     up=None) -> np.ndarray:
-        """Render a mesh to an ``(h, w, 3)`` uint8 image; see :func:`render_mesh`."""
+        """Render a mesh to an image with per-vertex lighting.
+
+        Parameters
+        ----------
+        V : (n, 3) float array
+        F : (m, 3) int array
+        view, projection, size, light, color, vertex_colors, scalars, cmap
+            As in :func:`~spectral_relief.render.render_mesh`; the light is
+            computed per vertex (:func:`~spectral_relief.render.vertex_shading`),
+            so shadow edges follow the mesh's resolution.
+        colorbar, background, vmin, vmax, colorbar_label, camera, up
+            As in :func:`~spectral_relief.render.render_mesh`.
+
+        Returns
+        -------
+        (h, w, 3) uint8 array
+
+        Raises
+        ------
+        MeshError
+            Invalid mesh arrays.
+        ParameterError
+            A mesh without faces or a bad option.
+        RenderError
+            When the worker fails (:meth:`render_colors`).
+        """
         from .colormap import apply_cmap, colorbar_panel
 
         V, F = check_mesh_arrays(V, F)
@@ -272,13 +337,13 @@ class FilamentRenderer:
         if mat.scalars is not None:
             base = apply_cmap(mat.scalars, cmap=cmap, vmin=lo, vmax=hi)
         else:
-            base = np.broadcast_to(mat.colors, (n, 3))
+            base = np.broadcast_to(cast(np.ndarray, mat.colors), (n, 3))  # set without scalars
         bar_w = 0
         if colorbar and scalars is not None:
             bar_w = max(60, min(120, w // 7))
         if camera is None:
-            camera = fit_camera(V, view=view, projection=projection, size=(w, h), reserve_right=bar_w,
-                                up=up)
+            camera = fit_camera(V, view=view, projection=projection, size=(w, h),
+                                reserve_right=bar_w, up=up)
         shade = vertex_shading(V, F, camera, light)
         colors = np.clip(base * shade[:, None], 0.0, 1.0)
         img = self.render_colors(V, F, colors, camera, background=background)

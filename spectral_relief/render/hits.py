@@ -8,11 +8,14 @@ and the ambient-occlusion rays from all hits, and returns colours.
 Everything works on *planar* float32 arrays: a quantity with three components
 is a ``(3, q)`` array, one contiguous row per component.  numpy runs a
 ``(q, 3)`` row array's element-wise operations as an inner loop of length 3
-(about 5x slower than one pass over a contiguous row), so only the arrays
-Embree reads or writes are ``(q, 6)`` rows.
+(much slower than one pass over a contiguous row:
+docs/benchmarks/docstring_timings.md), so only the arrays Embree reads or
+writes are ``(q, 6)`` rows.
 """
 
 from __future__ import annotations
+
+from typing import cast
 
 import numpy as np
 
@@ -23,7 +26,7 @@ __all__ = ["shade", "base_colours", "power", "gather_planar"]
 
 
 def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str, ao: int,
-          pixel: np.ndarray):
+          pixel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Shade float32 ``rays`` ``(p, 6)`` (origins relative to the caster's centre).
 
     Parameters
@@ -88,7 +91,8 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     # the face normal's products with the eye (two-sided: the sign turns it toward the
     # eye) and with each light (whether the face, not only the normal, faces it)
     # small products by einsum: numpy's BLAS calls for K = 3 were slower, and threaded
-    ge = np.einsum("i,iq->q", e, fn) if ortho else np.einsum("ij,ij->j", fn, to_eye)
+    ge = (np.einsum("i,iq->q", e, fn) if ortho
+          else np.einsum("ij,ij->j", fn, cast(np.ndarray, to_eye)))
     fl = [np.einsum("i,iq->q", L[k], fn) for k in range(k_lights)]
     sign = np.where(ge < 0, np.float32(-1.0), np.float32(1.0))
     if normals == "face":
@@ -109,7 +113,7 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
     for j in range(len(A)):
         np.einsum("i,iq->q", A[j], N, out=G[j])
     G *= scale
-    ne = G[k_lights] if ortho else np.einsum("ij,ij->j", N, to_eye) * scale
+    ne = G[k_lights] if ortho else np.einsum("ij,ij->j", N, cast(np.ndarray, to_eye)) * scale
     base = base_colours(sc, mat, fid, uv, h)
     base_sum = base.sum(axis=0)
     if rig.flat:
@@ -131,7 +135,7 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
         lit = (lam > 0) & (fl[k] * sign > -0.2)
         if rig.shadows[k]:
             idx = np.flatnonzero(lit)
-            lit[idx[sc.caster.occluded_block(_rays_from(P, idx, L[k]))]] = False
+            lit[idx[sc.caster.occluded_block(_rays_from(cast(np.ndarray, P), idx, L[k]))]] = False
             if k == 0:
                 shadow = ~lit
         contrib = np.maximum(lam, 0.0)
@@ -149,25 +153,39 @@ def shade(sc, camera: Camera, rays: np.ndarray, rig: LightRig, mat, normals: str
             spec *= np.float32(SPEC_WEIGHT)
             spec[~lit] = 0.0
     if ao:
-        occl = ambient_occlusion(sc.caster, P, fn * sign, pixel[h], camera.width, ao,
-                                 0.2 * sc.radius)
+        occl = ambient_occlusion(sc.caster, cast(np.ndarray, P), fn * sign, pixel[h],
+                                 camera.width, ao, 0.2 * sc.radius)
         intensity = np.float32(rig.ambient) * occl + direct * (0.75 + 0.25 * occl)
     else:
         intensity = direct + np.float32(rig.ambient)
-    colours = modulate(base, intensity, spec, colormap=mat.scalars is not None)
+    # spec is set: by the headlight term without lights, else by the first light
+    colours = modulate(base, intensity, cast(np.ndarray, spec), colormap=mat.scalars is not None)
     signal = np.minimum(direct + np.float32(rig.ambient), 1.0)
     signal *= base_sum
-    signal += 3.0 * spec
+    signal += 3.0 * cast(np.ndarray, spec)
     return h, colours, shadow, signal
 
 
 def gather_planar(table: np.ndarray, idx: np.ndarray, *, chunk: int = 16384) -> np.ndarray:
-    """``table[idx].T``, planar ``(k, n)``, from a row table ``(m, k)``: rows gathered and
-    transposed a cache-sized chunk at a time.
+    """Gather rows of a row table into a planar array: ``table[idx].T``.
 
-    A row is one cache line, so gathering rows costs one miss per hit where a planar
-    table costs ``k`` (2.2M-vertex bunny: 75 -> 21 ms CPU for 411k hits); numpy's
+    Rows are gathered and transposed a cache-sized chunk at a time.  A row is
+    one cache line, so gathering rows costs one miss per hit where a planar
+    table costs ``k`` (measured: docs/benchmarks/docstring_timings.md); numpy's
     transposing copy of the whole gather is fast only while it stays in cache.
+
+    Parameters
+    ----------
+    table : (m, k) array
+        One row per item (e.g. the ``(m, 12)`` face table).
+    idx : (n,) int array
+        Rows to gather.
+    chunk : int, default 16384
+        Rows per gather-and-transpose step.
+
+    Returns
+    -------
+    (k, n) array of ``table``'s dtype
     """
     out = np.empty((table.shape[1], idx.size), dtype=table.dtype)
     for s in range(0, idx.size, chunk):
@@ -177,9 +195,10 @@ def gather_planar(table: np.ndarray, idx: np.ndarray, *, chunk: int = 16384) -> 
 
 
 def _rays_from(P: np.ndarray, idx: np.ndarray, direction: np.ndarray) -> np.ndarray:
-    """Rays ``(n, 6)`` from the planar points ``P[:, idx]`` along one ``direction``, written
-    column by column (a ``[P; 1]^T M`` product through BLAS measured 1-5x slower, and its
-    threads compete with Embree's).
+    """Build rays ``(n, 6)`` from the planar points ``P[:, idx]`` along one ``direction``.
+
+    Written column by column (a ``[P; 1]^T M`` product through BLAS was slower,
+    docs/benchmarks/docstring_timings.md, and its threads compete with Embree's).
     """
     S = np.empty((idx.size, 6), dtype=np.float32)
     Pk = np.take(P, idx, axis=1)
@@ -190,25 +209,58 @@ def _rays_from(P: np.ndarray, idx: np.ndarray, direction: np.ndarray) -> np.ndar
 
 
 def power(x: np.ndarray, p: float) -> np.ndarray:
-    """``x ** p`` for a float32 array; by repeated squaring when ``p`` is a whole number
-    (numpy's float32 ``pow`` is a scalar libm call, about 4x slower than the products).
+    """Raise a float32 array to the power ``p``, by repeated squaring for whole ``p``.
+
+    numpy's float32 ``pow`` is a scalar libm call, slower than the products
+    (docs/benchmarks/docstring_timings.md); a ``p`` that is not a whole
+    number in [1, 256] goes to ``np.power``.
+
+    Parameters
+    ----------
+    x : float32 array
+    p : float
+        The exponent.
+
+    Returns
+    -------
+    float32 array of the shape of ``x``
+        A new array.
     """
     n = int(p)
     if n != p or not 1 <= n <= 256:
         return np.power(x, np.float32(p))
-    out = None
+    out: np.ndarray | None = None
     sq = x
     while True:
         if n & 1:
             out = sq.copy() if out is None else np.multiply(out, sq, out=out)
         n >>= 1
         if not n:
-            return out
+            return cast(np.ndarray, out)  # set when the highest bit was seen
         sq = sq * sq
 
 
 def base_colours(sc, mat, fid: np.ndarray, uv: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """Unlit colours of the hits: ``(3,)`` for a plain material, else planar ``(3, q)``."""
+    """Compute the unlit colours of the hits, interpolated with their barycentric coordinates.
+
+    Parameters
+    ----------
+    sc : PreparedMesh
+        The scene (its ``F``).
+    mat : Material
+        Plain colour, vertex colours or scalars with a colour map.
+    fid : (q,) int array
+        Face hit by each of the ``q`` hits.
+    uv : (p, 2) float32 array
+        Barycentric coordinates of all ``p`` rays (weights of corners 1 and 2).
+    h : (q,) int array
+        Indices of the rays that hit.
+
+    Returns
+    -------
+    (3,) or (3, q) float32 array
+        One colour for a plain material, else planar colours per hit.
+    """
     from .colormap import apply_cmap
 
     if mat.scalars is None and mat.colors.ndim == 1:

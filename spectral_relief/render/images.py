@@ -19,14 +19,37 @@ __all__ = ["save_png", "render_sheet", "eigenvector_sheet"]
 # --------------------------------------------------------------------------- images
 
 def save_png(image, path) -> Path:
-    """Write an ``(h, w, 3)`` or ``(h, w)`` uint8 image to a PNG file, atomically."""
+    """Write an ``(h, w, 3)`` or ``(h, w)`` uint8 image to a PNG file, atomically.
+
+    The image goes to a temporary file in the target folder first, which then
+    replaces ``path``; missing folders are created.
+
+    Parameters
+    ----------
+    image : (h, w), (h, w, 3) or (h, w, 4) uint8 array
+    path : str or Path
+        The PNG to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ParameterError
+        An image that is not uint8 or has another shape.
+    OSError
+        When the file cannot be written.
+    """
     from PIL import Image
 
     arr = np.asarray(image)
     if arr.dtype != np.uint8:
         raise ParameterError(f"image must be uint8, got {arr.dtype}")
     if not (arr.ndim == 2 or (arr.ndim == 3 and arr.shape[2] in (3, 4))):
-        raise ParameterError(f"image must have shape (h, w), (h, w, 3) or (h, w, 4), got {arr.shape}")
+        raise ParameterError(
+            f"image must have shape (h, w), (h, w, 3) or (h, w, 4), got {arr.shape}")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -60,16 +83,25 @@ def render_sheet(images, labels=None, *, columns: int | None = None, pad: int = 
     images : sequence of (h, w, 3) uint8 arrays
         Cells are as large as the largest image; smaller ones are centred.
     labels : sequence of str, optional
+        One per image, written under it.
     columns : int, optional
         Default: all in one row up to 4, else ``ceil(sqrt(count))``.
-    pad : int
+    pad : int, default 8
         Pixels between cells and around the sheet.
+    background : (3,) floats in [0, 1], default white
     title : str, optional
         A line of text above the grid.
+    font_size : int, optional
+        Size of the labels' font; default from the cell size.
 
     Returns
     -------
     (H, W, 3) uint8 array
+
+    Raises
+    ------
+    ParameterError
+        No image, or images that are not ``(h, w, 3)`` uint8.
     """
     from PIL import Image, ImageDraw
 
@@ -105,7 +137,8 @@ def render_sheet(images, labels=None, *, columns: int | None = None, pad: int = 
         rr, cc = divmod(k, cols)
         x0 = pad + cc * (cw + pad)
         y0 = title_h + pad + rr * (ch + lab_h + pad)
-        sheet.paste(Image.fromarray(im), (x0 + (cw - im.shape[1]) // 2, y0 + (ch - im.shape[0]) // 2))
+        sheet.paste(Image.fromarray(im),
+                    (x0 + (cw - im.shape[1]) // 2, y0 + (ch - im.shape[0]) // 2))
         if labels is not None:
             text = str(labels[k])
             tw = draw.textlength(text, font=font)
@@ -117,7 +150,7 @@ def eigenvector_sheet(V, F, eigenvectors, indices, *, eigenvalues=None, view="z"
                       projection: str = "orthographic", size=(320, 320), cmap: str = "coolwarm",
                       light="headlight", columns: int | None = None, title: str | None = None,
                       up=None, renderer: Renderer | None = None) -> np.ndarray:
-    """Several eigenvectors side by side, each labelled with its index (seed Figure 6).
+    """Render several eigenvectors side by side, each labelled with its index (seed Figure 6).
 
     Each panel colours the mesh by one eigenvector with a range symmetric
     about 0 (blue negative, red positive, so nodal lines read as the neutral
@@ -132,12 +165,34 @@ def eigenvector_sheet(V, F, eigenvectors, indices, *, eigenvalues=None, view="z"
         Columns of ``eigenvectors`` to show.
     eigenvalues : (k,) float array, optional
         Shown in the labels when given.
-    size : (width, height) int
+    view : str or (3,) float, default "z"
+        The side the eye is on; one camera frames every panel.
+    projection : {"orthographic", "perspective"}
+    size : (width, height) int, default (320, 320)
         Size of one panel.
+    cmap : str, default "coolwarm"
+    light : str, default "headlight"
+    columns : int, optional
+        Panels per row (:func:`render_sheet`).
+    title : str, optional
+        A line of text above the panels.
+    up : (3,) float, optional
+        Image up vector.
+    renderer : Renderer, optional
+        Default: the process-wide shared one.
 
     Returns
     -------
     (H, W, 3) uint8 array
+
+    Raises
+    ------
+    MeshError
+        Invalid mesh arrays.
+    ParameterError
+        Eigenvectors of the wrong shape, no index or one out of range.
+    RenderError
+        When the ray casting fails.
     """
     from .colormap import scalar_range
 

@@ -1,5 +1,6 @@
-"""Per-pixel lighting for the ray-cast renderer: light rigs, the ambient-occlusion
-pattern, and how light modulates a colour (numpy only).
+"""Per-pixel lighting for the ray-cast renderer (numpy only).
+
+Light rigs, the ambient-occlusion pattern, and how light modulates a colour.
 
 Every function works on flat arrays of samples (one row per primary-ray hit),
 so that the renderer shades a whole image in a few vectorised passes.
@@ -28,7 +29,8 @@ CMAP_FLOOR = 0.5
 class LightRig:
     """Directional lights of a preset, in world coordinates.
 
-    ``I = ambient * ao + head * |n . e| + sum_k weight_k * min(gain_k * max(n . L_k, 0), 1) * visible_k``
+    ``I = ambient * ao + head * |n . e|
+    + sum_k weight_k * min(gain_k * max(n . L_k, 0), 1) * visible_k``
     plus a specular highlight of the first light.  ``shadows[k]``: whether
     light ``k`` casts shadows (shadow rays).
 
@@ -37,8 +39,11 @@ class LightRig:
     directions : (k, 3) float array
         Unit vectors from the surface toward each light.
     weights, gains : (k,) float arrays
+        ``weight_k`` and ``gain_k`` of each light.
     shadows : tuple of bool
+        Whether each light casts shadows.
     ambient, head : float
+        Weights of the ambient term and of the headlight term.
     flat : bool
         No shading at all (colours as given).
     """
@@ -53,7 +58,7 @@ class LightRig:
 
 
 def light_rig(light, camera: Camera) -> LightRig:
-    """The lights of a preset (see :func:`~spectral_relief.render.parse_light`) for ``camera``.
+    """Build the lights of a preset (:func:`~spectral_relief.render.parse_light`) for ``camera``.
 
     - raking: one grazing key light with shadows; a face toward the viewer gets
       0.8 of it whatever the elevation, slopes toward the light brighten.
@@ -62,6 +67,22 @@ def light_rig(light, camera: Camera) -> LightRig:
     - headlight: a light at the eye; its shadows are hidden behind what they
       fall on (exactly so in orthographic views), so no shadow rays.
     - flat: no shading.
+
+    Parameters
+    ----------
+    light : str or _Light
+        A preset of :func:`~spectral_relief.render.parse_light`.
+    camera : Camera
+        Its axes place the lights.
+
+    Returns
+    -------
+    LightRig
+
+    Raises
+    ------
+    ParameterError
+        An invalid preset.
     """
     spec: _Light = parse_light(light)
     none = np.zeros((0, 3))
@@ -70,7 +91,8 @@ def light_rig(light, camera: Camera) -> LightRig:
     if spec.kind == "headlight":
         return LightRig(none, np.zeros(0), np.zeros(0), (), 0.25, 0.75)
     if spec.kind == "studio":
-        return LightRig(np.stack([_light_dir(camera, 45.0, 135.0), _light_dir(camera, 15.0, 330.0)]),
+        return LightRig(np.stack([_light_dir(camera, 45.0, 135.0),
+                                  _light_dir(camera, 15.0, 330.0)]),
                         np.array([0.55, 0.2]), np.array([1.0, 1.0]), (True, True), 0.15, 0.15)
     gain = 0.8 / max(math.sin(math.radians(spec.elevation)), 0.15)
     return LightRig(_light_dir(camera, spec.elevation, spec.azimuth)[None, :], np.array([0.75]),
@@ -78,9 +100,17 @@ def light_rig(light, camera: Camera) -> LightRig:
 
 
 def onb(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit tangents ``(t, b)`` completing planar unit normals ``n`` (3, r) to
-    orthonormal frames (Duff et al. 2017, branchless), planar ``(3, r)`` in ``n``'s
-    floating dtype.
+    """Complete planar unit normals to orthonormal frames (Duff et al. 2017, branchless).
+
+    Parameters
+    ----------
+    n : (3, r) float array
+        Planar unit normals.
+
+    Returns
+    -------
+    t, b : (3, r) arrays of ``n``'s floating dtype
+        Two unit tangents, so that ``(t, b, n)`` is orthonormal.
     """
     one = np.ones(1, dtype=n.dtype)
     sign = np.where(n[2] >= 0, one, -one)
@@ -101,8 +131,19 @@ def onb(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def ao_directions(count: int) -> np.ndarray:
-    """A fixed cosine-weighted pattern of ``count`` hemisphere directions ``(count, 3)``
-    around +z (a golden-angle spiral), the same on every run.
+    """Make a fixed cosine-weighted pattern of hemisphere directions around +z.
+
+    A golden-angle spiral, the same on every run.
+
+    Parameters
+    ----------
+    count : int
+        Number of directions.
+
+    Returns
+    -------
+    (count, 3) float64 array
+        Unit vectors with ``z >= 0``.
     """
     i = np.arange(count) + 0.5
     r = np.sqrt(i / count)
@@ -111,9 +152,22 @@ def ao_directions(count: int) -> np.ndarray:
 
 
 def pixel_rotation(pixel: np.ndarray, width: int) -> np.ndarray:
-    """A fixed per-pixel rotation angle of the AO pattern (interleaved gradient
-    noise, Jimenez 2014), so that neighbouring pixels sample different
-    directions and AO reads as fine grain rather than bands.
+    """Compute a fixed per-pixel rotation angle of the AO pattern.
+
+    Interleaved gradient noise (Jimenez 2014), so that neighbouring pixels
+    sample different directions and AO reads as fine grain rather than bands.
+
+    Parameters
+    ----------
+    pixel : (r,) int array
+        Flat pixel indices (row-major).
+    width : int
+        Image width in pixels.
+
+    Returns
+    -------
+    (r,) float64 array
+        Angles in radians, in ``[0, 2 pi)``.
     """
     x = (pixel % width).astype(np.float64)
     y = (pixel // width).astype(np.float64)
@@ -122,7 +176,7 @@ def pixel_rotation(pixel: np.ndarray, width: int) -> np.ndarray:
 
 def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, width: int,
                       count: int, reach: float, *, max_rays: int = 1 << 22) -> np.ndarray:
-    """Share of a fixed cosine-weighted pattern of ``count`` rays that escape, ``(r,)`` float32.
+    """Compute the share of a fixed cosine-weighted pattern of ``count`` rays that escape.
 
     Parameters
     ----------
@@ -139,8 +193,13 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
         Rays per sample (:func:`ao_directions`).
     reach : float
         Length of the rays (world units).
-    max_rays : int
+    max_rays : int, default 4M
         Rays go to Embree in batches of at most ``max_rays`` (a whole number of samples).
+
+    Returns
+    -------
+    (r,) float32 array
+        Per sample, in [0, 1]: 1 when no ray hits within ``reach``.
 
     Notes
     -----
@@ -164,7 +223,7 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
     frame[6:9] = Ng
     frame[9:12] = P
     dirs = ao_directions(count).astype(np.float32)
-    pattern = np.zeros((12, count, 6), dtype=np.float32)
+    pattern: np.ndarray = np.zeros((12, count, 6), dtype=np.float32)
     for c in range(3):  # direction = x T1 + y T2 + z Ng
         for d in range(3):
             pattern[3 * c + d, :, 3 + d] = dirs[:, c]
@@ -183,14 +242,28 @@ def ambient_occlusion(caster, P: np.ndarray, Ng: np.ndarray, pixel: np.ndarray, 
 
 def modulate(base: np.ndarray, intensity: np.ndarray, spec: np.ndarray, *,
              colormap: bool) -> np.ndarray:
-    """Shaded colours, planar ``(3, r)`` in [0, 1], from unlit ``base`` colours (planar
-    ``(3, r)``, or one plain colour ``(3,)``).
+    """Shade colours: planar ``(3, r)`` in [0, 1], from unlit ``base`` colours.
 
     Plain materials: ``base * intensity + spec``.  Colour maps: the value is
     scaled within ``[CMAP_FLOOR, 1]`` and the highlight is white; scaling and
     adding white keep the hue, and a colour that would clip is scaled back
     rather than clipped per channel, so the hue at every pixel is the unlit
     map's.
+
+    Parameters
+    ----------
+    base : (3, r) or (3,) float array
+        Planar unlit colours, or one plain colour.
+    intensity : (r,) float array
+        Light per sample, clipped to [0, 1].
+    spec : (r,) float array
+        Specular highlight per sample.
+    colormap : bool
+        Whether ``base`` comes from a colour map.
+
+    Returns
+    -------
+    (3, r) float32 array
     """
     k = np.clip(intensity, 0.0, 1.0).astype(np.float32)
     s = np.asarray(spec, dtype=np.float32)

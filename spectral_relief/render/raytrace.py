@@ -1,25 +1,25 @@
 """The ray-cast renderer: per-pixel shading, shadow rays, ambient occlusion, on the CPU.
 
 Each image is cast through open3d's ``RaycastingScene`` (Embree) via
-:class:`spectral_relief.geometry.raycast.RayCaster`: one primary ray per pixel centre
-(only where the mesh's bounding box projects; the rest is background; in
-tiles of :data:`TILE` x :data:`TILE` pixels), then, for the pixels on an edge
-(silhouette, shadow border, a jump in colour that a smooth gradient does not
-explain), a regular grid of ``supersample x supersample`` rays whose mean is
-the pixel.  Each batch of rays is shaded by :func:`.hits.shade`: the normal
-interpolated from the vertex normals with the hit's barycentric coordinates
-(or the face normal), lit by the preset's lights (Lambert, a small
-Blinn-Phong highlight), with a shadow ray per light from the hits that face
-it and, optionally, a fixed pattern of ambient-occlusion rays from every hit,
-with Embree's cheaper occlusion test.  All rays of a kind go to Embree in one
-batch (AO: batches of at most 4M rays); everything else is vectorised float32
-numpy, so an image is the same on every run and in every process.
+:class:`spectral_relief.geometry.raycast.RayCaster`: one primary ray per pixel
+centre (only where the mesh's bounding box projects; the rest is background; in
+tiles of :data:`~.sampling.TILE` x :data:`~.sampling.TILE` pixels:
+:mod:`.sampling`), then, for the pixels on an edge (silhouette, shadow border, a
+jump in colour that a smooth gradient does not explain), a regular grid of
+``supersample x supersample`` rays whose mean is the pixel. Each batch of rays is
+shaded by :func:`.hits.shade`: the normal interpolated from the vertex normals with
+the hit's barycentric coordinates (or the face normal), lit by the preset's lights
+(Lambert, a small Blinn-Phong highlight), with a shadow ray per light from the hits
+that face it and, optionally, a fixed pattern of ambient-occlusion rays from every
+hit, with Embree's cheaper occlusion test. All rays of a kind go to Embree in one
+batch (AO: batches of at most 4M rays); everything else is vectorised float32 numpy,
+so an image is the same on every run and in every process.
 """
 
 from __future__ import annotations
 
-import functools
 import threading
+from typing import cast
 
 import numpy as np
 
@@ -29,14 +29,10 @@ from ..mesh import check_mesh_arrays
 from .hits import shade
 from .lighting import light_rig
 from .prepared import Material, PreparedMesh, material, mesh_key, prepare_mesh, validated_dtypes
+from .sampling import TILE, edge_pixels, footprint, put_planar, tile_order
 
 __all__ = ["Renderer", "render_mesh", "shared_renderer", "silhouette_mask"]
 
-#: A pixel is re-sampled when its colour's second difference along a row or a column
-#: exceeds this (0-1 units, channel sum), or it differs from a neighbour in coverage or shadow.
-EDGE_CONTRAST = 0.08
-#: Rays are cast in tiles of TILE x TILE pixels (cache locality in Embree's tree).
-TILE = 16
 
 
 class Renderer:
@@ -82,11 +78,29 @@ class Renderer:
         self.close()
 
     def scene(self, V, F) -> PreparedMesh:
-        """The cached scene of ``(V, F)`` (built when the mesh differs from the last one).
+        """Return the cached scene of ``(V, F)``, built when the mesh differs from the last one.
 
         Arrays already in the validated dtypes are recognised by their key before
         any validation: the cached scene holds the validated copy of equal content,
         so a warm render of a large mesh does not check it again.
+
+        Parameters
+        ----------
+        V : (n, 3) float array
+        F : (m, 3) int array
+
+        Returns
+        -------
+        PreparedMesh
+
+        Raises
+        ------
+        MeshError
+            Invalid mesh arrays.
+        ParameterError
+            A mesh without faces.
+        RenderError
+            When open3d cannot build the ray-casting scene.
         """
         sc = self._scene
         if sc is not None and validated_dtypes(V, F) and sc.key == mesh_key(V, F):
@@ -98,18 +112,49 @@ class Renderer:
         if sc is None or sc.key != key:
             self._scene = prepare_mesh(V, F, key)
             self.stats["scenes"] += 1
-        return self._scene
+        return cast(PreparedMesh, self._scene)
 
     # ------------------------------------------------------------------ images
     def render_image(self, V, F, camera: Camera, *, light="raking:25", material: Material,
                      background=(1.0, 1.0, 1.0), normals: str | None = None,
                      ao_samples: int | None = None, supersample: int | None = None) -> np.ndarray:
-        """Render ``(V, F)`` through ``camera`` to an ``(h, w, 3)`` uint8 image.
+        """Render ``(V, F)`` through ``camera`` to an image.
 
         Primary rays are cast only through the pixels that the mesh's bounding box
-        covers (the others are background), in tiles of :data:`TILE` x
-        :data:`TILE` pixels: neighbouring rays meet the same part of Embree's
-        tree, which keeps its nodes in cache (AO rays follow the same order).
+        covers (the others are background), in tiles of
+        :data:`~.sampling.TILE` x :data:`~.sampling.TILE` pixels: neighbouring
+        rays meet the same part of Embree's tree, which keeps its nodes in cache
+        (AO rays follow the same order).
+
+        Parameters
+        ----------
+        V : (n, 3) float array
+        F : (m, 3) int array
+        camera : Camera
+            Used as it is (its size is the image's).
+        light : str, default "raking:25"
+            A preset of :func:`~spectral_relief.render.parse_light`.
+        material : Material
+            The colours, from :func:`~spectral_relief.render.prepared.material`
+            for this mesh's vertex count.
+        background : (3,) floats in [0, 1], default white
+        normals : {"smooth", "face"}, optional
+            Default: the renderer's.
+        ao_samples : int, optional
+            Ambient-occlusion rays per pixel, 0-256; default: the renderer's.
+        supersample : int, optional
+            Edge pixels get ``supersample**2`` rays, 1-8; default: the renderer's.
+
+        Returns
+        -------
+        (h, w, 3) uint8 array
+
+        Raises
+        ------
+        ParameterError
+            A mesh without faces, invalid arrays or an option out of range.
+        RenderError
+            When open3d's ray casting fails.
         """
         return self._render(self.scene(V, F), camera, light=light, material=material,
                             background=background, normals=normals, ao_samples=ao_samples,
@@ -118,24 +163,26 @@ class Renderer:
     def _render(self, sc: PreparedMesh, camera: Camera, *, light, material: Material, background,
                 normals, ao_samples, supersample) -> np.ndarray:
         normals = self.normals if normals is None else _check_normals(normals)
-        ao = self.ao_samples if ao_samples is None else _check_int(ao_samples, "ao_samples", 0, 256)
-        ss = self.supersample if supersample is None else _check_int(supersample, "supersample", 1, 8)
+        ao = (self.ao_samples if ao_samples is None
+              else _check_int(ao_samples, "ao_samples", 0, 256))
+        ss = (self.supersample if supersample is None
+              else _check_int(supersample, "supersample", 1, 8))
         bg = np.asarray(background, dtype=np.float32).reshape(3)
         rig = light_rig(light, camera)
         H, W = camera.shape
-        r0, r1, c0, c1 = _footprint(camera, sc.lo, sc.hi)
-        order = _tile_order(r1 - r0, c1 - c0, TILE)
+        r0, r1, c0, c1 = footprint(camera, sc.lo, sc.hi)
+        order = tile_order(r1 - r0, c1 - c0, TILE)
         pix = np.add.outer(np.arange(r0 * W, r1 * W, W), np.arange(c0, c1)).reshape(-1)
         pix = np.take(pix, order)
-        rays = np.take(camera.ray_block(np.arange(r0, r1), np.arange(c0, c1), shift=sc.caster.center),
-                       order, axis=0)
+        rays = np.take(camera.ray_block(np.arange(r0, r1), np.arange(c0, c1),
+                                        shift=sc.caster.center), order, axis=0)
         h, colours, shadow_h, signal_h = shade(sc, camera, rays, rig, material, normals,
                                                      ao, pix)
         del rays
         ph = pix[h]
         rgb = np.empty((3, H * W), dtype=np.float32)  # planar, as shade returns colours
         rgb[:] = bg[:, None]
-        _put_planar(rgb, ph, colours)
+        put_planar(rgb, ph, colours)
         if ss > 1:
             hit = np.zeros(H * W, dtype=bool)
             hit[ph] = True
@@ -147,11 +194,11 @@ class Renderer:
             # second differences at its border what they are in the whole image
             win = np.s_[max(r0 - 1, 0):min(r1 + 1, H), max(c0 - 1, 0):min(c1 + 1, W)]
             edge = np.zeros((H, W), dtype=bool)
-            edge[win] = _edges(signal.reshape(H, W)[win], hit.reshape(H, W)[win],
+            edge[win] = edge_pixels(signal.reshape(H, W)[win], hit.reshape(H, W)[win],
                                shadow.reshape(H, W)[win])
             e = np.flatnonzero(edge)
             if e.size:
-                _put_planar(rgb, e, self._supersample(sc, camera, e, np.take(rgb, e, axis=1),
+                put_planar(rgb, e, self._supersample(sc, camera, e, np.take(rgb, e, axis=1),
                                                       rig, material, normals, ao, ss, bg))
         self.stats["renders"] += 1
         rgb *= 255.0
@@ -165,9 +212,11 @@ class Renderer:
     def _supersample(self, sc: PreparedMesh, camera: Camera, e: np.ndarray, centre: np.ndarray, rig,
                      material: Material, normals: str, ao: int, ss: int,
                      bg: np.ndarray) -> np.ndarray:
-        """Mean colours, planar ``(3, e)``, of ``ss x ss`` rays in each pixel ``e`` (flat
-        indices).  Without AO, an odd grid's centre ray is the pixel's own primary ray:
-        its colour ``centre`` (planar ``(3, e)``) is reused rather than cast again.
+        """Average the colours of ``ss x ss`` rays in each pixel ``e`` (flat indices).
+
+        Planar ``(3, e)``.  Without AO, an odd grid's centre ray is the pixel's own
+        primary ray: its colour ``centre`` (planar ``(3, e)``) is reused rather than
+        cast again.
         """
         offs = (np.arange(ss) + 0.5) / ss - 0.5
         oy, ox = (a.reshape(-1) for a in np.meshgrid(offs, offs, indexing="ij"))
@@ -188,7 +237,7 @@ class Renderer:
         h, colours, _, _ = shade(sc, camera, rays, rig, material, normals, sub_ao, turn)
         cast = np.empty((3, rays.shape[0]), dtype=np.float32)
         cast[:] = bg[:, None]
-        _put_planar(cast, h, colours)
+        put_planar(cast, h, colours)
         total = cast.reshape(3, e.size, keep.size).sum(axis=2)
         if keep.size < n:
             total += centre
@@ -223,65 +272,6 @@ class Renderer:
         return img
 
 
-def _footprint(camera: Camera, lo: np.ndarray, hi: np.ndarray) -> tuple[int, int, int, int]:
-    """Pixel rows ``[r0, r1)`` and columns ``[c0, c1)`` that can see the box ``[lo, hi]``:
-    its eight corners projected, with a pixel's margin (the whole image when a
-    corner lies behind a perspective eye).
-    """
-    H, W = camera.shape
-    corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), axis=-1).reshape(-1, 3)
-    rows, cols, depth = camera.project(corners)
-    if (camera.projection != "orthographic" and not np.all(depth > 0)) or \
-            not (np.isfinite(rows).all() and np.isfinite(cols).all()):
-        return 0, H, 0, W
-    r0, c0 = (int(np.clip(np.floor(a.min()) - 1, 0, n)) for a, n in ((rows, H), (cols, W)))
-    r1, c1 = (int(np.clip(np.ceil(a.max()) + 2, 0, n)) for a, n in ((rows, H), (cols, W)))
-    return r0, max(r0, r1), c0, max(c0, c1)
-
-
-def _put_planar(dst: np.ndarray, idx: np.ndarray, src: np.ndarray) -> None:
-    """``dst[:, idx] = src`` for planar ``(3, n)`` arrays, one row at a time (numpy's
-    2-D fancy assignment takes a slow general path, about 5x slower).
-    """
-    for c in range(dst.shape[0]):
-        dst[c][idx] = src[c]
-
-
-@functools.lru_cache(maxsize=2)
-def _tile_order(rows: int, cols: int, tile: int) -> np.ndarray:
-    """Row-major indices of a ``rows x cols`` block, reordered tile by tile (``tile x tile``
-    pixels, row-major within a tile and between tiles), ``(rows * cols,)`` int, read-only
-    (kept for the next image of the same footprint: a sheet's views share it).
-    """
-    tr, tc = -(-rows // tile), -(-cols // tile)
-    grid = np.full((tr * tile, tc * tile), -1, dtype=np.int64)
-    grid[:rows, :cols] = np.arange(rows * cols).reshape(rows, cols)
-    order = grid.reshape(tr, tile, tc, tile).transpose(0, 2, 1, 3).reshape(-1)
-    order = order[order >= 0]
-    order.flags.writeable = False
-    return order
-
-
-def _edges(signal: np.ndarray, hit: np.ndarray, shadow: np.ndarray) -> np.ndarray:
-    """Pixels to re-sample, ``(H, W)`` bool: those that differ from a 4-neighbour in
-    coverage or shadow, and those whose ``signal`` (a colour's channel sum) departs from
-    the mean of its two neighbours along a row or a column by more than
-    :data:`EDGE_CONTRAST` / 2.  A second difference: a jump marks the pixels on both
-    of its sides, a smooth shading gradient (which needs no anti-aliasing) none.
-    """
-    edge = np.zeros(hit.shape, dtype=bool)
-    key = hit.view(np.uint8) + 2 * shadow.view(np.uint8)
-    dy, dx = key[1:] != key[:-1], key[:, 1:] != key[:, :-1]
-    edge[1:] |= dy
-    edge[:-1] |= dy
-    edge[:, 1:] |= dx
-    edge[:, :-1] |= dx
-    g = signal
-    edge[1:-1] |= np.abs(g[2:] - 2.0 * g[1:-1] + g[:-2]) > EDGE_CONTRAST
-    edge[:, 1:-1] |= np.abs(g[:, 2:] - 2.0 * g[:, 1:-1] + g[:, :-2]) > EDGE_CONTRAST
-    return edge
-
-
 def _check_int(value, name: str, lo: int, hi: int) -> int:
     try:
         v = int(value)
@@ -303,7 +293,14 @@ _shared_lock = threading.Lock()
 
 
 def shared_renderer() -> Renderer:
-    """The process-wide :class:`Renderer` that :func:`render_mesh` uses."""
+    """Return the process-wide :class:`Renderer` that :func:`render_mesh` uses.
+
+    Built on the first call, with the default settings; thread-safe.
+
+    Returns
+    -------
+    Renderer
+    """
     global _shared
     with _shared_lock:
         if _shared is None:
@@ -372,7 +369,25 @@ def render_mesh(V, F, *, view="z", projection: str = "orthographic", size=(800, 
 
 
 def silhouette_mask(V, F, camera: Camera) -> np.ndarray:
-    """Pixels whose centre ray hits the mesh, ``(height, width)`` bool, ray-cast with open3d."""
+    """Find the pixels whose centre ray hits the mesh, ray-cast with open3d.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    camera : Camera
+
+    Returns
+    -------
+    (height, width) bool array
+
+    Raises
+    ------
+    MeshError
+        Invalid mesh arrays.
+    RenderError
+        When open3d's ray casting fails.
+    """
     from ..geometry.raycast import RayCaster
 
     O, D = camera.rays()

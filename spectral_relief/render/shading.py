@@ -1,5 +1,7 @@
-"""Light presets, vertex normals, the Filament path's per-vertex lighting, and
-per-vertex fields used as colours (mean curvature, distance to a reference).
+"""Light presets, vertex normals and per-vertex fields for colouring.
+
+The Filament path's per-vertex lighting lives here too, beside the fields
+used as colours (mean curvature, distance to a reference).
 """
 
 from __future__ import annotations
@@ -19,9 +21,20 @@ __all__ = ["vertex_normals", "parse_light", "vertex_shading", "mean_curvature", 
 # --------------------------------------------------------------------------- shading
 
 def vertex_normals(V, F) -> np.ndarray:
-    """Area-weighted unit vertex normals for shading, ``(n, 3)``: the kernel's
-    (:func:`spectral_relief.meshops.normals.vertex_normals`), with +z where a
-    vertex has no normal, so that every shaded point has a unit normal.
+    """Compute area-weighted unit vertex normals for shading.
+
+    The kernel's normals (:func:`spectral_relief.meshops.normals.vertex_normals`),
+    with +z where a vertex has no normal, so that every shaded point has a
+    unit normal.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    (n, 3) float64 array
     """
     return _kernel_vertex_normals(V, F, fallback=(0.0, 0.0, 1.0))
 
@@ -42,6 +55,24 @@ def parse_light(light) -> _Light:
     with cast shadows; this is how reliefs are read.  ``"studio"``: key, fill
     and headlight, no shadows.  ``"headlight"``: a light at the eye.
     ``"flat"`` (or ``"none"``): no shading, colours as given.
+
+    Parameters
+    ----------
+    light : str or _Light
+        A preset as above (case and surrounding space do not matter); a
+        parsed light is returned as it is.
+
+    Returns
+    -------
+    _Light
+        ``kind``, and for ``"raking"`` its ``elevation`` and ``azimuth`` in
+        degrees.
+
+    Raises
+    ------
+    ParameterError
+        An unknown preset, angles on a preset that takes none, angles that
+        are not numbers, more than two, or an elevation outside (0, 90).
     """
     if isinstance(light, _Light):
         return light
@@ -71,8 +102,10 @@ def parse_light(light) -> _Light:
 
 
 def _light_dir(camera: Camera, elevation: float, azimuth: float) -> np.ndarray:
-    """Unit vector toward a light ``elevation`` degrees above the image plane, from
-    ``azimuth`` degrees counter-clockwise from the image's right.
+    """Point toward a light ``elevation`` degrees above the image plane (a unit vector).
+
+    The light comes from ``azimuth`` degrees counter-clockwise from the
+    image's right.
     """
     f, r, u = camera.axes()
     el, az = math.radians(elevation), math.radians(azimuth)
@@ -80,7 +113,7 @@ def _light_dir(camera: Camera, elevation: float, azimuth: float) -> np.ndarray:
 
 
 def vertex_shading(V, F, camera: Camera, light="raking:25", *, normals=None) -> np.ndarray:
-    """Brightness of each vertex under ``light`` seen by ``camera``, ``(n,)`` in [0, 1].
+    """Compute the brightness of each vertex under ``light`` seen by ``camera``.
 
     The Filament path's lighting (baked into vertex colours, so shadow edges
     follow the mesh resolution); the default renderer shades per pixel
@@ -89,6 +122,29 @@ def vertex_shading(V, F, camera: Camera, light="raking:25", *, normals=None) -> 
     Normals are turned toward the eye (two-sided lighting, so that meshes with
     inconsistent face orientation still read).  The raking light casts
     shadows: a vertex is dark where a ray toward the light hits the mesh.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    camera : Camera
+        The viewer (its axes place the lights, its eye the headlight).
+    light : str or _Light, default "raking:25"
+        A preset of :func:`parse_light`.
+    normals : (n, 3) float array, optional
+        Unit vertex normals; default :func:`vertex_normals`.
+
+    Returns
+    -------
+    (n,) float64 array in [0, 1]
+        All ones for ``"flat"``.
+
+    Raises
+    ------
+    ParameterError
+        An invalid ``light``.
+    RenderError
+        When the shadow rays cannot be cast (open3d).
     """
     spec = parse_light(light)
     V = np.asarray(V, dtype=np.float64)
@@ -130,12 +186,27 @@ def vertex_shading(V, F, camera: Camera, light="raking:25", *, normals=None) -> 
 
 
 def mean_curvature(V, F) -> np.ndarray:
-    """Signed mean curvature per vertex, ``(n,)``, from the cotangent Laplacian.
+    """Compute the signed mean curvature per vertex from the cotangent Laplacian.
 
     ``H = (M^-1 L V) . n / 2`` (L positive semi-definite, n the outward vertex
     normal), so a sphere of radius r has ``H = 1/r``; used to colour a mesh by
     curvature.  Boundary vertices carry the boundary's geodesic curvature term
     and read high.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    (n,) float64 array
+        In inverse model units.
+
+    Raises
+    ------
+    MeshError
+        Invalid mesh arrays.
     """
     from ..operators.laplacian import cotangent_laplacian, mass_matrix
 
@@ -147,9 +218,30 @@ def mean_curvature(V, F) -> np.ndarray:
 
 
 def distance_to_mesh(V, V_ref, F_ref) -> np.ndarray:
-    """Distance from each point of ``V`` to the surface ``(V_ref, F_ref)``, ``(n,)``.
+    """Compute the distance from each point of ``V`` to the surface ``(V_ref, F_ref)``.
 
     Used to colour a mesh by its error against a reference.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+        The points (e.g. the vertices of a processed mesh).
+    V_ref : (p, 3) float array
+        Vertices of the reference surface.
+    F_ref : (q, 3) int array
+        Its triangles.
+
+    Returns
+    -------
+    (n,) float array
+        Unsigned distances, in model units.
+
+    Raises
+    ------
+    MeshError
+        Invalid reference arrays.
+    RenderError
+        When open3d cannot build the ray-casting scene.
     """
     from ..geometry.raycast import RayCaster
 

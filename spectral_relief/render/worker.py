@@ -1,26 +1,25 @@
 """The render worker: a subprocess that owns open3d's offscreen renderer.
 
-Started by :class:`spectral_relief.render.Renderer` as
-``python -m spectral_relief.render.worker WIDTH HEIGHT``.  It speaks a tiny
-protocol on its stdin/stdout: each message is an 8-byte little-endian length
-followed by a pickle.  The parent sends ``{"op": "render", ...}`` or
-``{"op": "quit"}``; the worker answers ``{"ok": True, "image": array}`` or
-``{"ok": False, "error": "..."}``.  The first message it sends is
-``{"ready": True}`` (or an error) once the renderer has drawn a first frame.
+Started by :class:`spectral_relief.render.FilamentRenderer` as ``python -m
+spectral_relief.render.worker WIDTH HEIGHT``. It speaks a tiny protocol on its
+stdin/stdout: each message is an 8-byte little-endian length followed by a pickle.
+The parent sends ``{"op": "render", ...}`` or ``{"op": "quit"}``; the worker answers
+``{"ok": True, "image": array}`` or ``{"ok": False, "error": "..."}``. The first
+message it sends is ``{"ready": True}`` (or an error) once the renderer has drawn a
+first frame.
 
 Why a separate process: open3d's Filament renderer on Mesa's software Vulkan
-(lavapipe) sometimes stalls for many seconds or hangs for good, and it aborts
-the whole process on some misuse (Filament panics call ``std::terminate``).
-The parent puts a timeout on every answer and restarts the worker.
+(lavapipe) sometimes stalls for many seconds or hangs for good, and it aborts the
+whole process on some misuse (Filament panics call ``std::terminate``). The parent
+puts a timeout on every answer and restarts the worker.
 
-Geometry is sent as an ``open3d.t.geometry.TriangleMesh`` (tensor mesh):
-with the legacy ``open3d.geometry.TriangleMesh``, frames after a geometry
-change were measured to stall for 1-28 s (lit or unlit shader) and then to
-hang for good after a few changes; with the tensor mesh, frames take tens of
-milliseconds.  The worker draws unlit: shading (the lights, the raking
-light's cast shadows) is computed by the parent per vertex, by ray casting,
-and baked into the vertex colours, so colours and shadows are exact and the
-same on every machine.
+Geometry is sent as an ``open3d.t.geometry.TriangleMesh`` (tensor mesh): with the
+legacy ``open3d.geometry.TriangleMesh``, frames after a geometry change stalled and
+then hung for good after a few changes, which the tensor mesh does not do
+(measurements: docs/benchmarks/docstring_timings.md). The worker draws unlit:
+shading (the lights, the raking light's cast shadows) is computed by the parent per
+vertex, by ray casting, and baked into the vertex colours, so colours and shadows
+are exact and the same on every machine.
 """
 
 from __future__ import annotations
@@ -71,7 +70,7 @@ class _Scene:
         self.mat = rendering.MaterialRecord()
         self.mat.shader = "defaultUnlit"
         self.count = 0
-        self.name = None
+        self.name: str | None = None
         # A first frame of the empty scene: later frames were measured to be
         # much faster once one frame has been drawn.
         self.r.setup_camera(60.0, [0, 0, 0], [0, 0, 3], [0, 1, 0])
@@ -109,6 +108,19 @@ class _Scene:
 
 
 def main(argv: list[str]) -> int:
+    """Run the worker: start the renderer, then answer requests until ``quit``.
+
+    Parameters
+    ----------
+    argv : list of str
+        ``[WIDTH, HEIGHT]``, the image size in pixels.
+
+    Returns
+    -------
+    int
+        The exit code: 0 after ``quit`` or the end of stdin, 1 when the
+        renderer could not start (the error is sent to the parent first).
+    """
     # The protocol gets a private copy of fd 1; fd 1 itself then points at
     # stderr, so that whatever the native libraries print cannot corrupt it.
     out = os.fdopen(os.dup(1), "wb")

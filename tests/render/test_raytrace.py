@@ -75,23 +75,23 @@ def test_renders_are_pixel_identical_across_runs_and_processes(tmp_path):
 
 
 def test_edges_are_jumps_not_smooth_gradients():
-    from spectral_relief.render.raytrace import EDGE_CONTRAST, _edges
+    from spectral_relief.render.sampling import EDGE_CONTRAST, edge_pixels
 
     H, W = 20, 30
     hit, shadow = np.ones((H, W), bool), np.zeros((H, W), bool)
     ramp = np.tile(np.arange(W, dtype=np.float32) * 2 * EDGE_CONTRAST, (H, 1))
-    assert not _edges(ramp, hit, shadow).any()  # steep but smooth: no re-sampling
+    assert not edge_pixels(ramp, hit, shadow).any()  # steep but smooth: no re-sampling
     step = ramp.copy()
     step[:, 15:] += 3 * EDGE_CONTRAST
-    assert np.flatnonzero(_edges(step, hit, shadow).any(axis=0)).tolist() == [14, 15]
+    assert np.flatnonzero(edge_pixels(step, hit, shadow).any(axis=0)).tolist() == [14, 15]
     shadow[:, 10:] = True  # a shadow border is marked on both sides whatever the colour
-    assert {9, 10} <= set(np.flatnonzero(_edges(ramp, hit, shadow).any(axis=0)))
+    assert {9, 10} <= set(np.flatnonzero(edge_pixels(ramp, hit, shadow).any(axis=0)))
 
 
 def test_tiles_cover_the_block_once():
-    from spectral_relief.render.raytrace import _tile_order
+    from spectral_relief.render.sampling import tile_order
 
-    order = _tile_order(37, 50, 16)
+    order = tile_order(37, 50, 16)
     assert np.array_equal(np.sort(order), np.arange(37 * 50))
     assert order[:3].tolist() == [0, 1, 2] and order[16] == 50  # row-major within a tile
 
