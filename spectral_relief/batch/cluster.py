@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+from typing import Any
 
 from .job import Job
 
@@ -25,12 +26,29 @@ WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
 
 
 def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2):
-    """A ``distributed.LocalCluster`` set up for batch work (what :func:`run_batch`
-    starts when no scheduler is given): ``n_workers`` processes with one thread
-    each, native thread pools limited to one thread, ``memory`` bytes per worker
-    (the nanny restarts a worker above 95 % of it; default: the machine's memory
-    shared out), a lost worker retried ``retries`` times per input.  The caller
-    closes it.
+    """Start a ``distributed.LocalCluster`` set up for batch work.
+
+    What :func:`run_batch` starts when no scheduler is given: ``n_workers``
+    processes with one thread each, native thread pools limited to one thread,
+    ``memory`` bytes per worker (the nanny restarts a worker above 95 % of it;
+    default: the machine's memory shared out), a lost worker retried
+    ``retries`` times per input.  The caller closes it.
+
+    Parameters
+    ----------
+    n_workers : int
+        Worker processes.
+    memory : int, optional
+        Memory limit per worker, in bytes; default ``"auto"`` (Dask's share).
+    retries : int, default 2
+        Times an input whose worker was lost is tried again before
+        ``KilledWorker``.
+
+    Returns
+    -------
+    distributed.LocalCluster
+        A subclass whose nannies survive their workers' recycling; the
+        caller closes it.
     """
     import dask
     from distributed import LocalCluster
@@ -63,7 +81,7 @@ def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2
 
 
 
-def _recycling_cluster_class(LocalCluster):
+def _recycling_cluster_class(LocalCluster: Any) -> Any:
     """``LocalCluster`` whose nannies are not closed when their worker goes away.
 
     A recycled worker (:func:`.worker._recycle_if_used_up`) exits, and its
@@ -87,6 +105,22 @@ def _recycling_cluster_class(LocalCluster):
 
 
 def default_workers(job: Job, n_inputs: int) -> int:
+    """Choose the number of local workers for a job.
+
+    One per CPU, fewer when ``job.memory`` per worker would exceed 80 % of
+    the machine's memory, never more than there are inputs.
+
+    Parameters
+    ----------
+    job : Job
+    n_inputs : int
+        Inputs still to run.
+
+    Returns
+    -------
+    int
+        At least 1.
+    """
     n = os.cpu_count() or 1
     if job.memory:
         total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
@@ -96,6 +130,12 @@ def default_workers(job: Job, n_inputs: int) -> int:
 
 
 def child_pids() -> set[int]:
+    """List the process ids of all descendants of this process.
+
+    Returns
+    -------
+    set of int
+    """
     import psutil
 
     return {c.pid for c in psutil.Process().children(recursive=True)}
@@ -103,8 +143,17 @@ def child_pids() -> set[int]:
 
 
 def reap_children(before: set[int], timeout: float = 10.0) -> None:
-    """Wait for the worker processes started since ``before`` to end (kill them
-    after ``timeout``); multiprocessing's resource tracker is left alone.
+    """Wait for the worker processes started since ``before`` to end.
+
+    Those still alive after ``timeout`` are killed; multiprocessing's resource
+    tracker is left alone.
+
+    Parameters
+    ----------
+    before : set of int
+        :func:`child_pids` taken before the cluster started.
+    timeout : float, default 10.0
+        Seconds to wait before killing.
     """
     import psutil
 

@@ -32,9 +32,18 @@ _GLOB_CHARS = set("*?[")
 
 @dataclass(frozen=True)
 class Input:
-    """One input mesh: its absolute ``path``, the ``key`` the manifest records it
-    under (relative to the job's folder when inside it) and the sub-folder
-    ``reldir`` of the output folder its outputs go to.
+    """One input mesh of a job.
+
+    Attributes
+    ----------
+    path : Path
+        Absolute path of the mesh.
+    key : str
+        What the manifest records it under: relative to the job's folder
+        when inside it (POSIX separators), else absolute.
+    reldir : str
+        The sub-folder of the output folder its outputs go to ("" for the
+        folder itself).
     """
 
     path: Path
@@ -42,7 +51,18 @@ class Input:
     reldir: str
 
     def stat(self) -> dict:
-        """Size and modification time: what resume compares to trust a record."""
+        """Return the size and modification time: what resume compares to trust a record.
+
+        Returns
+        -------
+        dict
+            ``size`` (bytes) and ``mtime_ns``.
+
+        Raises
+        ------
+        OSError
+            When the file is gone.
+        """
         st = self.path.stat()
         return {"size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
@@ -55,7 +75,16 @@ def _key(path: Path, base: Path) -> str:
 
 
 def discover(job: Job) -> list[Input]:
-    """The job's input files, in a stable order (sorted within each ``paths`` entry).
+    """Find the job's input files, in a stable order (sorted within each ``paths`` entry).
+
+    Parameters
+    ----------
+    job : Job
+
+    Returns
+    -------
+    list of Input
+        Each file once, in the order of ``job.input_paths``.
 
     Raises
     ------
@@ -86,7 +115,8 @@ def discover(job: Job) -> list[Input]:
         elif target.is_dir():
             walker = target.rglob("*") if job.recursive else target.glob("*")
             for h in sorted(walker):
-                if h.is_file() and h.suffix.lower() in job.extensions and not h.name.startswith("."):
+                if (h.is_file() and h.suffix.lower() in job.extensions
+                        and not h.name.startswith(".")):
                     add(h, h.parent.relative_to(target).as_posix().strip("."))
         elif target.is_file():
             add(target, "")
@@ -95,13 +125,25 @@ def discover(job: Job) -> list[Input]:
                                  f"{job.base})")
     inputs = list(found.values())
     if not inputs:
-        raise ParameterError(f"{where}: no input mesh found (extensions {', '.join(job.extensions)})")
+        raise ParameterError(
+            f"{where}: no input mesh found (extensions {', '.join(job.extensions)})")
     _check_collisions(job, inputs)
     return inputs
 
 
 def output_names(job: Job, inp: Input) -> list[str | None]:
-    """Per step, the output file relative to the output folder (None: the step writes none)."""
+    """Name, per step, the output file relative to the output folder.
+
+    Parameters
+    ----------
+    job : Job
+    inp : Input
+
+    Returns
+    -------
+    list of (str or None)
+        One per step of ``job``; None where the step writes no file.
+    """
     names: list[str | None] = []
     mesh_ext = job.format or inp.path.suffix.lower().lstrip(".") or "ply"
     for s in job.steps:

@@ -52,6 +52,7 @@ import string
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 from ..errors import ParameterError
 from ..meshio.outputs import check_output_folder
@@ -80,7 +81,43 @@ _TABLE_KEYS = {
 
 @dataclass(frozen=True)
 class Job:
-    """A validated batch job.  Paths are absolute (resolved against the job's folder)."""
+    """A validated batch job.  Paths are absolute (resolved against the job's folder).
+
+    Built by :func:`load_job` or :func:`parse_job` from the TOML tables
+    ``[input]``, ``[output]``, ``[cluster]``, ``[report]`` and ``[[step]]``.
+
+    Attributes
+    ----------
+    path, base : Path
+        The job file and its folder (against which relative paths are resolved).
+    input_paths : tuple of str
+        ``[input] paths``: folders, files or globs.
+    recursive : bool
+        Whether folders are searched recursively.
+    extensions : tuple of str
+        Lower-case mesh extensions looked for in folders (``".obj"``, ...).
+    output_folder : Path
+    pattern : str
+        ``[output] pattern``, e.g. ``"{stem}.{step}.{ext}"``.
+    format : str or None
+        Output mesh extension; None keeps the input's.
+    steps : tuple of Step
+    scheduler : str or None
+        Address of a Dask scheduler; None starts a local cluster.
+    workers : int or None
+        Local workers; None chooses (:func:`.cluster.default_workers`).
+    memory, recycle_memory : int or None
+        Memory limit per worker, and the resident size above which a worker
+        is replaced, in bytes.
+    retries : int
+        Times an input whose worker was lost is tried again.
+    tasks_per_worker : int or None
+        Inputs a worker process runs before it is replaced.
+    thumbnails, thumbnail_size : bool, (int, int)
+        Whether the report shows thumbnails, and their width and height in pixels.
+    lines : dict
+        The job's text (``"_text"``), for the lines quoted in errors.
+    """
 
     path: Path
     base: Path
@@ -102,9 +139,14 @@ class Job:
     lines: dict = field(default_factory=dict, compare=False, repr=False)
 
     def signature(self) -> str:
-        """Hash of everything that decides the outputs (steps, naming, format).
+        """Hash everything that decides the outputs (steps, naming, format, thumbnails).
 
         A manifest record made under another signature is not trusted on resume.
+
+        Returns
+        -------
+        str
+            16 hexadecimal digits of a SHA-256.
         """
         data = {"steps": [[s.run, list(s.args), s.label, s.suffix] for s in self.steps],
                 "pattern": self.pattern, "format": self.format, "thumbnails": self.thumbnails,
@@ -112,7 +154,19 @@ class Job:
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
     def line_of(self, table: str, key: str | None = None, index: int = 0) -> int:
-        """Line (1-based) of ``key`` in ``[table]`` (the table header when ``key`` is None)."""
+        """Find the line (1-based) of ``key`` in ``[table]`` (the header when ``key`` is None).
+
+        Parameters
+        ----------
+        table, key : str (key optional)
+        index : int, default 0
+            Which ``[[table]]`` of an array of tables.
+
+        Returns
+        -------
+        int
+            0 when not found.
+        """
         return find_line(self.lines.get("_text", ""), table, key, index)
 
 
@@ -149,8 +203,24 @@ def load_job(path) -> Job:
 
 
 def parse_job(text: str, *, path="job.toml") -> Job:
-    """Validate the job given as TOML ``text``; ``path`` names it in errors and
-    anchors its relative paths.  See :func:`load_job`.
+    """Validate the job given as TOML ``text``.
+
+    Parameters
+    ----------
+    text : str
+        The TOML of a job file.
+    path : str or path-like, default "job.toml"
+        Names the job in errors and anchors its relative paths.
+
+    Returns
+    -------
+    Job
+
+    Raises
+    ------
+    ParameterError
+        Invalid TOML or an invalid job; the message starts with
+        ``FILE:LINE:``.  See :func:`load_job`.
     """
     path = Path(path)
     try:
@@ -170,7 +240,8 @@ class _Parser(StepParser):
         self.path = path
         self.base = path.resolve().parent
 
-    def fail(self, table: str | None, key: str | None, message: str, index: int = 0):
+    def fail(self, table: str | None, key: str | None, message: str,
+             index: int = 0) -> NoReturn:
         line = find_line(self.text, table, key, index)
         where = f"[[{table}]] {index + 1}" if table == "step" else (f"[{table}]" if table else "")
         prefix = f"{self.path}:{line}: " if line else f"{self.path}: "
@@ -195,7 +266,7 @@ class _Parser(StepParser):
         return value
 
     def job(self, data: dict) -> Job:
-        for k, v in data.items():
+        for k, _v in data.items():
             if k == "step":
                 continue
             if k not in _TABLE_KEYS:
@@ -214,12 +285,16 @@ class _Parser(StepParser):
         paths = inp["paths"]
         if isinstance(paths, str):
             paths = [paths]
-        if not isinstance(paths, list) or not paths or not all(isinstance(p, str) and p for p in paths):
-            self.fail("input", "paths", "'paths' must be a non-empty list of folders, files or globs")
-        recursive = self.typed("input", "recursive", inp.get("recursive", False), (bool,), "true or false")
+        if (not isinstance(paths, list) or not paths
+                or not all(isinstance(p, str) and p for p in paths)):
+            self.fail("input", "paths",
+                      "'paths' must be a non-empty list of folders, files or globs")
+        recursive = self.typed("input", "recursive", inp.get("recursive", False), (bool,),
+                               "true or false")
         exts = inp.get("extensions", list(MESH_EXTENSIONS))
         if not isinstance(exts, list) or not all(isinstance(e, str) and e for e in exts):
-            self.fail("input", "extensions", "'extensions' must be a list like [\".obj\", \".ply\"]")
+            self.fail("input", "extensions",
+                      "'extensions' must be a list like [\".obj\", \".ply\"]")
         exts = tuple(("." + e.lstrip(".")).lower() for e in exts)
 
         out = data.get("output")
@@ -233,10 +308,12 @@ class _Parser(StepParser):
             check_output_folder(self.base / folder, option="folder", create=True)
         except ParameterError as exc:
             self.fail("output", "folder", str(exc).removeprefix("folder: "))
-        pattern = self.typed("output", "pattern", out.get("pattern", DEFAULT_PATTERN), (str,), "a string")
+        pattern = self.typed("output", "pattern", out.get("pattern", DEFAULT_PATTERN), (str,),
+                             "a string")
         fmt = out.get("format")
         if fmt is not None:
-            fmt = self.typed("output", "format", fmt, (str,), "a mesh extension").lower().lstrip(".")
+            fmt = self.typed("output", "format", fmt, (str,),
+                             "a mesh extension").lower().lstrip(".")
             if f".{fmt}" not in MESH_EXTENSIONS:
                 self.fail("output", "format", f"'format' must be one of "
                           f"{', '.join(e[1:] for e in MESH_EXTENSIONS)}, got {fmt!r}")
@@ -278,15 +355,19 @@ class _Parser(StepParser):
         if tpw is not None:
             self.typed("cluster", "tasks_per_worker", tpw, (int,), "a positive integer")
             if tpw < 1:
-                self.fail("cluster", "tasks_per_worker", f"'tasks_per_worker' must be >= 1, got {tpw}")
+                self.fail("cluster", "tasks_per_worker",
+                          f"'tasks_per_worker' must be >= 1, got {tpw}")
 
         rep = data.get("report", {})
         self.check_keys("report", rep)
-        thumbs = self.typed("report", "thumbnails", rep.get("thumbnails", True), (bool,), "true or false")
+        thumbs = self.typed("report", "thumbnails", rep.get("thumbnails", True), (bool,),
+                            "true or false")
         tsize = rep.get("thumbnail_size", [160, 120])
         if (not isinstance(tsize, list) or len(tsize) != 2
-                or not all(isinstance(x, int) and not isinstance(x, bool) and 16 <= x <= 2048 for x in tsize)):
-            self.fail("report", "thumbnail_size", "'thumbnail_size' must be [width, height] in pixels (16-2048)")
+                or not all(isinstance(x, int) and not isinstance(x, bool) and 16 <= x <= 2048
+                           for x in tsize)):
+            self.fail("report", "thumbnail_size",
+                      "'thumbnail_size' must be [width, height] in pixels (16-2048)")
 
         return Job(path=self.path.resolve(), base=self.base, input_paths=tuple(paths),
                    recursive=recursive, extensions=exts,
@@ -311,6 +392,7 @@ class _Parser(StepParser):
             self.fail("output", "pattern", "the pattern needs {stem} or {name}, or all inputs "
                       "would write the same file")
         if sum(s.writes_output for s in steps) > 1 and not ({"step", "n"} & set(fields)):
-            self.fail("output", "pattern", "several steps write files: the pattern needs {step} or {n}")
+            self.fail("output", "pattern",
+                      "several steps write files: the pattern needs {step} or {n}")
 
 

@@ -60,6 +60,7 @@ def find_line(text: str, table: str | None, key: str | None, index: int = 0) -> 
     ``table=None`` means the top level (before any header).  A scan of the text
     is enough here: job files are small and keys are simple.
     """
+    count: dict[str, int]
     current, count = None, {}
     header_line = 0
     for no, raw in enumerate(text.splitlines(), start=1):

@@ -35,10 +35,19 @@ MANIFEST_NAME = "manifest.jsonl"
 
 
 def read_manifest(path) -> dict[str, dict]:
-    """The last record of each input, keyed by ``input``.
+    """Read the last record of each input, keyed by ``input``.
 
     Lines that are not complete JSON objects (a write cut by a crash) are
     ignored, as are records without an ``input``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The manifest file; a missing file reads as no record.
+
+    Returns
+    -------
+    dict of str to dict
     """
     path = Path(path)
     records: dict[str, dict] = {}
@@ -59,7 +68,17 @@ def read_manifest(path) -> dict[str, dict]:
 
 
 class ManifestWriter:
-    """Appends records durably: one line, flush, fsync."""
+    """Appends records durably: one line, flush, fsync.
+
+    Opens ``path`` for appending (creating its folder) and keeps it open until
+    :meth:`close`; a last line cut by a crash is ended first so that the next
+    record starts on its own line.  A context manager.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The manifest file.
+    """
 
     def __init__(self, path):
         self.path = Path(path)
@@ -73,11 +92,19 @@ class ManifestWriter:
                     self._f.write("\n")
 
     def append(self, record: dict) -> None:
+        """Write ``record`` as one JSON line (sorted keys), flushed and fsync'ed.
+
+        Parameters
+        ----------
+        record : dict
+            A JSON-serialisable record.
+        """
         self._f.write(json.dumps(record, sort_keys=True) + "\n")
         self._f.flush()
         os.fsync(self._f.fileno())
 
     def close(self) -> None:
+        """Close the file (again: a no-op)."""
         if not self._f.closed:
             self._f.close()
 
@@ -90,7 +117,14 @@ class ManifestWriter:
 
 
 def write_manifest(path, records: list[dict]) -> None:
-    """Rewrite the manifest atomically with ``records`` (one line each)."""
+    """Rewrite the manifest atomically with ``records`` (one line each).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The manifest file, replaced through a temporary file beside it.
+    records : list of dict
+    """
     path = Path(path)
     tmp = path.with_name(f".{path.name}.part")
     with open(tmp, "w", encoding="utf-8") as f:
@@ -103,12 +137,31 @@ def write_manifest(path, records: list[dict]) -> None:
 
 def record_is_complete(record: dict, *, signature: str, input_stat: dict, out_root: Path,
                        expected_outputs: list[str], check_hash: bool = True) -> bool:
-    """True when ``record`` can stand for this input without running it again.
+    """Tell whether ``record`` can stand for this input without running it again.
 
     The record must come from the same job (``signature``) and the same input
     file (size and mtime).  An ``ok`` record also needs each expected output
     present with the recorded size (and SHA-256 when ``check_hash``); a
     ``failed`` record stands as it is (it failed on this very input).
+
+    Parameters
+    ----------
+    record : dict
+        The manifest's last record of the input.
+    signature : str
+        :meth:`Job.signature` of the current job.
+    input_stat : dict
+        :meth:`Input.stat` of the input now.
+    out_root : Path
+        The output folder.
+    expected_outputs : list of str
+        Output paths, relative to ``out_root``, that the job writes for it.
+    check_hash : bool, default True
+        Also compare the outputs' SHA-256.
+
+    Returns
+    -------
+    bool
     """
     from .worker import sha256_of
 

@@ -58,7 +58,7 @@ dl.metrics{display:grid;grid-template-columns:repeat(auto-fill,minmax(18em,1fr))
   margin:4px 0;font-size:12px}
 dl.metrics div{display:flex;justify-content:space-between;gap:1em;border-bottom:1px dotted #ddd}
 dl.metrics dt{overflow-wrap:anywhere;color:#444}dl.metrics dd{margin:0;font-variant-numeric:tabular-nums}
-"""
+"""  # noqa: E501 - one CSS rule a line
 
 # Sorting: numbers numerically (cells carry data-v), text otherwise; empty last.
 _JS = """
@@ -92,7 +92,7 @@ window.addEventListener('load',()=>{
   document.body.dataset.imagesLoaded=String(imgs.filter(i=>i.complete&&i.naturalWidth>0).length);
 });
 })();
-"""
+"""  # noqa: E501 - the script as served
 
 
 def _flatten(d, prefix: str, out: dict) -> None:
@@ -105,7 +105,18 @@ def _flatten(d, prefix: str, out: dict) -> None:
 
 
 def key_metrics(record: dict) -> dict[str, float]:
-    """Numeric metrics of a record's steps as ``{"STEP.key": value}`` (nested keys joined by dots)."""
+    """Collect the numeric metrics of a record's steps.
+
+    Parameters
+    ----------
+    record : dict
+        A manifest record.
+
+    Returns
+    -------
+    dict of str to float
+        ``{"STEP.key": value}``, nested keys joined by dots.
+    """
     out: dict[str, float] = {}
     for s in record.get("steps", []):
         _flatten(s.get("metrics", {}) or {}, s.get("label", s.get("run", "?")), out)
@@ -113,8 +124,10 @@ def key_metrics(record: dict) -> dict[str, float]:
 
 
 def _columns(records: list[dict]) -> list[str]:
-    """The metric columns: the lead metrics of the last step reporting them, else the
-    last step's top-level numbers; at most :data:`MAX_METRIC_COLUMNS`.
+    """Choose the metric columns, at most :data:`MAX_METRIC_COLUMNS`.
+
+    The lead metrics of the last step reporting them, else the last step's
+    top-level numbers.
     """
     seen: dict[str, int] = {}
     for r in records:
@@ -150,7 +163,7 @@ def _step_pos(key: str, records: list[dict]) -> int:
     return 0
 
 
-def _size(n: int) -> str:
+def _size(n: float) -> str:
     for unit in ("B", "KB", "MB", "GB"):
         if n < 1024 or unit == "GB":
             return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
@@ -190,7 +203,20 @@ def _fmt(v) -> str:
 def write_report(path, job, inputs, records: dict) -> Path:
     """Write the HTML report for ``inputs`` (with their ``records`` by key) atomically.
 
-    Returns the path written.
+    Parameters
+    ----------
+    path : str or path-like
+        The HTML file; thumbnails are linked relative to its folder.
+    job : Job
+    inputs : list of Input
+        One row each, in this order.
+    records : dict of str to dict
+        Manifest records by input key; an input without one is pending.
+
+    Returns
+    -------
+    Path
+        The path written.
     """
     path = Path(path)
     root = path.parent
@@ -242,7 +268,7 @@ Pipeline: <code>{steps}</code>. Manifest: <a href="manifest.jsonl">manifest.json
 <script id="data" type="application/json">{html.escape(json.dumps({"ok": n_ok, "failed": n_failed, "pending": n_pending}))}</script>
 <script>{_JS}</script>
 </body></html>
-"""
+"""  # noqa: E501 - the page as served
     tmp = path.with_name(f".{path.name}.part")
     tmp.write_text(page, encoding="utf-8")
     os.replace(tmp, path)

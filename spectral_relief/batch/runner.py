@@ -47,6 +47,23 @@ class BatchSummary:
     ``total`` inputs in the job; ``skipped`` were complete from an earlier run
     (resume); ``ran`` were processed now; ``ok``/``failed`` count the records of
     all inputs after this run; ``pending`` have no record (interrupted run).
+
+    Attributes
+    ----------
+    total, skipped, ran, ok, failed, pending : int
+        Input counts, as above.
+    interrupted : bool
+        Whether the run was cut off (Ctrl-C).
+    seconds : float
+        Wall time of the run.
+    workers : int
+        Dask workers used.
+    manifest : str
+        Path of the manifest.
+    report : str or None
+        Path of the HTML report, None when none was written.
+    failures : list of dict
+        ``input``, ``error`` and ``error_type`` of each failed input.
     """
 
     total: int
@@ -63,13 +80,14 @@ class BatchSummary:
     failures: list[dict] = field(default_factory=list)
 
     def as_dict(self) -> dict:
+        """Return the summary as a plain dict (for JSON)."""
         from dataclasses import asdict
 
         return asdict(self)
 
 
 def _task(job: Job, inp: Input, names: list[str | None]) -> dict:
-    """The plain-data description of one input's work, sent to a worker."""
+    """Describe one input's work as plain data, sent to a worker."""
     steps = [{"run": s.run, "args": list(s.args), "label": s.label, "output": n,
               "mesh_output": s.output_is_mesh} for s, n in zip(job.steps, names)]
     thumb = before = None
@@ -85,7 +103,8 @@ def _task(job: Job, inp: Input, names: list[str | None]) -> dict:
         recycle = int(0.6 * job.memory)  # well before the nanny's kill at 95 %
     return {"input": str(inp.path), "key": inp.key, "out": str(job.output_folder),
             "steps": steps, "job": job.signature(), "input_stat": inp.stat(),
-            "thumbnail": thumb, "thumbnail_before": before, "tasks_per_worker": job.tasks_per_worker,
+            "thumbnail": thumb, "thumbnail_before": before,
+            "tasks_per_worker": job.tasks_per_worker,
             "recycle_memory": recycle, "memory_limit": job.memory}
 
 
@@ -94,7 +113,18 @@ def _expected(job: Job, inp: Input) -> list[str]:
 
 
 def remove_partials(folder: Path) -> list[Path]:
-    """Delete temporary files a killed run left in the output folder."""
+    """Delete temporary files a killed run left in the output folder.
+
+    Parameters
+    ----------
+    folder : Path
+        The output folder, searched recursively (a missing folder has none).
+
+    Returns
+    -------
+    list of Path
+        The files removed (:func:`.worker.is_partial`).
+    """
     removed = []
     if folder.is_dir():
         for p in folder.rglob(".*"):
@@ -253,7 +283,8 @@ def _run(job: Job, todo, records: dict, mpath: Path, *, scheduler, workers, prog
         from .thumbs import process_with_before
 
         for i, (inp, task) in enumerate(todo):
-            fut = client.submit(process_with_before, task, key=f"spectral-relief-batch-{i}-{task['job']}-"
+            fut = client.submit(process_with_before, task,
+                                key=f"spectral-relief-batch-{i}-{task['job']}-"
                                 f"{abs(hash(inp.key)) % 10**8}", pure=False, retries=job.retries)
             futures[fut] = task
         bar = tqdm(total=len(todo), file=sys.stderr, unit="mesh", disable=not progress,
@@ -322,9 +353,11 @@ def _main_thread() -> bool:
 
 
 def _clean_unrecorded(job: Job, tasks: list[dict]) -> None:
-    """Remove outputs of inputs whose work was cut off: a task may have renamed
-    its files just before the cluster stopped, without a record to vouch for
-    them.  (These inputs were submitted because no valid record existed.)
+    """Remove outputs of inputs whose work was cut off.
+
+    A task may have renamed its files just before the cluster stopped,
+    without a record to vouch for them.  (These inputs were submitted because
+    no valid record existed.)
     """
     root = job.output_folder
     for task in tasks:

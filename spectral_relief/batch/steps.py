@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import difflib
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable, NoReturn
 
 from .jobtext import find_line
 
@@ -20,22 +20,69 @@ __all__ = ["Step", "StepParser", "label_steps"]
 
 
 class StepParser:
-    """The step half of the job parser: ``self.fail`` and ``self.text`` come from
-    :class:`spectral_relief.batch.job` 's parser, which derives from this.
+    """The step half of the job parser.
+
+    ``self.fail``, ``self.typed`` and ``self.text`` come from
+    :mod:`spectral_relief.batch.job`'s parser, which derives from this.
     """
 
     text: str
+    #: ``typed(table, key, value, types, what)``: ``value`` when it is one of
+    #: ``types`` (bool only when listed), else :meth:`fail`.
+    typed: Callable[..., Any]
 
-    def fail(self, table: str | None, key: str | None, message: str, index: int = 0):
+    def fail(self, table: str | None, key: str | None, message: str,
+             index: int = 0) -> NoReturn:
+        """Raise the job file's error for ``key`` of ``table`` (the subclass's).
+
+        Parameters
+        ----------
+        table : str or None
+            The table (``"step"`` for ``[[step]]``), None for the top level.
+        key : str or None
+            The key, None for the table itself.
+        message : str
+            What is wrong and how to fix it.
+        index : int, default 0
+            Which ``[[step]]`` (0-based).
+
+        Raises
+        ------
+        ParameterError
+            Always, naming the file and line (in the job parser).
+        """
         raise NotImplementedError
 
     def step(self, i: int, raw: Any) -> Step:
+        """Check one ``[[step]]`` table against its command's options.
+
+        Parameters
+        ----------
+        i : int
+            Index of the step (0-based).
+        raw : Any
+            The table as read from TOML.
+
+        Returns
+        -------
+        Step
+            With the option arguments as command-line words; ``label`` is the
+            command name until :func:`label_steps` numbers repeats.
+
+        Raises
+        ------
+        ParameterError
+            An unknown command or option, one the batch sets itself, a
+            missing required option, a value of the wrong type, or a command
+            that has no ``--json`` report or more than one input.
+        """
         if not isinstance(raw, dict):
             self.fail(None, "step", "each step must be a table: write [[step]]")
         line = find_line(self.text, "step", None, i)
         run = raw.get("run")
         if run is None:
-            self.fail("step", None, "missing 'run' (the sub-command to run, e.g. run = \"clean\")", i)
+            self.fail("step", None,
+                      "missing 'run' (the sub-command to run, e.g. run = \"clean\")", i)
         if not isinstance(run, str):
             self.fail("step", "run", f"'run' must be a command name, got {run!r}", i)
         import click
@@ -53,11 +100,12 @@ class StepParser:
         where = f"({run})"
         arguments = [p for p in cmd.params if isinstance(p, click.Argument)]
         if len(arguments) != 1:
-            self.fail("step", "run", f"{where}: the command takes {len(arguments)} arguments; a batch "
-                      "step needs a command with one input mesh", i)
+            self.fail("step", "run", f"{where}: the command takes {len(arguments)} arguments; "
+                      "a batch step needs a command with one input mesh", i)
         options = [p for p in cmd.params if isinstance(p, click.Option)]
         by_key: dict[str, click.Option] = {}
         output_opt = json_opt = None
+        p: click.Option | None
         for p in options:
             if "-o" in p.opts or "--output" in p.opts:
                 output_opt = p
@@ -70,13 +118,16 @@ class StepParser:
             if p.name and not any(o.startswith("--") for o in p.opts):
                 by_key.setdefault(p.name, p)  # a short-only option (eigen's and compress's -k)
         if json_opt is None:
-            self.fail("step", "run", f"{where}: the command has no --json report, so it cannot be a step", i)
+            self.fail("step", "run",
+                      f"{where}: the command has no --json report, so it cannot be a step", i)
         reserved = {"run", "suffix"}
         suffix = raw.get("suffix")
         if suffix is not None:
             if output_opt is None:
-                self.fail("step", "suffix", f"{where}: 'suffix' given but the command writes no file", i)
-            suffix = self.typed("step", "suffix", suffix, (str,), "an extension like \"ply\"").lstrip(".").lower()
+                self.fail("step", "suffix",
+                          f"{where}: 'suffix' given but the command writes no file", i)
+            suffix = self.typed("step", "suffix", suffix, (str,),
+                                "an extension like \"ply\"").lstrip(".").lower()
         args: list[str] = []
         given: set[str] = set()
         for key, value in raw.items():
@@ -97,14 +148,40 @@ class StepParser:
             args += self.option_args(p, key, value, i, where)
         for p in options:
             if p.required and p.name not in given and p is not output_opt:
-                self.fail("step", None, f"{where}: the command needs option --{p.name.replace('_', '-')}", i)
+                self.fail("step", None,
+                          f"{where}: the command needs option --{p.name.replace('_', '-')}", i)
         if output_opt is not None and suffix is None:
             suffix = _NON_MESH_OUTPUT.get(run)
         return Step(run=run, args=tuple(args), label=run, number=i + 1,
                     writes_output=output_opt is not None, suffix=suffix, line=line)
 
     def option_args(self, p, key: str, value: Any, i: int, where: str) -> list[str]:
-        """Command-line words for one TOML key, checked against the option's type."""
+        """Turn one TOML key into command-line words, checked against the option's type.
+
+        Parameters
+        ----------
+        p : click.Option
+            The option the key names.
+        key : str
+            The key as written in the job file.
+        value : Any
+            Its TOML value (a list for options that take several values).
+        i : int
+            Index of the step (0-based).
+        where : str
+            ``"(command)"``, for messages.
+
+        Returns
+        -------
+        list of str
+            E.g. ``["--k", "50"]``; a flag gives its on or off switch.
+
+        Raises
+        ------
+        ParameterError
+            A value of the wrong type or count, or ``false`` for a flag that
+            has no off switch.
+        """
         import click
 
         long = next((o for o in p.opts if o.startswith("--")), p.opts[0])
@@ -112,16 +189,20 @@ class StepParser:
             self.fail("step", key, f"{where}: '{key}' must be a value, not a table", i)
         if p.is_flag:
             if not isinstance(value, bool):
-                self.fail("step", key, f"{where}: '{key}' is a flag: write {key} = true or false", i)
+                self.fail("step", key,
+                          f"{where}: '{key}' is a flag: write {key} = true or false", i)
             if p.secondary_opts:
                 # --x/--no-x: the key may name either side; true selects the side named
-                named_secondary = f"--{key}" in p.secondary_opts or f"--{key.replace('_', '-')}" in p.secondary_opts
-                on, off = (p.secondary_opts[0], long) if named_secondary else (long, p.secondary_opts[0])
+                named_secondary = (f"--{key}" in p.secondary_opts
+                                   or f"--{key.replace('_', '-')}" in p.secondary_opts)
+                on, off = ((p.secondary_opts[0], long) if named_secondary
+                           else (long, p.secondary_opts[0]))
                 return [on if value else off]
             if value:
                 return [long]
             if p.default:
-                self.fail("step", key, f"{where}: '{key}' is on by default and has no off switch", i)
+                self.fail("step", key,
+                          f"{where}: '{key}' is on by default and has no off switch", i)
             return []
         def check(words, shown):
             # the option's own type decides what is valid (paths are checked by the command)
@@ -143,7 +224,8 @@ class StepParser:
 
         if p.nargs != 1:
             if not isinstance(value, list) or len(value) != p.nargs:
-                self.fail("step", key, f"{where}: '{key}' takes {p.nargs} values: write a list of {p.nargs}", i)
+                self.fail("step", key,
+                          f"{where}: '{key}' takes {p.nargs} values: write a list of {p.nargs}", i)
             words = [scalar(v) for v in value]
             check(words, value)
             return [long, *words]
@@ -187,13 +269,14 @@ class Step:
 
     @property
     def output_is_mesh(self) -> bool:
+        """Whether the step writes a mesh (which the next step then reads)."""
         # no suffix: the output takes the mesh format of the input or [output] format
         return self.writes_output and (self.suffix is None or f".{self.suffix}" in MESH_EXTENSIONS)
 
 
 
 def _word(v: Any) -> str:
-    """A TOML scalar as a command-line word (floats keep their exact value)."""
+    """Write a TOML scalar as a command-line word (floats keep their exact value)."""
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, float):

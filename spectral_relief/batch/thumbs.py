@@ -20,9 +20,21 @@ RELIEF_STEPS = ("relief", "basrelief")
 
 
 def process_with_before(task: dict) -> dict:
-    """:func:`process_input`, then the input's own thumbnail when ``task["thumbnail_before"]``
-    (``{"path", "size"}``) is set and the input succeeded; failures only note it
+    """Run :func:`process_input`, then draw the input's own thumbnail.
+
+    The thumbnail is drawn when ``task["thumbnail_before"]`` (``{"path",
+    "size"}``) is set and the input succeeded; failures only note it
     (``record["thumbnail_before_error"]``).
+
+    Parameters
+    ----------
+    task : dict
+        As for :func:`~spectral_relief.batch.worker.process_input`.
+
+    Returns
+    -------
+    dict
+        The manifest record, with ``thumbnail_before`` when drawn.
     """
     record = process_input(task)
     spec = task.get("thumbnail_before")

@@ -1,11 +1,14 @@
 """What runs on a Dask worker: the job's steps on one input file.
 
-Each step is a sub-command of the CLI run in-process
-(``spectral_relief.cli.registry.steps_group().main(args=[NAME, INPUT, "-o", OUT, ...opts, "--json"])``)
-with stdout captured: its JSON report becomes the step's metrics.  The
-package's errors (and any other exception) mean "failed on this input": the
-task returns a failed record instead of raising, so Dask does not retry it.
-Only the loss of the worker process (crash, memory limit) makes Dask retry.
+Each step is a sub-command of the CLI run in-process, with stdout captured::
+
+    spectral_relief.cli.registry.steps_group().main(
+        args=[NAME, INPUT, "-o", OUT, ...opts, "--json"])
+
+Its JSON report becomes the step's metrics. The package's errors (and any
+other exception) mean "failed on this input": the task returns a failed record
+instead of raising, so Dask does not retry it. Only the loss of the worker
+process (crash, memory limit) makes Dask retry.
 
 Outputs of all steps are written under temporary names (``.NAME.part.EXT``,
 hidden, in the output's folder) and renamed to their final names only when
@@ -22,9 +25,10 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import cast
 
-__all__ = ["process_input", "write_thumbnail", "part_name", "is_partial", "sha256_of", "main_thread_setup",
-           "MainThreadImports"]
+__all__ = ["process_input", "write_thumbnail", "part_name", "is_partial", "sha256_of",
+           "main_thread_setup", "MainThreadImports"]
 
 #: Inputs this worker process has run (for recycling after ``tasks_per_worker``).
 _TASKS_DONE = 0
@@ -55,7 +59,7 @@ def _worker_plugin_base():
     return WorkerPlugin
 
 
-class MainThreadImports(_worker_plugin_base()):
+class MainThreadImports(_worker_plugin_base()):  # type: ignore[misc] # base found at import
     """Dask worker plugin: :func:`main_thread_setup` on each worker, before any task.
 
     A worker plugin's ``setup`` runs on the worker's event loop, which is the
@@ -72,19 +76,49 @@ class MainThreadImports(_worker_plugin_base()):
 
 
 def part_name(final: Path) -> Path:
-    """The temporary name an output is written under before its rename."""
+    """Name the temporary file an output is written under before its rename.
+
+    Parameters
+    ----------
+    final : Path
+
+    Returns
+    -------
+    Path
+        ``.NAME.partEXT`` in the same folder (hidden).
+    """
     return final.with_name(f".{final.name}.part{final.suffix}")
 
 
 def is_partial(path: Path) -> bool:
-    """True for temporary files of the batch (``.X.part.EXT``) and of io.save
-    (``.X.NNN.tmp.EXT``): never results, always safe to remove.
+    """Tell temporary files of the batch and of io.save from results.
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    bool
+        True for ``.X.part.EXT`` (the batch) and ``.X.NNN.tmp.EXT``
+        (io.save): never results, always safe to remove.
     """
     n = path.name
     return n.startswith(".") and (".part" in n or ".tmp" in n)
 
 
 def sha256_of(path: Path) -> str:
+    """Hash a file with SHA-256, 1 MiB at a time.
+
+    Parameters
+    ----------
+    path : Path
+
+    Returns
+    -------
+    str
+        The hexadecimal digest.
+    """
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -150,6 +184,24 @@ def process_input(task: dict) -> dict:
     ``mesh_output``), ``job`` (the job signature), ``input_stat``,
     ``thumbnail`` (None or ``{"path", "size"}``) and the recycling settings
     ``tasks_per_worker`` and ``recycle_memory``.
+
+    Parameters
+    ----------
+    task : dict
+        As above (:func:`spectral_relief.batch.runner` builds it).
+
+    Returns
+    -------
+    dict
+        The manifest record (:mod:`.manifest`): ``status`` ``"ok"`` or
+        ``"failed"`` with ``error``, ``error_type`` and ``failed_step``.
+        A failing step does not raise.
+
+    Raises
+    ------
+    distributed.Reschedule
+        When this worker process is used up: the task goes back to the
+        scheduler and the process is replaced.
     """
     global _TASKS_DONE
     _recycle_if_used_up(task)
@@ -191,7 +243,7 @@ def process_input(task: dict) -> dict:
                 timings["steps"].append(round(time.perf_counter() - t0, 4))
                 if report is None:
                     for path_text in sorted(names, key=len, reverse=True):
-                        error = error.replace(path_text, names[path_text])
+                        error = cast(str, error).replace(path_text, names[path_text])
                     record.update(status="failed", error=f"{step['label']}: {error}",
                                   error_type=etype, failed_step=i + 1)
                     break
@@ -204,6 +256,7 @@ def process_input(task: dict) -> dict:
                                         "output": step["output"],
                                         "metrics": _rename_paths(report, names)})
                 if tmp is not None:
+                    final = cast(Path, final)  # set with tmp
                     parts.append((tmp, final))
                     if step["mesh_output"]:
                         current = tmp  # a chain: this output is the next step's input
@@ -228,9 +281,22 @@ def process_input(task: dict) -> dict:
 
 def write_thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict, *,
                     key: str = "thumbnail") -> None:
-    """Render a small image of ``mesh_path`` (``spec``: ``{"path", "size"}``
-    under ``out_root``) for the report and set ``record[key]``; failures only
-    note it (``record[key + "_error"]``).
+    """Render a small image of ``mesh_path`` for the report and set ``record[key]``.
+
+    Failures only note it (``record[key + "_error"]``); nothing is raised.
+
+    Parameters
+    ----------
+    record : dict
+        The manifest record, updated in place.
+    mesh_path : Path
+        The mesh to draw (an iso view).
+    out_root : Path
+        The output folder.
+    spec : dict
+        ``{"path": relative PNG path, "size": [width, height]}``.
+    key : str, default "thumbnail"
+        The record's field for the PNG's path.
     """
     try:
         from .. import render
@@ -255,8 +321,9 @@ def write_thumbnail(record: dict, mesh_path: Path, out_root: Path, spec: dict, *
 
 
 def _used_up(task: dict) -> str | None:
-    """Why this worker process should be replaced before running another input
-    (None: it may go on).  pymeshlab leaks over long loops (DESIGN.md section 8).
+    """Say why this worker process should be replaced before running another input.
+
+    None: it may go on.  pymeshlab leaks over long loops (DESIGN.md section 8).
     """
     n, mem = task.get("tasks_per_worker"), task.get("recycle_memory")
     if n and _TASKS_DONE >= n:
@@ -288,7 +355,7 @@ def _recycle_if_used_up(task: dict) -> None:
     except (ImportError, ValueError):
         return  # not on a Dask worker (a direct call): nothing to recycle
     if not getattr(w, "_spectral_relief_recycling", False):
-        w._spectral_relief_recycling = True
+        w._spectral_relief_recycling = True  # type: ignore[attr-defined] # our mark
         w.loop.add_callback(_retire_and_exit, w, reason)
     raise Reschedule()
 
