@@ -57,7 +57,8 @@ def command(job, scheduler, workers, restart, retry_failed, check, progress, as_
         for f in summary.failures[:20]:
             click.echo(f"  failed: {f['input']}: {f['error']}", err=True)
         if len(summary.failures) > 20:
-            click.echo(f"  ... and {len(summary.failures) - 20} more (see {summary.manifest})", err=True)
+            click.echo(f"  ... and {len(summary.failures) - 20} more (see {summary.manifest})",
+                       err=True)
         click.echo(f"manifest: {summary.manifest}", err=True)
         if summary.report:
             click.echo(f"report:   {summary.report}", err=True)

@@ -26,7 +26,7 @@ from .common import emit, json_option
 def command(mesh, output, target_faces, ratio, method, min_component, close_holes, ascii_, as_json):
     """Repair MESH (duplicates, degenerate faces, non-manifold parts), optionally
     decimate it, and write the result to OUTPUT.
-    """
+    """  # noqa: D205 - the --help text, kept as it reads
     from ..errors import ParameterError
     from ..meshio.io import load, save
     from ..meshio.outputs import MESH_EXTS, check_output

@@ -17,7 +17,19 @@ json_option = click.option("--json", "as_json", is_flag=True,
 
 
 def to_jsonable(obj: Any) -> Any:
-    """Convert numpy scalars/arrays, tuples and dataclasses into JSON types."""
+    """Convert numpy scalars/arrays, tuples and dataclasses into JSON types.
+
+    Parameters
+    ----------
+    obj : Any
+        Nested dicts, lists, tuples, dataclasses, numpy arrays and scalars.
+
+    Returns
+    -------
+    Any
+        The same structure in JSON types: dict keys become strings, tuples
+        and arrays lists, non-finite floats None.
+    """
     from dataclasses import asdict, is_dataclass
 
     if is_dataclass(obj) and not isinstance(obj, type):
@@ -36,7 +48,18 @@ def to_jsonable(obj: Any) -> Any:
 
 
 def emit(report: dict, *, as_json: bool, title: str | None = None) -> None:
-    """Print ``report`` as JSON (``--json``) or as aligned ``key: value`` lines."""
+    """Print ``report`` as JSON (``--json``) or as aligned ``key: value`` lines.
+
+    Parameters
+    ----------
+    report : dict
+        The command's result (converted by :func:`to_jsonable`).
+    as_json : bool
+        JSON, indented by 2, on stdout; else one aligned line per key, nested
+        dicts indented.
+    title : str, optional
+        A first line, for the text form only.
+    """
     data = to_jsonable(report)
     if as_json:
         click.echo(json.dumps(data, indent=2, sort_keys=False))
@@ -69,12 +92,33 @@ def _print_tree(data: Any, indent: int) -> None:
 
 
 def progress_enabled() -> bool:
-    """Progress bars go to stderr, and only when it is a terminal."""
+    """Tell whether to show progress bars: they go to stderr, and only when it is a terminal.
+
+    Returns
+    -------
+    bool
+    """
     return sys.stderr.isatty()
 
 
 def parse_vector(ctx, param, value):
-    """Click callback: ``"x,y,z"`` -> a tuple of three floats (None stays None)."""
+    """Parse ``"x,y,z"`` into a tuple of three floats (a click callback; None stays None).
+
+    Parameters
+    ----------
+    ctx, param
+        The click context and parameter (unused).
+    value : str or None
+
+    Returns
+    -------
+    (float, float, float) or None
+
+    Raises
+    ------
+    click.BadParameter
+        When ``value`` is not three comma-separated numbers.
+    """
     if value is None:
         return None
     try:
@@ -87,7 +131,23 @@ def parse_vector(ctx, param, value):
 
 
 def parse_view(ctx, param, value):
-    """Click callback for ``--view``: a name stays a name, ``"x,y,z"`` becomes a vector."""
+    """Parse ``--view`` (a click callback): a name stays a name, ``"x,y,z"`` becomes a vector.
+
+    Parameters
+    ----------
+    ctx, param
+        The click context and parameter.
+    value : str or None
+
+    Returns
+    -------
+    str, (float, float, float) or None
+
+    Raises
+    ------
+    click.BadParameter
+        A vector that is not three numbers.
+    """
     if value is None or "," not in value:
         return value
     return parse_vector(ctx, param, value)

@@ -1,11 +1,11 @@
 """The ``spectral-relief`` command.
 
-Each sub-command lives in its own module under :mod:`spectral_relief.cli`
-and exposes a ``click`` command named ``command``; :mod:`~spectral_relief.cli.registry`
-lists them, so adding a sub-command means adding one module and its line there.  Errors become a one-line
-message on stderr; the exit code is 1 when the command failed on the data and
-2 for bad usage or bad parameters (``EXIT_*`` below); ``--debug`` shows the
-traceback instead.
+Each sub-command lives in its own module under :mod:`spectral_relief.cli` and
+exposes a ``click`` command named ``command``; :mod:`~spectral_relief.cli.registry`
+lists them, so adding a sub-command means adding one module and its line there.
+Errors become a one-line message on stderr; the exit code is 1 when the command
+failed on the data and 2 for bad usage or bad parameters (``EXIT_*`` below);
+``--debug`` shows the traceback instead.
 """
 
 from __future__ import annotations
@@ -50,7 +50,20 @@ def _debug_requested(argv: list[str]) -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit code."""
+    """Run the ``spectral-relief`` command line (the console script's entry point).
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments after the program name; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 when the command failed on the data
+        (``EXIT_*``), 2 for bad usage or parameters, 130 when interrupted.
+        Errors are reported on stderr, not raised (except with ``--debug``).
+    """
     args = list(sys.argv[1:] if argv is None else argv)
     debug = _debug_requested(args)
     if not debug:
@@ -116,7 +129,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     click.echo(f"spectral-relief: warning: {_one_line(message)}", err=True)
 
 
-def _one_line(exc: BaseException) -> str:
+def _one_line(exc: BaseException | str) -> str:
     text = " ".join(str(exc).split())
     return text or type(exc).__name__
 

@@ -34,7 +34,17 @@ STEP_COMMANDS: dict[str, str] = {
 
 
 def load_command(module: str) -> click.Command:
-    """The ``command`` of a command module, given its full dotted name."""
+    """Import a command module and return its ``command``.
+
+    Parameters
+    ----------
+    module : str
+        The module's full dotted name, e.g. ``"spectral_relief.cli.clean"``.
+
+    Returns
+    -------
+    click.Command
+    """
     return importlib.import_module(module).command
 
 
@@ -54,14 +64,21 @@ class LazyGroup(click.Group):
         self.table = dict(table)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
+        """List the sub-command names, sorted, without importing them."""
         return sorted(self.table)
 
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        """Import and return the sub-command ``cmd_name`` (None when unknown)."""
         module = self.table.get(cmd_name)
         return None if module is None else load_command(module)
 
 
 def steps_group() -> LazyGroup:
-    """A group of the batch step commands only (what a batch worker runs)."""
+    """Build a group of the batch step commands only (what a batch worker runs).
+
+    Returns
+    -------
+    LazyGroup
+    """
     return LazyGroup("spectral-relief", table=STEP_COMMANDS,
                      context_settings={"help_option_names": ["-h", "--help"]})

@@ -20,7 +20,7 @@ def _size(ctx, param, value):
 
 
 def _view(text: str):
-    """A named view, or x,y,z."""
+    """Parse one view: a name stays a name, x,y,z becomes a vector."""
     if "," in text:
         return parse_vector(None, None, text)
     return text
@@ -74,7 +74,8 @@ def _scalars(mesh, spec: str, view):
 
         ref = load(arg)
         return distance_to_mesh(mesh.V, ref.V, ref.F), "viridis", False, "distance"
-    raise ParameterError(f"unknown --color {spec!r}; use none, depth, curvature, eigen:K or error:REF")
+    raise ParameterError(
+        f"unknown --color {spec!r}; use none, depth, curvature, eigen:K or error:REF")
 
 
 @click.command("render")
@@ -86,7 +87,8 @@ def _scalars(mesh, spec: str, view):
 @click.option("--size", default="800x600", show_default=True, callback=_size,
               help="Image size WIDTHxHEIGHT (per view with --sheet).")
 @click.option("--light", default="raking:25", show_default=True,
-              help="raking:ELEVATION[:AZIMUTH] (grazing light, cast shadows), studio, headlight, flat.")
+              help="raking:ELEVATION[:AZIMUTH] (grazing light, cast shadows), studio, "
+                   "headlight, flat.")
 @click.option("--color", "color", default="none", show_default=True,
               help="none, depth, curvature (mean), eigen:K (K-th Laplacian eigenvector) or "
                    "error:REF (distance to a reference mesh).")
@@ -135,10 +137,11 @@ def command(mesh: Path, output: Path, view: str, size, light: str, color: str, c
     if len(images) == 1:
         image = images[0]
     else:
-        image = render_sheet(images, [str(v) if isinstance(v, str) else ",".join(f"{x:g}" for x in v)
-                                      for v in views])
+        image = render_sheet(images, [str(v) if isinstance(v, str)
+                                      else ",".join(f"{x:g}" for x in v) for v in views])
     save_png(image, output)
     emit({"output": str(output), "mesh": str(mesh), "vertices": m.n_vertices,
-          "faces": m.n_faces, "views": [str(v) for v in views], "image_size": list(image.shape[1::-1]),
-          "light": light, "color": color, "seconds": round(time.perf_counter() - t0, 3)},
+          "faces": m.n_faces, "views": [str(v) for v in views],
+          "image_size": list(image.shape[1::-1]), "light": light, "color": color,
+          "seconds": round(time.perf_counter() - t0, 3)},
          as_json=as_json, title=None)

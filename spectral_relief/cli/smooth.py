@@ -19,13 +19,16 @@ from .common import emit, json_option
               help="Butterworth band in eigenvalue units (with --keep-residual for detail work).")
 @click.option("-k", "k", type=click.IntRange(min=1), default=None,
               help="Basis size (default: M for --lowpass, else 200).")
-@click.option("--laplacian", type=click.Choice(["cotan", "uniform"]), default="cotan", show_default=True)
+@click.option("--laplacian", type=click.Choice(["cotan", "uniform"]), default="cotan",
+              show_default=True)
 @click.option("--keep-residual", is_flag=True, help="Keep the frequencies above the basis.")
 @click.option("--basis", "basis_path", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="Use a basis .npz written by `eigen -o` for this mesh.")
-@click.option("--cache/--no-cache", default=False, show_default=True, help="Use the on-disk basis cache.")
+@click.option("--cache/--no-cache", default=False, show_default=True,
+              help="Use the on-disk basis cache.")
 @json_option
-def command(mesh, output, lowpass, heat, bandpass, k, laplacian, keep_residual, basis_path, cache, as_json):
+def command(mesh, output, lowpass, heat, bandpass, k, laplacian, keep_residual, basis_path, cache,
+            as_json):
     """Smooth MESH by filtering its coordinates' spectral coefficients."""
     import time
 
@@ -49,14 +52,18 @@ def command(mesh, output, lowpass, heat, bandpass, k, laplacian, keep_residual, 
     else:
         kk = k or (lowpass if lowpass is not None else 200)
         kk = min(kk, m.n_vertices)
-        B = compute_basis(m.vertices, m.faces, kk, laplacian=laplacian, cache=True if cache else None)
+        B = compute_basis(m.vertices, m.faces, kk, laplacian=laplacian,
+                          cache=True if cache else None)
     t1 = time.perf_counter()
     V2 = smooth(m.vertices, m.faces, basis=B, lowpass=lowpass, heat=heat,
                 bandpass=tuple(bandpass) if bandpass else None, keep_residual=keep_residual)
     out = save(m.with_vertices(V2), output)
     diag = float(np.linalg.norm(np.ptp(m.vertices, axis=0)))
     emit({"mesh": mesh, "output": str(out), "vertices": m.n_vertices, "k": B.k,
-          "filter": "lowpass" if lowpass is not None else "heat" if heat is not None else "bandpass",
-          "basis_seconds": round(t1 - t0, 3), "filter_seconds": round(time.perf_counter() - t1, 3),
-          "rms_displacement_over_diagonal": float(np.sqrt(np.mean(np.sum((V2 - m.vertices) ** 2, 1))) / diag)},
+          "filter": ("lowpass" if lowpass is not None
+                     else "heat" if heat is not None else "bandpass"),
+          "basis_seconds": round(t1 - t0, 3),
+          "filter_seconds": round(time.perf_counter() - t1, 3),
+          "rms_displacement_over_diagonal":
+              float(np.sqrt(np.mean(np.sum((V2 - m.vertices) ** 2, 1))) / diag)},
          as_json=as_json)

@@ -9,7 +9,12 @@ import click
 
 
 def has_display() -> bool:
-    """Whether a window can be opened: an X11 or Wayland display is set."""
+    """Tell whether a window can be opened: an X11 or Wayland display is set.
+
+    Returns
+    -------
+    bool
+    """
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
