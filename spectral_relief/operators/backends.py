@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from ..errors import DependencyError, ParameterError, SolverError
 
-__all__ = ["Factor", "factorize", "available_backends"]
+__all__ = ["Factor", "factorize", "available_backends", "inertia"]
 
 _BACKENDS = ("cholmod", "superlu")
 
@@ -258,3 +258,74 @@ def factorize(A, *, backend: str = "auto", threads: int | None = None) -> Factor
         if backend == "cholmod":
             return _factor_cholmod(A)
         return _factor_superlu(A)
+
+
+def inertia(A, *, backend: str = "auto") -> int:
+    """Number of negative eigenvalues of a sparse symmetric matrix (Sylvester's law).
+
+    ``A = P^T L D L^T P`` has as many negative eigenvalues as ``D`` has
+    negative entries.  For a pencil, ``inertia(L - s M)`` with ``M`` positive
+    definite is the number of eigenvalues of ``L x = lambda M x`` below ``s``,
+    however they cluster: the check an eigensolver cannot fool.  The
+    factorisation has no pivoting (CHOLMOD's simplicial ``L D L^T``, or
+    SuperLU with a symmetric ordering and the diagonal as pivot), so it is
+    exact for shifts that stay clear of an eigenvalue; a shift on an
+    eigenvalue gives a zero pivot.
+
+    Parameters
+    ----------
+    A : (n, n) sparse matrix
+        Symmetric, with non-singular leading minors in the fill-reducing order.
+    backend : {"auto", "cholmod", "superlu"}
+        As in :func:`factorize`.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    SolverError
+        When a pivot is zero or not finite (``A`` singular, or a shift that
+        hits an eigenvalue: move it).
+
+    Examples
+    --------
+    >>> import scipy.sparse as sp
+    >>> inertia(sp.diags([2.0, -1.0, 3.0, -0.5]), backend="superlu")
+    2
+    """
+    if backend not in ("auto",) + _BACKENDS:
+        raise ParameterError(f"inertia: backend must be one of 'auto', 'cholmod', 'superlu', got {backend!r}")
+    A = _as_csc(A)
+    n = A.shape[0]
+    if backend == "auto":
+        backend = available_backends()[0]
+    if backend == "cholmod":
+        cholmod = _cholmod()
+        if cholmod is None:
+            raise DependencyError("backend 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5')")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", cholmod.CholmodTypeConversionWarning)
+            try:
+                # Simplicial mode factors L D L^T (supernodal would insist on L L^T).
+                d = cholmod.cholesky(A, mode="simplicial", ordering_method="amd").D()
+            except cholmod.CholmodError as exc:
+                raise SolverError(f"CHOLMOD could not factor the {n} x {n} matrix for its "
+                                  f"inertia: {exc}") from exc
+    else:
+        from scipy.sparse.linalg import splu  # noqa: PLC0415
+
+        try:
+            lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options=dict(SymmetricMode=True))
+        except RuntimeError as exc:
+            raise SolverError(f"SuperLU could not factor the {n} x {n} matrix: {exc}") from exc
+        if not np.array_equal(lu.perm_r, lu.perm_c):  # a row pivot breaks the congruence
+            raise SolverError(f"SuperLU pivoted off the diagonal of the {n} x {n} matrix; "
+                              "its inertia is unknown (use backend='cholmod')")
+        d = lu.U.diagonal()  # U = D L^T in the symmetric order
+    if not np.all(np.isfinite(d)) or np.any(d == 0):
+        raise SolverError(f"the {n} x {n} matrix is singular or the shift hits an eigenvalue "
+                          "(a zero pivot in L D L^T); move the shift")
+    return int(np.count_nonzero(d < 0))

@@ -88,6 +88,7 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
         tol = 1e-8 if method == "block" else 1e-10
     info: dict = {"method": method, "sigma": float(sigma), "tol": tol, "seed": seed}
     t0 = time.perf_counter()
+    fac = None
     if method == "dense":
         import scipy.linalg
 
@@ -116,6 +117,15 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
                 lam, phi = _block(L, M, k, sigma, fac, tol, seed, labels, info, maxiter, start)
     info["eig_seconds"] = time.perf_counter() - t0
     lam, phi = _finish(L, M, lam, phi, labels, seed)
+    # Residuals cannot see a missing copy of a repeated eigenvalue: count them.
+    from .completeness import complete_pairs
+
+    with threadpool_limits(limits=threads):
+        lam, phi, check = complete_pairs(L, M, lam, phi, solve=None if fac is None else fac.solve,
+                                         sigma=sigma, tol=tol, seed=seed)
+    info["completeness"] = check
+    if check["missed"]:
+        lam, phi = _finish(L, M, lam, phi, labels, seed)  # signs of the repaired pairs
     return lam, phi, info
 
 
