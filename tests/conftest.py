@@ -62,6 +62,39 @@ def grid(nx: int = 10, ny: int = 10, size: float = 1.0):
     return V, F.astype(np.int64)
 
 
+def process_state() -> dict:
+    """What a test could leave behind in the process: the environment, the
+    native thread pools' sizes (threadpoolctl) and the working folder."""
+    from threadpoolctl import threadpool_info
+
+    return {"environ": dict(os.environ),
+            "threads": {(i["internal_api"], i["filepath"]): i["num_threads"] for i in threadpool_info()},
+            "cwd": os.getcwd()}
+
+
+def restore_process_state(saved: dict) -> None:
+    """Put back what :func:`process_state` recorded."""
+    from threadpoolctl import ThreadpoolController
+
+    os.environ.clear()
+    os.environ.update(saved["environ"])
+    for lib in ThreadpoolController().lib_controllers:
+        n = saved["threads"].get((lib.internal_api, lib.filepath))
+        if n is not None and lib.num_threads != n:  # a pool loaded since has no saved size
+            lib.set_num_threads(n)
+    os.chdir(saved["cwd"])
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _leave_no_trace():
+    """Each test module starts from the process state the one before it had:
+    ``tests/batch`` once left ``OMP_NUM_THREADS=1`` behind, and a later
+    eigensolve on one thread lost an eigenvalue (issue 25)."""
+    saved = process_state()
+    yield
+    restore_process_state(saved)
+
+
 @pytest.fixture
 def sphere_mesh():
     from spectral_relief import Mesh

@@ -15,7 +15,8 @@ import os
 
 from .job import Job
 
-__all__ = ["local_cluster", "default_workers", "child_pids", "reap_children", "WORKER_ENV"]
+__all__ = ["local_cluster", "default_workers", "child_pids", "reap_children", "WORKER_ENV",
+           "restore_environ"]
 
 
 #: Environment of local worker processes: one native thread each (DESIGN.md 8).
@@ -24,13 +25,31 @@ WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
 
 
 
+def restore_environ(saved: dict[str, str]) -> None:
+    """Make ``os.environ`` equal to ``saved`` again.
+
+    distributed's nanny sets its pre-spawn environment in *this* process
+    before it spawns a worker (``os.environ.update``: :data:`WORKER_ENV`,
+    ``MALLOC_TRIM_THRESHOLD_``, ``PYTHONHASHSEED``, ``__DASK_PARENT_PID``), so
+    a batch run from Python would leave ``OMP_NUM_THREADS=1`` behind, and
+    every solve after it on one thread (issue 25).  ``saved`` is
+    ``dict(os.environ)`` from before the cluster started.
+    """
+    for name in set(os.environ) - set(saved):
+        del os.environ[name]
+    for name, value in saved.items():
+        if os.environ.get(name) != value:
+            os.environ[name] = value
+
+
 def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2):
     """A ``distributed.LocalCluster`` set up for batch work (what :func:`run_batch`
     starts when no scheduler is given): ``n_workers`` processes with one thread
     each, native thread pools limited to one thread, ``memory`` bytes per worker
     (the nanny restarts a worker above 95 % of it; default: the machine's memory
     shared out), a lost worker retried ``retries`` times per input.  The caller
-    closes it.
+    closes it, which also puts back the caller's environment (the nannies
+    change it in this process: :func:`restore_environ`).
     """
     import dask
     from distributed import LocalCluster
@@ -55,10 +74,12 @@ def local_cluster(n_workers: int, *, memory: int | None = None, retries: int = 2
         # each worker process imports pymeshlab in its main thread when it starts
         # (restarts included), before any task: imported in a task thread it
         # corrupts the heap at exit (docs/architecture.md, "Reliability")
+        saved = dict(os.environ)
         cluster = _recycling_cluster_class(LocalCluster)(
             n_workers=n_workers, threads_per_worker=1, processes=True,
             plugins={MainThreadImports()}, memory_limit=memory if memory else "auto",
             dashboard_address=None, silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+    cluster.caller_env = saved
     return cluster
 
 
@@ -74,13 +95,23 @@ def _recycling_cluster_class(LocalCluster):
     an earlier removal fired during a later restart gap and closed a nanny:
     the cluster shrank to one worker (seen in CI on a loaded machine,
     ``test_worker_recycling``).  Here a removed worker is only dropped from
-    the cluster's view; the nanny, which restarts it, stays.
+    the cluster's view; the nanny, which restarts it, stays.  Its ``close``
+    also puts back the caller's environment (:func:`restore_environ`).
     """
     from distributed.deploy.cluster import Cluster
 
     class BatchCluster(LocalCluster):
+        #: the caller's environment, put back by close()
+        caller_env: dict[str, str] = {}
+
         def _update_worker_status(self, op, msg):
             Cluster._update_worker_status(self, op, msg)
+
+        def close(self, *args, **kwargs):
+            try:
+                return super().close(*args, **kwargs)
+            finally:
+                restore_environ(self.caller_env)
 
     return BatchCluster
 

@@ -525,3 +525,38 @@ def test_check_lists_inputs_without_running(tmp_path, capsys):
     assert out["inputs"] == 2
     assert out["outputs"] == {"in/a.obj": ["a.clean.ply"], "in/sub/b.ply": ["sub/b.clean.ply"]}
     assert not (tmp_path / "out").exists()
+
+
+def _assert_same_state(after: dict, before: dict) -> None:
+    changed = {k: (before["environ"].get(k), after["environ"].get(k))
+               for k in before["environ"].keys() | after["environ"].keys()
+               if before["environ"].get(k) != after["environ"].get(k)}
+    assert changed == {}  # variable: (before, after)
+    # pools loaded during the batch had no size before it
+    assert {key: n for key, n in after["threads"].items() if key in before["threads"]} == before["threads"]
+    assert after["cwd"] == before["cwd"]
+
+
+def test_a_batch_leaves_the_process_as_it_found_it(tmp_path):
+    """distributed's nannies set OMP_NUM_THREADS=1 ... in the parent process to
+    spawn their workers; a batch (its own local cluster, or one a caller starts
+    with local_cluster) must put the caller's environment back (issue 25)."""
+    from distributed import Client
+
+    from conftest import process_state
+    from spectral_relief.batch.cluster import WORKER_ENV, local_cluster
+
+    os.environ.pop("OMP_NUM_THREADS", None)
+    os.environ["OPENBLAS_NUM_THREADS"] = "2"  # a set value must come back as it was
+    before = process_state()
+    _tree(tmp_path)
+    job = load_job(_write_job(tmp_path, output_opts=""))
+    summary = run_batch(job, workers=1, progress=False)
+    assert summary.ok == 2
+    _assert_same_state(process_state(), before)
+    c = local_cluster(1, memory=2**30)
+    client = Client(c)
+    assert os.environ.get("OMP_NUM_THREADS") == WORKER_ENV["OMP_NUM_THREADS"]  # the nanny's doing
+    client.close()
+    c.close()
+    _assert_same_state(process_state(), before)
