@@ -38,9 +38,10 @@ class BasReliefParams:
         Relief height (highest point above the lowest), in output units
         (mm for a carving), > 0.
     width : float or None, default 100.0
-        Physical size in output units of the longer side of the object's
-        outline as seen from the viewer (the high relief's rule); sets the
-        output pixel size.  None keeps the model's pixel size (model units).
+        Physical size in output units of the plate's longer side, the
+        margin included (the high relief's rule: its plate is the outline);
+        sets the output pixel size.  None keeps the model's pixel size
+        (model units).
     view : str or (3,) floats, default "auto"
         The side the viewer stands on (:mod:`spectral_relief.geometry.camera`: a view
         vector points from the object toward the eye, in every command);
@@ -55,7 +56,8 @@ class BasReliefParams:
         Perspective only: full angle in degrees under which the scene's
         bounding sphere is seen, in (0, 170).
     margin : float, default 0.02
-        Empty border around the object, fraction of the long side, [0, 0.25).
+        Empty border around the object, fraction of the long side, [0, 0.25),
+        inside the plate that ``width`` measures.
     solver : {"auto", "multigrid", "direct"}, default "auto"
         ``"multigrid"``: multigrid-preconditioned CG (the default for
         ``"auto"``); ``"direct"``: sparse Cholesky (CHOLMOD when

@@ -127,7 +127,11 @@ def bas_relief_from_depth(depth, mask=None, *, params: BasReliefParams | None = 
         h = h - h.min()
     lo = min(0.0, float(h[mask].min()))
     span = float(h[mask].max()) - lo
-    out_pixel = params.width / outline_pixels if params.width is not None else pixel_size
+    # --width is the plate's long side, margin included, as for relief (whose
+    # plate is its outline): the number a CAM user sizes the stock from.  The
+    # heightfield's plate spans the pixel centres, (W - 1) pixels.
+    plate_pixels = float(max(mask.shape) - 1)
+    out_pixel = params.width / plate_pixels if params.width is not None else pixel_size
     if span > 0:
         scale = params.height / span
     else:

@@ -87,8 +87,8 @@ def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
               show_default=True, help="Relief height in output units (mm).")
 @click.option("--width", type=click.FloatRange(min=0, min_open=True), default=100.0,
               show_default=True,
-              help="Size in output units (mm) of the longer side of the object's outline as "
-                   "seen from the viewer (the same rule as relief --width).")
+              help="Size in output units (mm) of the plate's longer side, margin included "
+                   "(the same rule as relief --width, whose plate is the outline).")
 @click.option("--base", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Mesh output: backing plate thickness (makes a watertight solid).")
 @click.option("--orthographic", "projection", flag_value="orthographic", default=True,
@@ -96,7 +96,8 @@ def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
 @click.option("--fov", type=click.FloatRange(0, 170, min_open=True, max_open=True), default=None,
               help="Perspective camera seeing the scene's bounding sphere under DEG degrees.")
 @click.option("--margin", type=click.FloatRange(0, 0.25, max_open=True), default=0.02,
-              show_default=True, help="Empty border around the object, fraction of the long side.")
+              show_default=True, help="Empty border around the object, fraction of the long side, "
+              "inside the --width plate.")
 @click.option("--solver", type=click.Choice(["auto", "multigrid", "direct"]), default="auto",
               show_default=True, help="Poisson solver: multigrid-CG, or sparse Cholesky.")
 @click.option("--max-triangles", type=click.IntRange(min=4), default=None,
@@ -150,16 +151,19 @@ def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolut
         source = str(from_depth)
     else:
         from ..meshio.io import load
+        from ..meshops.description import check_surface
 
         m = load(mesh)
+        check_surface(m.V, m.F, name=str(mesh))
         res = bas_relief(m.V, m.F, params=params)
         source = str(mesh)
 
     report = {"input": source, "output": str(output),
               "image": {"rows": res.height.shape[0], "cols": res.height.shape[1],
                         "pixel_size_mm": res.pixel_size,
-                        "size_mm": [res.height.shape[1] * res.pixel_size,
-                                    res.height.shape[0] * res.pixel_size],
+                        # the plate: pixel centre to pixel centre, what --width sets
+                        "size_mm": [(res.height.shape[1] - 1) * res.pixel_size,
+                                    (res.height.shape[0] - 1) * res.pixel_size],
                         "height_mm": float(np.ptp(res.height)),
                         "background_mm": res.background_level},
               "metrics": res.metrics}

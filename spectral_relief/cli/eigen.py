@@ -38,6 +38,7 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
 
     from ..meshio.io import load
     from ..meshio.outputs import IMAGE_EXTS, check_output
+    from ..meshops.description import check_surface
     from ..operators.laplacian import laplacian as operators
     from ..operators.memory import estimate_eigen, require
     from .selfcheck import check_eigenpairs, check_foreground
@@ -48,6 +49,7 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     if render:
         check_output(render, IMAGE_EXTS, option="--render")
     m = load(mesh)
+    check_surface(m.vertices, m.faces, name=mesh)
     require(estimate_eigen(m.n_vertices, k=k, method=method), what=f"{mesh}: eigen -k {k}",
             hint="ask for fewer eigenpairs or decimate the mesh (spectral-relief clean --decimate)")
     t0 = time.perf_counter()

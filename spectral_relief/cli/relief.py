@@ -36,6 +36,7 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
     render). The advanced and spectral-solver options are listed by
     --help-all.
     """
+    from ..meshops.description import check_surface
     from ..meshops.repairing import repair
     from ..meshio.io import load, save
     from ..meshio.outputs import IMAGE_EXTS, MESH_EXTS, check_outputs
@@ -48,6 +49,7 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
     check_outputs(("-o", output, MESH_EXTS), ("--surface", surface_out, MESH_EXTS),
                   ("--render", render_png, IMAGE_EXTS))
     src = load(mesh)
+    check_surface(src.vertices, src.faces, name=mesh)
     repair_report = None
     if not no_repair:
         src, rep = repair(src)

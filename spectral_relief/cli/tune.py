@@ -98,14 +98,17 @@ surface equals what relief writes with the same options."""
               hidden=True, help="Spectral solver: folder caching the exact basis between runs.")
 @click.option("--no-repair", is_flag=True, hidden=True,
               help="Use the mesh as loaded (default: repair first).")
-@click.option("--light", is_flag=True,
+@click.option("--no-metrics", is_flag=True,
               help="Skip the costly metrics (residuals, normals, depth order, visibility) for "
                    "faster re-solves.")
+@click.option("--light", is_flag=True, hidden=True,
+              help="Deprecated name of --no-metrics (render's --light is the lighting).")
 @help_all_option
-def command(mesh, output, cache_dir, no_repair, light, **opts):
+def command(mesh, output, cache_dir, no_repair, no_metrics, light, **opts):
     from dataclasses import replace
     from pathlib import Path
 
+    from ..meshops.description import check_surface
     from ..meshops.repairing import repair
     from ..errors import ParameterError, SpectralReliefError
     from ..meshio.io import format_of, load, save
@@ -114,10 +117,15 @@ def command(mesh, output, cache_dir, no_repair, light, **opts):
     from ..relief.params import SESSION_FIELDS
     from .common import to_jsonable
 
+    if light:
+        click.echo("tune: --light is deprecated (it skips metrics, it does not light); "
+                   "use --no-metrics", err=True)
+        no_metrics = True
     params = params_from_options(opts)
     check_output(output.replace("{i}", "0"), MESH_EXTS)
     t0 = time.perf_counter()
     src = load(mesh)
+    check_surface(src.vertices, src.faces, name=mesh)
     if not no_repair:
         src = repair(src)[0]
     session = ReliefSession(src.vertices, src.faces, params=params, cache=cache_dir)
@@ -140,7 +148,7 @@ def command(mesh, output, cache_dir, no_repair, light, **opts):
             trial = replace(current, **changes)
             format_of(Path(out))
             t1 = time.perf_counter()
-            res = session.solve(trial, metrics=not light)
+            res = session.solve(trial, metrics=not no_metrics)
             t_solve = time.perf_counter() - t1
             current = trial
             t1 = time.perf_counter()

@@ -4,7 +4,8 @@ pymeshlab's PLY reader crashes (segmentation fault, found by the file fuzzer
 of issue 17) on a header cut short, on an ``element`` line without a count,
 and reads far beyond the data for counts larger than the file holds.
 :func:`precheck_ply` parses the header strictly and checks that the body is
-at least as long as the declared elements need.
+at least as long as the declared elements need (a face at least a
+triangle), and says where a truncated file ends.
 """
 
 from __future__ import annotations
@@ -109,22 +110,51 @@ def precheck_ply(path: Path) -> PlyHeader:
         raise MeshFileError(f"{path}: the PLY header declares no 'element vertex'")
     body = path.stat().st_size - m.end()
     if fmt == "ascii":
-        # one line per element at least (a line holds at least 2 bytes)
-        need = sum(e[1] for e in elements)
-        have = body // 2 + 1
+        # one line per element: count the data lines (an ASCII PLY is small)
+        sizes = [[1] for _ in elements]
+        have = _count_lines(path, m.end())
         what = "lines"
     else:
-        # fixed properties, and at least the length of each list
-        need = sum(e[1] * sum(_SIZES[q[1] if q[0] == "list" else q[0]] for q in e[2])
-                   for e in elements)
+        sizes = [[_min_size(e[0], q) for q in e[2]] for e in elements]
         have = body
         what = "bytes"
+    need = sum(e[1] * sum(sz) for e, sz in zip(elements, sizes))
     if need > have:
-        counts = ", ".join(f"{e[1]} {e[0]}" for e in elements)
-        raise MeshFileError(f"{path}: the PLY header declares {counts}, more than the file's "
-                            f"{body} bytes of data can hold (at least {need} {what}); the file "
-                            "is truncated or its header is wrong")
+        counts = ", ".join(f"{e[1]:,} {e[0]}" for e in elements)
+        raise MeshFileError(f"{path}: truncated PLY: the header promises {counts} (at least "
+                            f"{need:,} {what} of data), but the file ends after {have:,} {what}, "
+                            f"{_where(elements, sizes, have)}; re-export or re-copy the file")
     return PlyHeader(format=fmt, elements=elements, start=m.end())
+
+
+def _min_size(element: str, prop: list) -> int:
+    """Fewest bytes a property takes: a face's index list holds at least 3 indices."""
+    if prop[0] != "list":
+        return _SIZES[prop[0]]
+    least = 3 if element == "face" and prop[3] in ("vertex_indices", "vertex_index") else 0
+    return _SIZES[prop[1]] + least * _SIZES[prop[2]]
+
+
+def _count_lines(path: Path, start: int) -> int:
+    """Lines of data after the header (a last line without its newline counts)."""
+    lines, last = 0, b"\n"
+    with path.open("rb") as fh:
+        fh.seek(start)
+        while chunk := fh.read(1 << 20):
+            lines += chunk.count(b"\n")
+            last = chunk[-1:]
+    return lines + (last != b"\n")
+
+
+def _where(elements: list, sizes: list, have: int) -> str:
+    """``"in vertex 20,001 of 35,947"``: the element the data stops in."""
+    for (name, count, _), sz in zip(elements, sizes):
+        per = sum(sz)
+        if per * count > have:
+            at = have // per + 1 if per else 1
+            return f"in {name} {at:,} of {count:,}" + ("" if name != "face" or per == 1 else " (if all are triangles)")
+        have -= per * count
+    return "at its end"
 
 
 def _fail(path: Path, lineno: int, what: str) -> None:

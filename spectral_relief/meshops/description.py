@@ -10,11 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mesh import Mesh
+from ..errors import MeshError
+from ..mesh import Mesh, check_mesh_arrays
 from . import topology
 from .normals import face_areas
 
-__all__ = ["describe", "MeshDescription"]
+__all__ = ["describe", "MeshDescription", "degeneracy", "check_surface"]
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,8 @@ class MeshDescription:
     (``(2 - chi - boundary_loops) / 2``) and is ``None`` otherwise.
     ``components`` counts edge-connected parts, as MeshLab does;
     ``vertex_components`` counts parts joined by shared vertices, which is
-    what a Laplacian's null space sees.
+    what a Laplacian's null space sees.  ``degenerate`` says why the mesh has
+    no surface (:func:`degeneracy`), or is ``None``.
     """
 
     vertices: int
@@ -49,6 +51,7 @@ class MeshDescription:
     bbox_max: tuple[float, float, float]
     bbox_diagonal: float
     area: float
+    degenerate: str | None = None
 
     def as_dict(self) -> dict:
         from dataclasses import asdict
@@ -105,7 +108,62 @@ def describe(mesh: Mesh) -> MeshDescription:
         genus=genus, euler_characteristic=chi,
         bbox_min=tuple(float(x) for x in lo), bbox_max=tuple(float(x) for x in hi),
         bbox_diagonal=scale, area=float(areas.sum()),
+        degenerate=_degeneracy(V, F, referenced, areas),
     )
+
+
+def degeneracy(V, F) -> str | None:
+    """Why a mesh has no surface to work on, or ``None`` when it has one.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    str or None
+        ``"all 4 vertices are at one point"``, ``"all 2 faces have zero
+        area"`` or ``"it has no faces"``.
+    """
+    V, F = check_mesh_arrays(V, F)
+    referenced = np.zeros(V.shape[0], bool)
+    referenced[F.reshape(-1)] = True
+    return _degeneracy(V, F, referenced, face_areas(V, F))
+
+
+def _degeneracy(V, F, referenced, areas) -> str | None:
+    if F.shape[0] == 0:
+        return "it has no faces"
+    P = V[referenced]
+    extent = float(np.linalg.norm(P.max(0) - P.min(0)))
+    if extent <= 1e-12 * max(1.0, float(np.abs(P).max())):
+        return f"all {P.shape[0]} vertices are at one point"
+    # the same relative threshold as describe's count of degenerate faces
+    if np.all(areas <= 1e-14 * extent ** 2):
+        return f"all {F.shape[0]} faces have zero area"
+    return None
+
+
+def check_surface(V, F, *, name: str | None = None) -> None:
+    """Refuse a degenerate mesh (:func:`degeneracy`) with a one-line message.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    name : str, optional
+        The file or mesh name the message starts with.
+
+    Raises
+    ------
+    MeshError
+        ``"x.ply: degenerate mesh: all 4 vertices are at one point; ..."``.
+    """
+    why = degeneracy(V, F)
+    if why is not None:
+        raise MeshError(f"{name or 'mesh'}: degenerate mesh: {why}; there is no surface to "
+                        "work on (check the file's coordinates)")
 
 
 

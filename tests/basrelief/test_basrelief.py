@@ -268,9 +268,8 @@ def test_cli_mesh_to_solid_and_depth_to_png(tmp_path):
                             "--pixel-size", str(2.5 / n), "--width", "50", "--json"])
     assert r.exit_code == 0, r.output
     h, info = read_png16(out)
-    # --width is the outline's longer side (the disc, r2 < 1), as for relief --width.
-    rows = np.flatnonzero((r2 < 1).any(axis=1))
-    assert h.shape == (n, n) and info["pixel_size"] == pytest.approx(50 / (rows[-1] - rows[0] + 1))
+    # --width is the plate's longer side (the whole image), as for relief --width.
+    assert h.shape == (n, n) and info["pixel_size"] == pytest.approx(50 / (n - 1))
     assert h.max() == pytest.approx(5.0, abs=1e-3)
     # The dome's top is the highest point.
     assert np.unravel_index(np.argmax(h), h.shape) in {(39, 39), (39, 40), (40, 39), (40, 40)}
