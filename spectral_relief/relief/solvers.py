@@ -141,9 +141,10 @@ class ExactSolver:
         Sparse direct backend (:func:`~spectral_relief.operators.solve.factorize`).
     resolve : bool, default False
         Keep, for each set of rows, what a re-solve with new targets or
-        weights needs (for soft constraints a second block of solves,
-        ``(L^+)^2 A^T``), so that it costs a small dense solve and one n x r
-        product.  Sessions turn it on; a single solve does not need it.
+        weights needs, so that it costs a small dense solve, one n x r
+        product and (soft constraints) one single-column solve; the result
+        is the same, bit for bit, as without it.  Sessions turn it on; a
+        single solve does not need it.
 
     Notes
     -----
@@ -280,21 +281,15 @@ class ExactSolver:
         cached = self._sets.get(key)
         if cached is None:
             G = self.green(U)
-            H = None
-            if mode == "soft":
-                M = G.T @ G
-                if self.resolve:
-                    H = self.pinv(G)
-            else:
-                M = G[U]
-            cached = {"G": G, "H": H, "M": 0.5 * (M + M.T)}
+            M = G.T @ G if mode == "soft" else G[U]
+            cached = {"G": G, "M": 0.5 * (M + M.T)}
             if self.resolve:
                 self._sets[key] = cached
                 while len(self._sets) > 2:
                     self._sets.popitem(last=False)
         else:
             self._sets.move_to_end(key)
-        G, H, M = cached["G"], cached["H"], cached["M"]
+        G, M = cached["G"], cached["M"]
         AE = np.asarray((A @ self._E[U]).todense())
         present = np.flatnonzero(np.abs(AE).sum(0) > 0)
         if present.size < self.ncomp:
@@ -320,9 +315,11 @@ class ExactSolver:
         coef = A.T @ lam  # (u,)
         if mode == "hard":
             y = G @ coef
-        elif H is not None:
-            y = H @ coef
         else:
+            # One 1-column solve, in a session as in a single relief: a cached
+            # (L^+)^2 A^T block gave the same y to 1e-14, but the clip and the
+            # depth budget turn such round-off into other faces (issue 25:
+            # tune's first bunny surface was 0.3 % of the depth off relief's).
             y = self.pinv(G @ coef)[:, 0]
         y += a[self.comp]
         if not np.all(np.isfinite(y)):

@@ -273,23 +273,61 @@ def test_relief_help_shows_at_most_20_options_and_help_all_the_rest():
     assert "--constraints [soft|hard]" in r.output and "pinhole" in r.output
 
 
-@pytest.mark.meshes
-@pytest.mark.parametrize("name", ["homer.obj", "cheburashka.obj"])
-def test_tune_lines_equal_the_relief_command(name, tmp_path, monkeypatch, capsys):
+def _relief_methods() -> list:
+    """The relief methods this checkout has (``method`` joins ReliefParams with
+    the envelope method); ``None``: no such option, the one k-means pipeline."""
+    from spectral_relief.relief.params import _CHOICES
+
+    return list(_CHOICES.get("method", (None,)))
+
+
+def _tune_equals_relief(src, tmp_path, monkeypatch, capsys, method, extra_opts=()) -> None:
     from spectral_relief.cli.main import main
 
-    src = shared_mesh(name)
+    opts = [*extra_opts] + ([] if method is None else ["--method", method])
     monkeypatch.setattr("sys.stdin", io.StringIO("k=16\nk=64 beta=0.2\n"))
-    assert main(["tune", str(src), "-o", str(tmp_path / "t{i}.ply"), "--light"]) == 0
+    assert main(["tune", str(src), "-o", str(tmp_path / "t{i}.ply"), "--no-metrics", *opts]) == 0
     capsys.readouterr()
     for i, extra in enumerate((["--k", "16"], ["--k", "64", "--beta", "0.2"])):
         out = tmp_path / f"r{i}.ply"
-        assert main(["relief", str(src), "-o", str(out), *extra]) == 0
-        a, b = sr.load(tmp_path / f"t{i}.ply").vertices, sr.load(out).vertices
-        assert a.shape == b.shape
-        rms = float(np.sqrt(np.mean((a - b) ** 2)))
-        assert rms <= 1e-9 * float(np.ptp(b[:, 2]))
+        assert main(["relief", str(src), "-o", str(out), *extra, *opts]) == 0
+        a, b = sr.load(tmp_path / f"t{i}.ply"), sr.load(out)
+        assert a.vertices.shape == b.vertices.shape and np.array_equal(a.faces, b.faces)
+        err = float(np.abs(a.vertices - b.vertices).max())
+        assert err <= 1e-9 * float(np.ptp(b.vertices[:, 2])), (i, err)
     capsys.readouterr()
+
+
+@pytest.mark.parametrize("method", _relief_methods())
+def test_tune_lines_equal_the_relief_command_small(method, tmp_path, monkeypatch, capsys):
+    V, F = icosphere(3)
+    src = tmp_path / "blob.ply"
+    sr.save(sr.Mesh(V * [1.0, 0.8, 0.5], F), src)
+    _tune_equals_relief(src, tmp_path, monkeypatch, capsys, method)
+
+
+@pytest.mark.meshes
+@pytest.mark.parametrize("method", _relief_methods())
+@pytest.mark.parametrize("name", ["stanford-bunny.obj", "homer.obj", "cheburashka.obj"])
+def test_tune_lines_equal_the_relief_command(name, method, tmp_path, monkeypatch, capsys):
+    # The bunny's first line once differed (other faces, 0.3 % of the depth):
+    # the session's soft re-solve used a cached (L^+)^2 A^T, a single relief
+    # L^+ (G coef); the same numbers to 1e-14, but the clip turned that into
+    # other faces.  Both now solve the same way.
+    _tune_equals_relief(shared_mesh(name), tmp_path, monkeypatch, capsys, method)
+
+
+def test_tune_light_is_a_deprecated_alias(tmp_path, monkeypatch, capsys):
+    from spectral_relief.cli.main import main
+
+    V, F = icosphere(2)
+    src = tmp_path / "blob.ply"
+    sr.save(sr.Mesh(V * [1.0, 0.8, 0.5], F), src)
+    monkeypatch.setattr("sys.stdin", io.StringIO("k=8\n"))
+    assert main(["tune", str(src), "-o", str(tmp_path / "t{i}.ply"), "--light"]) == 0
+    captured = capsys.readouterr()
+    assert "--light is deprecated" in captured.err and "--no-metrics" in captured.err
+    assert '"normal_deviation": null' in captured.out  # metrics skipped, as --no-metrics does
 
 
 def test_tune_help_says_lines_accumulate_and_lists_the_keys():
