@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import emit, json_option
+from .common import emit, json_option, progress_enabled
 
 
 @click.command("eigen")
@@ -53,8 +53,12 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     require(estimate_eigen(m.n_vertices, k=k, method=method), what=f"{mesh}: eigen -k {k}",
             hint="ask for fewer eigenpairs or decimate the mesh (spectral-relief clean --decimate)")
     t0 = time.perf_counter()
+    say = None
+    if progress_enabled():  # a terminal: say what the solver is doing, with the time so far
+        say = lambda stage: click.echo(f"eigen: {time.perf_counter() - t0:6.1f} s  {stage} ...",  # noqa: E731
+                                       err=True)
     B = compute_basis(m.vertices, m.faces, k, laplacian=laplacian, sigma=sigma, tol=tol, seed=seed,
-                      backend=backend, method=method, cache=True if cache else None)
+                      backend=backend, method=method, cache=True if cache else None, progress=say)
     seconds = time.perf_counter() - t0
     used = np.zeros(m.n_vertices, bool)
     used[m.faces.reshape(-1)] = True

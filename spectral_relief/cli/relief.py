@@ -27,8 +27,10 @@ if TYPE_CHECKING:
 @click.option("--render", "render_png", type=click.Path(dir_okay=False, path_type=str),
               default=None, help="Also write a before/after render (PNG).")
 @json_option
+@click.option("-v", "--verbose", is_flag=True,
+              help="Print the full report (every metric); the default is a short summary.")
 @help_all_option
-def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
+def command(mesh, output, surface_out, no_repair, render_png, as_json, verbose, **opts):
     """Turn the 3D scene MESH into a high relief and write it to OUTPUT.
 
     The relief faces the viewer along +z of its frame; --view names the side
@@ -81,7 +83,40 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, **opts):
                             light="raking:30", size=(640, 480))
         save_png(render_sheet([before, after], ["input", "relief"], columns=2), render_png)
     report = {"input": mesh, "output": output, "repair": repair_report, **m}
-    emit(report, as_json=as_json)
+    if as_json or verbose:
+        emit(report, as_json=as_json)
+    else:
+        click.echo("\n".join(summary_lines(report, main.vertices, surface_out)))
+
+
+def summary_lines(report: dict, V, surface_out: str | None = None) -> list[str]:
+    """The default output of ``relief``: at most 12 lines (outputs, size,
+    view, solver, time, key quality figures); ``--json``/``--verbose`` give all."""
+    import numpy as np
+
+    unit = "mm" if report.get("units") == "mm" else "model units"
+    size = np.ptp(np.asarray(V), axis=0) if len(V) else np.zeros(3)
+    outputs = report["output"] + (f", surface {surface_out}" if surface_out else "")
+    view = report.get("view")
+    auto = " (auto)" if "view_auto" in report else ""
+    nd = report.get("normal_deviation") or {}
+    lines = [
+        f"relief: {report['input']} -> {outputs}",
+        f"size: {size[0]:.4g} x {size[1]:.4g} x {size[2]:.4g} {unit} (x, y, depth)",
+        f"view: {view}{auto}",
+        f"solver: {report.get('solver_choice', report.get('solver'))}, "
+        f"{report.get('constraints')} constraints, k = {report.get('attenuation_points')}",
+        f"time: {report.get('total_time', float('nan')):.2f} s, "
+        f"peak memory {report.get('peak_memory_mib', float('nan')):.0f} MiB",
+        f"depth: {report.get('output_depth_range', float('nan')):.4g} {unit} "
+        f"(ratio to the input's {report.get('depth_ratio', float('nan')):.3g})",
+        f"visible still visible: {100 * (report.get('visible_still_visible') or 0):.1f} %, "
+        f"depth order kept: {100 * (report.get('depth_order_preserved') or 0):.1f} %",
+        f"normal deviation: mean {nd.get('mean_deg', float('nan')):.1f} deg, "
+        f"p95 {nd.get('p95_deg', float('nan')):.1f} deg",
+        "full report: --verbose or --json",
+    ]
+    return lines
 
 
 def memory_guard(name: str, n: int, params: ReliefParams) -> None:

@@ -115,7 +115,7 @@ class ReliefSession:
             self.solver = SpectralSolver(
                 V, F, sc.sub, sc.deformed, sc.faces, self.L, laplacian=p.laplacian,
                 basis=p.basis, basis_size=p.basis_size, proxy_vertices=p.proxy_vertices,
-                proxy_method=p.proxy_method, cache=cache, space=space)
+                proxy_method=p.proxy_method, cache=cache, space=space, say=self._say)
         self.timings["solver_setup"] = clock() - t0
         self._labels: dict = {}
         self._denoised: dict = {}

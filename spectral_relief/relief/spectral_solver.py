@@ -140,6 +140,8 @@ class SpectralSolver:
         Passed to :func:`spectral_relief.spectral.basis.compute_basis`.
     space : Subspace, optional
         A basis on ``(V, F)`` to use instead of computing one.
+    say : callable, optional
+        Called with the name of each stage of the basis computation.
 
     Notes
     -----
@@ -153,7 +155,8 @@ class SpectralSolver:
 
     def __init__(self, V, F, sub, Vs0, Fs, L, *, laplacian: str = "uniform", basis: str = "auto",
                  basis_size: int = 300, proxy_vertices: int = 20000,
-                 proxy_method: str = "clustering", cache=None, space: Subspace | None = None):
+                 proxy_method: str = "clustering", cache=None, space: Subspace | None = None,
+                 say=None):
         from ..operators.laplacian import cotangent_laplacian, mass_matrix
 
         t0 = time.perf_counter()
@@ -173,8 +176,9 @@ class SpectralSolver:
 
             if m > n_used:
                 raise ParameterError(f"basis_size {m} exceeds the {n_used} vertices")
-            space = Subspace.from_basis(compute_basis(V, F, m, laplacian=laplacian,
-                                                      cache=cache)).restrict(sub)
+            progress = None if say is None else (lambda stage: say(f"basis: {stage}"))
+            space = Subspace.from_basis(compute_basis(V, F, m, laplacian=laplacian, cache=cache,
+                                                      progress=progress)).restrict(sub)
         else:
             from ..spectral.prolongation import lifted_subspace
 

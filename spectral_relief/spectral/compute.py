@@ -70,7 +70,8 @@ def default_cache_dir() -> Path:
 def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None = None,
                   tol: float | None = None, seed: int = 0, backend: str = "auto",
                   method: str = "auto", cache=None, start: "SpectralBasis | None" = None,
-                  threads: int | None = 1, maxiter: int | None = None) -> SpectralBasis:
+                  threads: int | None = 1, maxiter: int | None = None,
+                  progress=None) -> SpectralBasis:
     """The lowest ``k`` eigenpairs of the mesh Laplacian.
 
     Parameters
@@ -108,6 +109,8 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
     maxiter : int, optional
         Iteration limit: ARPACK restarts; for the block solver, 8 * maxiter
         is the largest Krylov basis and maxiter the polishing iterations.
+    progress : callable, optional
+        Called with the name of each stage as it starts (a terminal shows it).
 
     Returns
     -------
@@ -120,8 +123,9 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
     ParameterError
         Bad ``k``, ``sigma``, ``laplacian`` or ``method``.
     SolverError
-        The eigensolver did not converge; ``.partial`` holds a SpectralBasis
-        of the pairs that did.
+        The eigensolver did not converge (``.partial`` holds a SpectralBasis
+        of the pairs that did), or missed eigenvalues that its repair could
+        not find (see :mod:`spectral_relief.spectral.completeness`).
 
     Examples
     --------
@@ -179,7 +183,7 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
         lam, phi, info = eigenpairs(L, M, k, sigma=sigma, tol=tol, seed=seed, backend=backend,
                                     method=method, labels=labels,
                                     start=None if start is None else start.eigenvectors[used],
-                                    threads=threads, maxiter=maxiter)
+                                    threads=threads, maxiter=maxiter, progress=progress)
     except SolverError as exc:
         if isinstance(exc.partial, tuple):  # eigenpairs' partial pairs, as a basis
             lam_p, phi_p, info_p = exc.partial

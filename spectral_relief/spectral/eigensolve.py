@@ -35,7 +35,7 @@ def default_sigma(M: sp.spmatrix) -> float:
 def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = None, seed: int = 0,
                backend: str = "auto", method: str = "auto", labels: np.ndarray | None = None,
                start: np.ndarray | None = None, threads: int | None = 1,
-               maxiter: int | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
+               maxiter: int | None = None, progress=None) -> tuple[np.ndarray, np.ndarray, dict]:
     """Lowest ``k`` eigenpairs of ``L x = lambda M x`` for given operators.
 
     The work horse of :func:`compute_basis`, usable with any symmetric
@@ -59,6 +59,8 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
         this process may use (at least ``threads``; ``OPENBLAS_NUM_THREADS``,
         ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` cap it); with ``None`` it
         too keeps the libraries' defaults.
+    progress : callable, optional
+        Called with the name of each stage (factor, solve, count) as it starts.
 
     Returns
     -------
@@ -87,6 +89,7 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
     if tol is None:
         tol = 1e-8 if method == "block" else 1e-10
     info: dict = {"method": method, "sigma": float(sigma), "tol": tol, "seed": seed}
+    say = progress or (lambda stage: None)
     t0 = time.perf_counter()
     fac = None
     if method == "dense":
@@ -94,6 +97,7 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
 
         if n > 20000:
             raise ParameterError(f"method 'dense' on {n} vertices would need {8 * n * n / 2**30:.0f} GiB")
+        say(f"dense eigensolve, {k} of {n} pairs")
         with threadpool_limits(limits=threads):
             lam, phi = scipy.linalg.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
         info["backend"] = "lapack"
@@ -106,10 +110,12 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
         # 1.9-2.0 s instead of 2.9 s at 556k vertices on 2 cores.  The solver
         # after it keeps `threads`: on 2 cores the BLAS pools of numpy and
         # CHOLMOD fight (DESIGN.md section 11: 25 s vs 15 s at 134k vertices).
+        say(f"factorising L - sigma M ({n} vertices)")
         with threadpool_limits(limits=_factor_threads(threads)):
             fac = factorize(A, backend=backend)
         info["backend"] = fac.backend
         info["factor_seconds"] = time.perf_counter() - t1
+        say(f"{method} eigensolve, {k} pairs")
         with threadpool_limits(limits=threads):
             if method == "arpack":
                 lam, phi = _arpack(L, M, k, sigma, fac, tol, seed, labels, info, maxiter)
@@ -120,6 +126,7 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
     # Residuals cannot see a missing copy of a repeated eigenvalue: count them.
     from .completeness import complete_pairs
 
+    say("counting eigenvalues (completeness check)")
     with threadpool_limits(limits=threads):
         lam, phi, check = complete_pairs(L, M, lam, phi, solve=None if fac is None else fac.solve,
                                          sigma=sigma, tol=tol, seed=seed)
