@@ -87,12 +87,13 @@ def test_green_columns_are_cached_per_vertex():
     cons, _ = _problem(V, F, count=20)
     ex.solve(V, cons, None, mode="soft", weight=10.0)
     first = ex.solves
-    # New target values on the same vertices: no new solve at all.
+    # New target values on the same vertices: no new Green's function; soft
+    # constraints cost one single-column solve, the single relief's
+    # arithmetic (so that tune equals relief bit for bit, issue 25).
     cons2 = _constraints(cons.vertices, cons.depth * 0.5)
     _, info = ex.solve(V, cons2, None, mode="soft", weight=5.0)
-    assert ex.solves == first and info["new_columns"] == 0
-    # A set sharing half its vertices: Green's functions only for the new half
-    # (plus, with resolve, the second block for the new set).
+    assert ex.solves == first + 1 and info["new_columns"] == 0
+    # A set sharing half its vertices: Green's functions only for the new half.
     C3 = np.unique(np.r_[cons.vertices[:10], cons.vertices[-2:],
                          np.setdiff1d(np.arange(40, 50), cons.vertices)])
     _, info = ex.solve(V, _constraints(C3, V[C3, 2] * 0.2), None, mode="hard", weight=1.0)
