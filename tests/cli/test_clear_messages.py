@@ -80,3 +80,16 @@ def test_relief_prints_a_short_summary_unless_verbose(tmp_path, capsys):
     assert any(line.startswith("solver:") for line in out)
     assert main(["relief", str(src), "-o", str(tmp_path / "r.stl"), "--k", "8", "--verbose"]) == 0
     assert len(capsys.readouterr().out.strip().splitlines()) > 30
+
+
+def test_width_is_the_plate_in_both_reliefs(tmp_path):
+    # basrelief --width 100 --base 2 made a 104.3 mm plate (outline + margin)
+    import spectral_relief as sr
+
+    V, F = icosphere(3)
+    src = save(Mesh(V * [1.0, 0.6, 0.4], F), tmp_path / "blob.ply")
+    for cmd in ("basrelief", "relief"):
+        out = tmp_path / f"{cmd}.stl"
+        assert main([cmd, str(src), "-o", str(out), "--width", "100", "--base", "2"]) == 0
+        ext = np.ptp(sr.load(out).vertices, axis=0)
+        assert max(ext[0], ext[1]) == pytest.approx(100.0, rel=1e-6), (cmd, ext)
