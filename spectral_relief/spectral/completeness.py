@@ -13,12 +13,16 @@ of the 11-fold l = 5 cluster) is replaced by 41.96.
 shift ``s`` just above the last one returned: by Sylvester's law of inertia
 the count is the number of negative pivots of an ``L D L^T`` factorisation
 of ``L - s M`` (:func:`spectral_relief.operators.backends.inertia`), which no
-cluster can fool.  On meshes above ``INERTIA_MAX_N`` vertices that
-factorisation costs more than the eigensolve (CHOLMOD's simplicial
-``L D L^T`` has no BLAS-3: 23 s at 556k vertices against 3.4 s for the
-supernodal ``L L^T``), and a deflated shift-invert probe on the M-orthogonal
-complement of the returned vectors, from a fresh random start, looks for an
-eigenvalue below the last one instead.  A miss is repaired by the same
+cluster can fool.  Its cost grows faster than the eigensolve's (CHOLMOD's
+simplicial ``L D L^T`` has no BLAS-3; one thread, one count: 0.08 s at 10k
+vertices against a 0.5 s eigensolve, 0.4-1.0 s at 41k against 3-4 s, about
+10 s at 164k against 18-24 s, 23 s at 556k where the supernodal ``L L^T``
+takes 3.4 s), so above ``INERTIA_MAX_N`` vertices a deflated shift-invert
+probe on the M-orthogonal complement of the returned vectors, from a fresh
+random start and with the eigensolver's factor, looks for an eigenvalue
+below the last one instead: a cluster cannot hide from it (one copy is
+enough to see a miss), only a start vector exactly orthogonal to the missing
+eigenvector could.  A miss is repaired by the same
 deflated solve (the missing pairs are the lowest of the complement), and the
 count is taken again; a miss that stays is a :class:`SolverError`.
 """
@@ -34,8 +38,9 @@ from ..errors import SolverError
 
 __all__ = ["complete_pairs", "INERTIA_MAX_N"]
 
-INERTIA_MAX_N = 200_000  # above this the L D L^T count costs more than it is worth (see above)
-_ROUNDS = 3
+INERTIA_MAX_N = 60_000  # above this the L D L^T count costs more than it is worth (see above)
+_ROUNDS = 8  # a repair by single-vector ARPACK can miss copies among the missing, too
+_PROBE_TOL = 1e-4
 
 
 def complete_pairs(L, M, lam: np.ndarray, phi: np.ndarray, *, solve, sigma: float, tol: float,
@@ -57,7 +62,8 @@ def complete_pairs(L, M, lam: np.ndarray, phi: np.ndarray, *, solve, sigma: floa
         The factor's shift.
     tol : float
         The eigensolver's tolerance; eigenvalues closer than
-        ``max(1e-6, 100 tol)`` relative to the last one count as ties.
+        ``max(1e-6, 100 tol)`` relative to the last one count as ties (the
+        probe: ``1e-4``).
     seed : int
         Seed of the probe's start vector.
     count : {"auto", "inertia", "probe"}
@@ -102,11 +108,20 @@ def complete_pairs(L, M, lam: np.ndarray, phi: np.ndarray, *, solve, sigma: floa
             what = "some" if missing is None else str(missing)
             raise SolverError(f"the eigensolver missed {what} of the lowest {k} eigenpairs and "
                               f"{rnd} repairs did not find them; raise maxiter or use method='dense'")
-        # Exactly the missing count: asking for more converges copies of the
-        # next cluster too, 2-4x the time (measured on the 40k icosphere).
-        want = min(n - k - 1, missing or 2)
+        # Exactly the missing count (the probe: one): asking for more converges
+        # copies of the next cluster too, 2-4x the time (the 40k icosphere).
+        want = min(n - k - 1, missing or 1)
         if want < 1:
             break
+        if count == "probe":
+            # The lowest eigenvalue of the complement, roughly: its Ritz value
+            # is an upper bound, so one below the last eigenvalue proves a
+            # miss.  To 1e-4 it costs about one restart (2.3 s at 164k
+            # vertices, 4.6 s to 1e-6 when the cut goes through a cluster),
+            # so the probe's resolution is 1e-4: closer copies count as ties.
+            mu, _ = _deflated(L, M, phi, 1, solve, sigma, seed + 1 + rnd, tol=_PROBE_TOL)
+            if not mu[0] < top - max(gap, _PROBE_TOL * scale):
+                break
         mu, psi = _deflated(L, M, phi, want, solve, sigma, seed + 1 + rnd, tol=min(tol, 1e-10))
         new = mu < top - gap  # eigenvalues below the last one that the basis lacks
         if count == "probe" and not new.any():
