@@ -27,8 +27,9 @@ if TYPE_CHECKING:
 @click.option("--render", "render_png", type=click.Path(dir_okay=False, path_type=str),
               default=None, help="Also write a before/after render (PNG).")
 @json_option
-@click.option("-v", "--verbose", is_flag=True,
-              help="Print the full report (every metric); the default is a short summary.")
+@click.option("-v", "--verbose", is_flag=True, hidden=True,
+              help="Print the full report (every metric); the default is a short summary "
+                   "that names this option on its last line.")
 @help_all_option
 def command(mesh, output, surface_out, no_repair, render_png, as_json, verbose, **opts):
     """Turn the 3D scene MESH into a high relief and write it to OUTPUT.

@@ -51,7 +51,8 @@ def test_eigen_on_collapsed_mesh_fails_and_writes_nothing(tmp_path, capsys):
     p.write_bytes(POINT)
     rc = main(["eigen", str(p), "-k", "2", "-o", str(tmp_path / "b.npz")])
     err = capsys.readouterr().err
-    assert rc == 1 and "not M-orthonormal (error 0.5" in err
+    # refused before the solve since issue 25 (the self-check caught it after)
+    assert rc == 1 and "degenerate mesh: all 4 vertices are at one point" in err
     assert sorted(x.name for x in tmp_path.iterdir()) == ["point.obj"]
 
 

@@ -132,9 +132,10 @@ def test_width_and_view_mean_the_same_in_relief_and_basrelief():
     S = rel.surface.vertices
     # (scaled before the depth budget; the clip's new vertices move it by < 0.1 %)
     assert float(np.ptp(S[:, :2], axis=0).max()) == pytest.approx(120.0, rel=1e-3)
-    rows, cols = np.flatnonzero(bas.mask.any(1)), np.flatnonzero(bas.mask.any(0))
-    side = (max(rows[-1] - rows[0], cols[-1] - cols[0]) + 1) * bas.pixel_size
-    assert side == pytest.approx(120.0, rel=1e-9)
+    # --width is the plate's long side in both (relief's plate is its outline;
+    # basrelief's holds the outline and its margin; issue 25)
+    plate = (max(bas.height.shape) - 1) * bas.pixel_size
+    assert plate == pytest.approx(120.0, rel=1e-9)
     # "1,0,0" points from the object toward the eye: the viewer is on +x and
     # sees the bump, which is the nearest point to it in both reliefs.
     eye = rel.rotation @ np.array([1.0, 0.0, 0.0])
