@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import emit, json_option
+from .common import emit, json_option, progress_enabled
 
 
 @click.command("eigen")
@@ -38,6 +38,7 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
 
     from ..meshio.io import load
     from ..meshio.outputs import IMAGE_EXTS, check_output
+    from ..meshops.description import check_surface
     from ..operators.laplacian import laplacian as operators
     from ..operators.memory import estimate_eigen, require
     from .selfcheck import check_eigenpairs, check_foreground
@@ -48,11 +49,16 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     if render:
         check_output(render, IMAGE_EXTS, option="--render")
     m = load(mesh)
+    check_surface(m.vertices, m.faces, name=mesh)
     require(estimate_eigen(m.n_vertices, k=k, method=method), what=f"{mesh}: eigen -k {k}",
             hint="ask for fewer eigenpairs or decimate the mesh (spectral-relief clean --decimate)")
     t0 = time.perf_counter()
+    say = None
+    if progress_enabled():  # a terminal: say what the solver is doing, with the time so far
+        say = lambda stage: click.echo(f"eigen: {time.perf_counter() - t0:6.1f} s  {stage} ...",  # noqa: E731
+                                       err=True)
     B = compute_basis(m.vertices, m.faces, k, laplacian=laplacian, sigma=sigma, tol=tol, seed=seed,
-                      backend=backend, method=method, cache=True if cache else None)
+                      backend=backend, method=method, cache=True if cache else None, progress=say)
     seconds = time.perf_counter() - t0
     used = np.zeros(m.n_vertices, bool)
     used[m.faces.reshape(-1)] = True
