@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["edge_gradients", "compress_magnitude", "compress_field", "unsharp", "normals"]
+__all__ = ["edge_gradients", "compress_magnitude", "compress_field", "unsharp", "normals",
+           "compressed_gradients"]
 
 
 def edge_gradients(h: np.ndarray, mask: np.ndarray, *, pixel_size: float = 1.0):
@@ -124,3 +125,52 @@ def normals(h: np.ndarray, mask: np.ndarray, pixel_size: float):
     ny = -gy[:, :-1][ok[:-1, :-1]]
     N = np.stack([nx, ny, np.ones_like(nx)], axis=1)
     return N / np.linalg.norm(N, axis=1, keepdims=True), ok
+
+
+def compressed_gradients(h: np.ndarray, mask: np.ndarray, *, pixel_size: float, alpha: float,
+                         silhouette: float, detail_strength: float = 0.0,
+                         detail_radius: float = 4.0):
+    """Weyrich et al.'s gradient field of a height map: silhouettes cut, magnitudes
+    compressed, detail sharpened (the bas relief's field, before reintegration).
+
+    Parameters
+    ----------
+    h : (H, W) float array
+        Height (larger = nearer the viewer), in the units of ``pixel_size``.
+    mask : (H, W) bool array
+        Object pixels.
+    pixel_size : float
+        Grid spacing (> 0), so that gradients are slopes.
+    alpha : float
+        Compression strength of ``C(x) = log(1 + alpha x) / alpha`` (>= 0; 0: none).
+    silhouette : float
+        Slopes steeper than this are depth discontinuities: set to 0.
+    detail_strength, detail_radius : float
+        Unsharp masking of the compressed field (:func:`unsharp`); strength 0: none.
+
+    Returns
+    -------
+    gx : (H, W - 1) float array
+    gy : (H - 1, W) float array
+        The compressed field on the pixel edges (0 outside the mask and on cut edges).
+    vx, vy : bool arrays of the same shapes
+        Edges with both pixels in the mask.
+    cx, cy : bool arrays of the same shapes
+        The cut (silhouette) edges.
+    sx, sy : float arrays of the same shapes
+        The sign of the input slope on the cut edges (0 elsewhere): which side
+        of a discontinuity was in front.
+    """
+    gx, gy, vx, vy = edge_gradients(h, mask, pixel_size=pixel_size)
+    cx = vx & (np.abs(gx) > silhouette)
+    cy = vy & (np.abs(gy) > silhouette)
+    sx = np.where(cx, np.sign(gx), 0.0)
+    sy = np.where(cy, np.sign(gy), 0.0)
+    gx = np.where(cx, 0.0, gx)
+    gy = np.where(cy, 0.0, gy)
+    # Magnitude compression, directions kept (Weyrich et al. 2007, sec. 4).
+    gx, gy = compress_field(gx, gy, vx & ~cx, vy & ~cy, alpha)
+    if detail_strength > 0:
+        gx = unsharp(gx, vx & ~cx, strength=detail_strength, radius=detail_radius)
+        gy = unsharp(gy, vy & ~cy, strength=detail_strength, radius=detail_radius)
+    return gx, gy, vx, vy, cx, cy, sx, sy

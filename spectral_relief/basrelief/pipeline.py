@@ -27,7 +27,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import MeshError, ParameterError
-from .gradients import compress_field, edge_gradients, normals, unsharp
+from .gradients import compressed_gradients, normals
 from .params import BasReliefParams, BasReliefResult
 from .poisson import divergence_rhs, poisson_solve
 
@@ -100,24 +100,14 @@ def bas_relief_from_depth(depth, mask=None, *, params: BasReliefParams | None = 
             f"the scene is flat seen from this view: its depth range is {seen_range:.3g}, below "
             f"{FLAT_TOL:g} of its size ({outline_pixels * pixel_size:.6g}); a bas relief would "
             "only magnify rounding: choose a view from the side (--view)")
-    gx, gy, vx, vy = edge_gradients(h_in, mask, pixel_size=pixel_size)
-    # Silhouettes: edges steeper than the threshold become flat steps.
-    cx = vx & (np.abs(gx) > params.silhouette)
-    cy = vy & (np.abs(gy) > params.silhouette)
-    gx = np.where(cx, 0.0, gx)
-    gy = np.where(cy, 0.0, gy)
+    # Silhouettes become flat steps; magnitudes compressed, directions kept.
+    gx, gy, vx, vy, cx, cy, _, _ = compressed_gradients(
+        h_in, mask, pixel_size=pixel_size, alpha=params.alpha, silhouette=params.silhouette,
+        detail_strength=params.detail_strength, detail_radius=params.detail_radius)
     clipped_px = np.zeros(mask.shape, bool)
     clipped_px[:, :-1] |= cx
     clipped_px[:-1, :] |= cy
     silhouette_fraction = float(np.count_nonzero(clipped_px & mask) / np.count_nonzero(mask))
-
-    # Magnitude compression, directions kept (Weyrich et al. 2007, sec. 4).
-    gx, gy = compress_field(gx, gy, vx & ~cx, vy & ~cy, params.alpha)
-
-    if params.detail_strength > 0:
-        gx = unsharp(gx, vx & ~cx, strength=params.detail_strength, radius=params.detail_radius)
-        gy = unsharp(gy, vy & ~cy, strength=params.detail_strength, radius=params.detail_radius)
-
     b = divergence_rhs(gx, gy)
     method = "multigrid" if params.solver == "auto" else params.solver
     h, info = poisson_solve(mask, b, method=method, tol=params.solver_tol)

@@ -65,34 +65,54 @@ _OPTIONS = [
                        help="The side the viewer stands on: auto (the axis of least extent, the side "
                             "showing more surface), front|back|left|right|top|bottom, or X,Y,Z "
                             "pointing from the object toward the eye (as in render --view)."), False),
+    (("--method",), dict(type=click.Choice(["envelope", "seed"]), default=D["method"],
+                         show_default=True,
+                         help="envelope: the bas relief's gradient compression of the visible "
+                              "envelope, scaled to the full --depth, hidden surface rebuilt behind "
+                              "it; seed: the seed's k-means attenuation and reconstruction (the "
+                              "options marked 'seed')."), False),
+    (("--alpha",), dict(type=float, default=D["alpha"], show_default=True,
+                        help="envelope: slope compression log(1 + alpha x) / alpha (0: none)."),
+     False),
+    (("--silhouette",), dict(type=float, default=D["silhouette"], show_default=True,
+                             help="envelope: slopes above this are depth discontinuities, cut."),
+     False),
+    (("--gap",), dict(type=float, default=D["gap"], show_default=True,
+                      help="envelope: step kept where one part covers another across a depth "
+                           "gap, as a share of the depth, in [0, 0.5]; continuous contact gets "
+                           "none."), False),
+    (("--envelope-resolution",), dict(type=int, default=D["envelope_resolution"],
+                                      show_default=True,
+                                      help="envelope: grid points on the long side of the front "
+                                           "map."), True),
     (("--k",), dict(type=int, default=D["k"], show_default=True,
-                    help="Attenuation points (k-means clusters), each pulled to --beta of its "
-                         "depth: more points pull more of the surface toward the plane. Without "
-                         "--depth the relief can stay as deep as the input where few points fall; "
-                         "--depth sets the depth."), False),
+                    help="seed: attenuation points (k-means clusters), each pulled to --beta of "
+                         "its depth: more points pull more of the surface toward the plane. "
+                         "Without --depth the relief can stay as deep as the input where few "
+                         "points fall; --depth sets the depth."), False),
     (("--beta",), dict(default=str(D["beta"]), show_default=True, callback=_beta,
-                       help="Depth scale of the attenuation points (> 0); one value or k values "
-                            "a,b,..."), False),
+                       help="seed: depth scale of the attenuation points (> 0); one value or k values "
+                            "a,b,..."), True),
     (("--constraints",), dict(type=click.Choice(["soft", "hard"]), default=D["constraints"],
                               show_default=True,
-                              help="soft: attenuation points pulled with --weight (the seed's "
+                              help="seed: soft: attenuation points pulled with --weight (the seed's "
                                    "energy, no dimples); hard: pinned exactly (the seed's literal "
-                                   "option; leaves a pinhole dimple at each point)."), False),
+                                   "option; leaves a pinhole dimple at each point)."), True),
     (("--weight",), dict(type=float, default=D["weight"], show_default=True,
-                         help="Weight of soft constraints (> 0)."), False),
+                         help="seed: weight of soft constraints (> 0)."), True),
     (("--detail",), dict(type=float, default=D["detail"], show_default=True,
-                         help="Scale of the detail layer the depth budget keeps (1 = the seed: full "
-                              "depth; below 1 softens scan texture)."), False),
+                         help="seed: scale of the detail layer the depth budget keeps (1 = the seed: full "
+                              "depth; below 1 softens scan texture)."), True),
     (("--denoise",), dict(type=float, default=D["denoise"], show_default=True,
-                          help="Smooth scan noise out of the depth before the reconstruction, over "
-                               "this many edge lengths (0: off)."), False),
+                          help="seed: smooth scan noise out of the depth before the reconstruction, over "
+                               "this many edge lengths (0: off)."), True),
     (("--connect",), dict(type=click.Choice(["push", "none", "nearest", "order"]),
                           default=D["connect"], show_default=True,
-                          help="Separate parts: push moves a part forward as a whole until it is "
+                          help="seed: separate parts: push moves a part forward as a whole until it is "
                                "in front of the parts it overlaps in the view; nearest ties each "
                                "to its nearest parts; order keeps overlapping parts in order with "
                                "pseudo-edges (bending them); none solves them on their own."),
-     False),
+     True),
     (("--plane-offset",), dict(type=float, default=D["plane_offset"], show_default=True,
                                help="Move the relief plane into the scene, as a share of the "
                                     "visible depth range, in [0, 1); what lies behind is cut off."),
@@ -100,7 +120,7 @@ _OPTIONS = [
     (("--no-perspective",), dict(is_flag=True, help="No forced perspective."), False),
     (("--solver",), dict(type=click.Choice(["auto", "exact", "direct", "spectral"]),
                          default=D["solver"], show_default=True,
-                         help="Reconstruction: exact (one factorisation, exact hard or soft "
+                         help="seed: reconstruction: exact (one factorisation, exact hard or soft "
                               "constraints), direct, spectral (truncated basis; its options in "
                               "--help-all); auto: exact when it fits in memory."), False),
     # advanced
@@ -115,21 +135,23 @@ _OPTIONS = [
                                        help="Without --vanishing: how much the back of the scene "
                                             "shrinks, in (0, 1)."), True),
     (("--clearance",), dict(type=float, default=D["clearance"], show_default=True,
-                            help="--connect push or order: least gap between overlapping parts, "
-                                 "as a share of the depth."), True),
+                            help="seed --connect push or order: least gap between overlapping "
+                                 "parts; both methods: how far --keep-hidden moves hidden surface "
+                                 "behind the visible one; a share of the depth."), True),
     (("--pseudo-weight",), dict(type=float, default=D["pseudo_weight"], show_default=True,
-                                help="Weight of the pseudo-edges between parts."), True),
+                                help="seed: weight of the pseudo-edges between parts."), True),
     (("--solid-resolution",), dict(type=int, default=D["solid_resolution"], show_default=True,
                                    help="Grid points on the long side of the solid's top."), True),
     (("--laplacian",), dict(type=click.Choice(["uniform", "cotan"]), default=D["laplacian"],
-                            show_default=True, help="Operator of the differential coordinates."),
+                            show_default=True, help="seed: operator of the differential coordinates."),
      True),
-    (("--seed",), dict(type=int, default=D["seed"], show_default=True, help="Seed of k-means."),
+    (("--seed",), dict(type=int, default=D["seed"], show_default=True, help="seed: seed of k-means."),
      True),
     (("--backend",), dict(type=click.Choice(["auto", "cholmod", "superlu"]), default=D["backend"],
-                          show_default=True, help="Sparse direct solver."), True),
+                          show_default=True, help="Sparse direct solver (the seed's reconstruction, the envelope's hidden "
+                                    "rebuild)."), True),
     (("--no-reseat",), dict(is_flag=True,
-                            help="Clip the reconstruction as it is, even where it sinks visible "
+                            help="seed: clip the reconstruction as it is, even where it sinks visible "
                                  "parts behind the plane."), True),
     (("--keep-hidden/--no-keep-hidden",), dict(
         default=D["keep_hidden"], show_default=True,
@@ -137,31 +159,31 @@ _OPTIONS = [
              "behind it, along the viewer's rays; --no-keep-hidden leaves the folds "
              "(docs/quality.md)."), True),
     (("--basis-size",), dict(type=int, default=D["basis_size"], show_default=True,
-                             help="Spectral solver: basis vectors m."), True),
+                             help="seed, spectral solver: basis vectors m."), True),
     (("--spectral-compression",), dict(type=float, default=D["spectral_compression"],
                                        show_default=True,
-                                       help="Spectral solver: flatten the low frequencies of the "
+                                       help="seed, spectral solver: flatten the low frequencies of the "
                                             "depth by up to this share, in [0, 1]."), True),
     (("--basis", "basis_kind"), dict(type=click.Choice(["auto", "exact", "proxy"]),
                                      default=D["basis"], show_default=True,
-                                     help="Spectral solver: the mesh's own eigenbasis or one "
+                                     help="seed, spectral solver: the mesh's own eigenbasis or one "
                                           "lifted from a decimated proxy (auto: exact up to "
                                           "60,000 vertices)."), True),
     (("--proxy-vertices",), dict(type=int, default=D["proxy_vertices"], show_default=True,
-                                 help="Spectral solver: vertices of the proxy."), True),
+                                 help="seed, spectral solver: vertices of the proxy."), True),
     (("--proxy-method",), dict(type=click.Choice(["clustering", "clustering+quadric", "quadric"]),
                                default=D["proxy_method"], show_default=True,
-                               help="Spectral solver: decimation of the proxy."), True),
+                               help="seed, spectral solver: decimation of the proxy."), True),
     (("--refine",), dict(type=int, default=None,
-                         help="Spectral solver: cycles of exact patch solves after the basis "
+                         help="seed, spectral solver: cycles of exact patch solves after the basis "
                               "solve (default 2 with an exact basis, 0 with a proxy)."), True),
     (("--refine-patch",), dict(type=float, default=D["refine_patch"], show_default=True,
-                               help="Spectral solver: vertices per refinement patch, in multiples "
+                               help="seed, spectral solver: vertices per refinement patch, in multiples "
                                     "of n / m."), True),
 ]
 
 # Options a session fixes (tune takes them on its command line only).
-FIXED_ONLY = {"--viewpoint", "--vanishing", "--perspective-strength", "--laplacian", "--solver",
+FIXED_ONLY = {"--method", "--viewpoint", "--vanishing", "--perspective-strength", "--laplacian", "--solver",
               "--basis", "--proxy-vertices", "--proxy-method", "--no-perspective", "--view"}
 
 

@@ -84,7 +84,7 @@ changes it. Keys (dashes may replace underscores): {keys}; and output (a
 path; default: --output with {{i}} replaced by the line's number). Blank lines
 and lines starting with # are skipped. A bad line prints a JSON line with
 "error" and the session goes on; the exit status is then 1. The other
-options (view, perspective, laplacian, solver, basis) are fixed for the
+options (method, view, perspective, laplacian, solver, basis) are fixed for the
 session: give them on the command line. With the default solver a line's
 surface equals what relief writes with the same options."""
 

@@ -14,7 +14,8 @@ from .attenuation import Attenuation, cluster_xy, migrate
 from .parts import nearest_component_pairs
 
 __all__ = ["Constraints", "PseudoEdges", "attenuation_constraints", "anchor_lost_parts",
-           "nearest_pseudo_edges", "order_pseudo_edges", "push_parts_forward"]
+           "nearest_pseudo_edges", "order_pseudo_edges", "push_parts_forward", "depth_ratio",
+           "no_constraints"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,7 +117,15 @@ def attenuation_constraints(Vs: np.ndarray, vis: np.ndarray, part: np.ndarray, n
     return Constraints(attenuation=att, vertices=C, depth=C_depth, extra=extra_v), labels
 
 
-def _depth_ratio(Vs: np.ndarray, cons: Constraints, diag: float) -> float:
+def no_constraints() -> Constraints:
+    """No constraint at all (a method without attenuation points: the envelope)."""
+    e_i, e_f = np.zeros(0, np.int64), np.zeros(0)
+    att = Attenuation(clusters=e_i, vertices=e_i, depth=e_f, mean_visible_depth=e_f, g=e_f,
+                      f=e_f, beta=e_f, new_depth=e_f)
+    return Constraints(attenuation=att, vertices=e_i, depth=e_f, extra=e_i)
+
+
+def depth_ratio(Vs: np.ndarray, cons: Constraints, diag: float) -> float:
     """The migration's typical depth scale: median target over original depth, in [0, 1]."""
     zs = Vs[cons.vertices, 2]
     r = float(np.median(cons.depth / np.maximum(zs, 1e-12 * diag)))
@@ -130,7 +139,7 @@ def nearest_pseudo_edges(Vs: np.ndarray, part: np.ndarray, cons: Constraints, *,
     if pairs is None:
         pairs = nearest_component_pairs(Vs, part)
     offsets = Vs[pairs[:, 0]] - Vs[pairs[:, 1]]
-    offsets[:, 2] *= _depth_ratio(Vs, cons, diag)
+    offsets[:, 2] *= depth_ratio(Vs, cons, diag)
     return PseudoEdges(pairs=pairs, offsets=offsets, weight=float(weight), kind="nearest")
 
 
@@ -202,7 +211,7 @@ def order_pseudo_edges(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np
         overlap = overlap_pairs(Vs, Fs, vis, part, viewpoint, diag=diag)
     if not len(overlap):
         return near
-    ratio = _depth_ratio(Vs, cons, diag)
+    ratio = depth_ratio(Vs, cons, diag)
     zvis = Vs[vis, 2]
     min_gap = clearance * float(zvis.max() - zvis.min()) * ratio
     off = Vs[overlap[:, 0]] - Vs[overlap[:, 1]]

@@ -13,7 +13,7 @@ __all__ = ["ReliefParams", "SESSION_FIELDS", "SPECTRAL_FIELDS"]
 
 # Fields a session can change without preparing the scene again.
 SESSION_FIELDS = frozenset({
-    "k", "beta", "depth", "plane_offset", "weight", "seed", "width", "base",
+    "alpha", "silhouette", "gap", "envelope_resolution", "k", "beta", "depth", "plane_offset", "weight", "seed", "width", "base",
     "solid_resolution", "detail_scale", "detail", "denoise", "connect", "pseudo_weight",
     "clearance", "constraints", "reseat", "keep_hidden", "backend",
     "basis_size", "spectral_compression", "refine", "refine_patch"})
@@ -22,6 +22,7 @@ SPECTRAL_FIELDS = ("basis_size", "spectral_compression", "basis", "proxy_vertice
                    "proxy_method", "refine", "refine_patch")
 
 _CHOICES = {
+    "method": ("envelope", "seed"),
     "laplacian": ("uniform", "cotan"),
     "constraints": ("hard", "soft"),
     "connect": ("push", "none", "nearest", "order"),
@@ -49,17 +50,50 @@ class ReliefParams:
     Every instance is valid: the constructor (and so ``dataclasses.replace``)
     checks each field and raises :class:`ParameterError` naming the first bad one.
 
+    Two methods share the frame, the forced perspective, the depth budget's
+    units and the finishing stages (hidden kept behind, snap, clip at the
+    plane, the solid); the fields after ``method`` up to ``k`` are the
+    envelope's own, ``k`` to ``solver`` (and the spectral knobs) the seed's.
+
     Attributes
     ----------
+    method : {"envelope", "seed"}, default "envelope"
+        ``envelope`` (:mod:`spectral_relief.relief.envelope`): the visible
+        surface is the bas relief's gradient compression of the scene's front
+        envelope, scaled to the full ``depth``, the hidden surface rebuilt
+        behind it from its differential coordinates; x and y are the forced
+        perspective's exactly.  Measured with reliefcheck on the shared scans
+        (issue 24, ``--width 120 --depth 8 --base 2``): no lumps or plates, and
+        appearance 0.42-0.60 where the seed gave 0.31-0.55.  ``seed``:
+        DESIGN.md 4, k-means attenuation points pulled toward the plane and
+        the reconstruction from differential coordinates, then the
+        detail-keeping depth compression.  Fixed for a session.
+    alpha : float, default 2.0
+        Envelope: slope compression ``log(1 + alpha x) / alpha`` of the front
+        map's gradients (>= 0; 0: none; the bas relief's ``alpha``).  Slopes
+        are dimensionless (depth over x-y distance).
+    silhouette : float, default 5.0
+        Envelope: slopes above this are depth discontinuities (> 0): they are
+        cut, so what lies behind a part across a gap melts up to it (the bas
+        relief's ``silhouette``).
+    gap : float, default 0.02
+        Envelope: the step kept across a depth discontinuity, as a share of
+        the depth (in [0, 0.5]), in the direction of the input's step, so a
+        part that covers another across a depth gap stands out in front of
+        it; parts in continuous contact (no discontinuity) get no step.
+    envelope_resolution : int, default 800
+        Envelope: grid points on the long side of the front map (>= 16).
+        Detail finer than a grid cell is kept per vertex (its depth minus the
+        map, scaled by the compression ratio).
     k : int, default 64
-        Number of k-means clusters, hence of attenuation points (>= 1, at
+        Seed: number of k-means clusters, hence of attenuation points (>= 1, at
         most the number of visible vertices).  Each point is pulled to
         ``beta`` of its depth (less for flat clusters); the reconstruction
         spreads the pull, so more points pull more of the surface toward the
         plane.  Without ``depth`` the relief can still be as deep as the input
         where few points fall (see ``depth``).
     beta : float or sequence of k floats, default 0.1
-        Depth scale of the attenuation points (> 0), per cluster when a
+        Seed: depth scale of the attenuation points (> 0), per cluster when a
         sequence (seed: ``s_i = [1, 1, beta_i]``).
     view : str or (3,) floats, default "auto"
         The side the viewer stands on, in the input's coordinates
@@ -96,13 +130,13 @@ class ReliefParams:
         Thickness of the backing plate of the printable solid (> 0), in the
         output's units.  None: no solid.
     laplacian : {"uniform", "cotan"}, default "uniform"
-        Operator of the differential coordinates (the seed uses uniform).
+        Seed: operator of the differential coordinates (the seed uses uniform).
     constraints : {"soft", "hard"}, default "soft"
-        ``soft``: the seed's energy (eq. 12), the attenuation points pulled
+        Seed: ``soft``: the seed's energy (eq. 12), the attenuation points pulled
         with weight ``weight``; ``hard``: pinned exactly (the seed's literal
         option, which leaves pinhole dimples around each point).
     weight : float, default 10.0
-        Weight ``w`` of soft constraints (> 0).  Lower keeps more of each
+        Seed: weight ``w`` of soft constraints (> 0).  Lower keeps more of each
         connected surface's shape and leaves more of the flattening to the
         depth budget, but a separate part's translation is not resisted by any
         shape, so at low weight parts slide against each other: measured with
@@ -112,7 +146,7 @@ class ReliefParams:
         kept only 34 % of its visible vertices visible (w = 10: 100 %); see
         docs/quality.md.
     connect : {"push", "none", "nearest", "order"}, default "push"
-        Scenes of several parts (a single part is not affected).  ``push``
+        Seed: scenes of several parts (a single part is not affected).  ``push``
         moves each part forward as a whole, after the reconstruction, until
         it is at least ``clearance`` in front of the parts it overlaps in the
         view (:func:`~spectral_relief.relief.constraints.push_parts_forward`;
@@ -123,29 +157,30 @@ class ReliefParams:
         a gap of at least ``clearance`` (see docs/quality.md for what it does
         and does not yet achieve); ``none``: parts are solved on their own.
     pseudo_weight : float, default 1.0
-        Weight of the pseudo-edges (> 0).
+        Seed: weight of the pseudo-edges (> 0).
     clearance : float, default 0.02
-        With ``connect="push"`` or ``"order"``: least gap between overlapping parts, as a
-        fraction of the relief's depth (>= 0).
+        Seed with ``connect="push"`` or ``"order"``: least gap between overlapping parts, as a
+        fraction of the relief's depth (>= 0).  Both methods: the gap behind the
+        visible surface to which ``keep_hidden`` moves hidden vertices.
     detail : float, default 1.0
-        Scale of the detail layer kept by the depth budget (> 0; 1 = the
+        Seed: scale of the detail layer kept by the depth budget (> 0; 1 = the
         seed: the detail keeps its full depth).
     denoise : float, default 1.0
-        Spectral denoising of the differential coordinates before the
+        Seed: spectral denoising of the differential coordinates before the
         reconstruction, as a smoothing length in median edge lengths
         (>= 0; 0 = none): a heat filter ``exp(-t L)`` on the detail band, so
         that scan noise is not carried into the relief.
     seed : int, default 0
-        Seed of k-means.
+        Seed: seed of k-means.
     visibility_tol : float, default 1e-4
         Visibility tolerance, a fraction of the bounding-box diagonal.
     detail_scale : float, default 0.02
-        Depth compression: features smaller than this fraction of the
+        Seed's depth compression: features smaller than this fraction of the
         bounding-box diagonal count as detail.
     solid_resolution : int, default 512
         Grid points on the long side of the solid's relief surface (>= 8).
     reseat : bool, default True
-        With ``plane_offset`` 0, translate the reconstructed relief along z so
+        Seed: with ``plane_offset`` 0, translate the reconstructed relief along z so
         that its deepest visible vertex lies on the plane again (the
         reconstruction can sink hollows behind the plane, which the clip would
         cut out as holes).  False: clip as reconstructed (the seed's reading).
@@ -160,16 +195,16 @@ class ReliefParams:
         can be left one grid cell wide: the solids of the teapot and spot
         (auto view) get 6 and 1 needles (docs/quality.md).
     backend : {"auto", "cholmod", "superlu"}, default "auto"
-        Sparse direct solver.
+        Sparse direct solver (the seed's reconstruction, the envelope's hidden rebuild).
     solver : {"auto", "exact", "direct", "spectral"}, default "auto"
-        The reconstruction (:mod:`spectral_relief.relief.solvers`): ``exact``
+        Seed: the reconstruction (:mod:`spectral_relief.relief.solvers`): ``exact``
         (one factorisation of the grounded operator, hard and soft
         constraints through the constrained vertices' Green's functions),
         ``direct`` (a factorisation of the constrained system per solve),
         ``spectral`` (a truncated spectral basis; the knobs below).  ``auto``:
         ``exact`` when its factorisation fits in memory, else ``spectral``.
     basis_size, spectral_compression, basis, proxy_vertices, proxy_method, refine, refine_patch
-        Spectral solver only; see docs/solvers.md.  ``basis_size`` (default
+        Seed, spectral solver only; see docs/solvers.md.  ``basis_size`` (default
         300) basis vectors; ``spectral_compression`` in [0, 1] flattens the
         low frequencies of the depth; ``basis`` ``auto|exact|proxy`` (auto:
         exact up to 60,000 vertices); ``proxy_vertices`` (>= 100) and
@@ -178,6 +213,11 @@ class ReliefParams:
         vertices per patch in multiples of n / basis_size.
     """
 
+    method: str = "envelope"
+    alpha: float = 2.0
+    silhouette: float = 5.0
+    gap: float = 0.02
+    envelope_resolution: int = 800
     k: int = 64
     beta: float | Sequence[float] = 0.1
     view: str | Sequence[float] = "auto"
@@ -263,6 +303,14 @@ class ReliefParams:
         if s > 0 and self.solver not in ("spectral", "auto"):
             raise ParameterError("spectral_compression needs solver='spectral' (the other solvers "
                                  "have no spectral basis)")
+        if not (_is_number(self.alpha) and self.alpha >= 0):
+            raise ParameterError(f"alpha must be >= 0, got {self.alpha!r}")
+        positive("silhouette")
+        if not (_is_number(self.gap) and 0.0 <= self.gap <= 0.5):
+            raise ParameterError(f"gap must be in [0, 0.5], got {self.gap!r}")
+        if not _is_int(self.envelope_resolution) or self.envelope_resolution < 16:
+            raise ParameterError("envelope_resolution must be an integer >= 16, got "
+                                 f"{self.envelope_resolution!r}")
         if not _is_int(self.solid_resolution) or self.solid_resolution < 8:
             raise ParameterError(f"solid_resolution must be an integer >= 8, got {self.solid_resolution!r}")
 

@@ -108,8 +108,8 @@ def prepare_scene(V, F, *, view="auto", viewpoint=None, perspective: bool = True
     Raises
     ------
     MeshError
-        No faces, no extent, nothing visible, or no depth seen from the view
-        (a flat scene seen face on).
+        No faces, no extent, nothing visible, no depth seen from the view
+        (a flat scene seen face on), or no width (a flat scene seen edge-on).
     ParameterError
         A viewpoint inside the scene, a vanishing point at or in front of it.
     """
@@ -175,6 +175,14 @@ def prepare_scene(V, F, *, view="auto", viewpoint=None, perspective: bool = True
             f"the scene is flat seen from the view {_view_name(view)}: its visible depth range "
             f"is {float(zvis.max() - zvis.min()):.3g}, below {FLAT_TOL:g} of its size "
             f"({size:.6g}); nothing to carve: choose a view from the side (--view)")
+    # A flat figure seen edge-on has depth but no image: its outline is a line.
+    xy = Vp[visible, :2]
+    thin = float((xy.max(0) - xy.min(0)).min())
+    if thin <= FLAT_TOL * size:
+        raise MeshError(
+            f"the scene is flat seen edge-on from the view {_view_name(view)}: its outline is "
+            f"{thin:.3g} wide, below {FLAT_TOL:g} of its size ({size:.6g}); nothing to see: "
+            "choose a view facing it (--view)")
     timings["visibility"] = clock() - t0
 
     # Parts: edge-connected components of the faces (as MeshLab counts them);

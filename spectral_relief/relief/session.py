@@ -11,19 +11,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from functools import partial
 from typing import Callable
 
 import numpy as np
 
 from . import metrics as _m
 from ..errors import ParameterError
-from .constraints import (_depth_ratio, anchor_lost_parts, attenuation_constraints,
-                          nearest_pseudo_edges, order_pseudo_edges, overlap_pairs,
-                          push_parts_forward)
-from .finish import ReliefResult, cut_and_close, physical_scale, reseat
+from .constraints import (nearest_pseudo_edges, no_constraints, order_pseudo_edges,
+                          overlap_pairs)
+from .finish import ReliefResult, cut_and_close, physical_scale
 from .params import SESSION_FIELDS, ReliefParams
 from .scene import denoise_depth, place_plane, prepare_scene
+from .seed import Reconstruction, seed_reconstruction
 from .solvers import DirectSolver, ExactSolver, relief_solver_for
 
 __all__ = ["ReliefSession", "high_relief", "relief_laplacian"]
@@ -96,12 +95,28 @@ class ReliefSession:
         self.timings = dict(sc.timings)
         t0 = clock()
         self._say("operator")
-        self.L = relief_laplacian(sc.deformed, sc.faces, p.laplacian, edges=sc.edges)
+        # The envelope's hidden rebuild uses the uniform Laplacian; the seed's
+        # reconstruction the operator of ``laplacian``.
+        kind = p.laplacian if p.method == "seed" else "uniform"
+        self.L = relief_laplacian(sc.deformed, sc.faces, kind, edges=sc.edges)
         self.timings["operator"] = clock() - t0
+        self.solver = None
+        self.solver_choice = "envelope"
+        self._envelope = None
+        if p.method == "seed":
+            self._setup_seed_solver(V, F, p, cache, space, resolve)
+        self._labels: dict = {}
+        self._denoised: dict = {}
+        self._Lu = None
+        self._nearest = None
+        self._overlap = None
+        self._metric_cache: dict = {}
 
+    def _setup_seed_solver(self, V, F, p: ReliefParams, cache, space, resolve: bool) -> None:
+        sc = self.scene
         name, why = relief_solver_for(sc.sub.size, p)
         self.solver_choice = f"auto: {name} ({why})" if why else name
-        t0 = clock()
+        t0 = time.perf_counter()
         self._say(f"{name} solver")
         if name == "exact":
             self.solver = ExactSolver(self.L, backend=p.backend, resolve=resolve)
@@ -116,13 +131,7 @@ class ReliefSession:
                 V, F, sc.sub, sc.deformed, sc.faces, self.L, laplacian=p.laplacian,
                 basis=p.basis, basis_size=p.basis_size, proxy_vertices=p.proxy_vertices,
                 proxy_method=p.proxy_method, cache=cache, space=space)
-        self.timings["solver_setup"] = clock() - t0
-        self._labels: dict = {}
-        self._denoised: dict = {}
-        self._Lu = None
-        self._nearest = None
-        self._overlap = None
-        self._metric_cache: dict = {}
+        self.timings["solver_setup"] = time.perf_counter() - t0
 
     # -- cached pieces -------------------------------------------------------
     def _deformed(self, length: float) -> np.ndarray:
@@ -205,7 +214,7 @@ class ReliefSession:
         for f in _FIXED:
             if getattr(p, f) != getattr(self.params, f):
                 raise ParameterError(f"{f} differs from the session's; start a new ReliefSession")
-        if self.solver.name == "spectral":
+        if self.solver is not None and self.solver.name == "spectral":
             from threadpoolctl import threadpool_limits
 
             # A spectral re-solve is a chain of small dense steps: on 2 cores
@@ -217,84 +226,45 @@ class ReliefSession:
 
     def _solve(self, p: ReliefParams, metrics: bool) -> ReliefResult:
         sc = self.scene
-        if p.k > sc.nvis:
-            raise ParameterError(f"k = {p.k} is more than the {sc.nvis} visible vertices; lower k")
         say = self._say
         clock = time.perf_counter
         timings = dict(self.timings)
         t_all = clock()
-        shift, Vs, Vin = place_plane(sc, p.plane_offset, self._deformed(p.denoise))
-
-        t0 = clock()
-        say("attenuation")
-        key = (p.k, p.seed)
-        cons, labels = attenuation_constraints(Vs, sc.vis, sc.part, sc.nparts, k=p.k, beta=p.beta,
-                                               seed=p.seed, labels=self._labels.get(key))
-        self._labels[key] = labels
-        pseudo = self._pseudo(p, Vs, cons)
-        timings["attenuation"] = clock() - t0
-
-        t0 = clock()
-        say("reconstruction")
-        extra = {}
-        if self.solver.name == "spectral":
-            extra = {"basis_size": p.basis_size, "refine": p.refine, "refine_patch": p.refine_patch}
-        X, info = self.solver.solve(Vs, cons, pseudo, mode=p.constraints, weight=p.weight, **extra)
-        anchored = 0
-        more = anchor_lost_parts(X, Vs, sc.vis, sc.part, sc.nparts, cons, labels, k=p.k, beta=p.beta)
-        if more is not None:
-            anchored = int(more.vertices.size - cons.vertices.size)
-            cons = more
-            X, info = self.solver.solve(Vs, cons, pseudo, mode=p.constraints, weight=p.weight,
-                                        **extra)
-        if p.connect == "push" and sc.nparts > 1:
-            zvis = Vs[sc.vis, 2]
-            gap = p.clearance * float(zvis.max() - zvis.min()) * _depth_ratio(Vs, cons, sc.diag)
-            X, pushed = push_parts_forward(X, self.overlap, sc.part, sc.nparts, min_gap=gap)
-            info = {**info, "parts_pushed": int(np.count_nonzero(pushed > 0)),
-                    "push_max": float(pushed.max())}
-        timings["reconstruction"] = clock() - t0
-        if not self._resolve and isinstance(self.solver, ExactSolver):
-            # Not kept for re-solves: free the n x r Green's functions (1.1 GB
-            # at 2.2M vertices, 64 columns) before the depth budget and the solid.
-            self.solver.release_columns()
+        if p.method == "seed":
+            st = seed_reconstruction(
+                sc, self.solver, p, timings, say=say, deformed=self._deformed(p.denoise),
+                labels=self._labels, pseudo_edges=self._pseudo, overlap=lambda: self.overlap,
+                release=not self._resolve)
+        else:
+            st = self._envelope_stage(p, timings)
+        Vs, shift = st.Vs, st.shift
         recon_residual = None
         delta = None
         if metrics:
             delta = self.L @ Vs
-            recon_residual = _m.differential_residual(self.L, X, delta)
-
-        lift = 0.0
-        if p.reseat and p.plane_offset == 0.0:
-            X, lift = reseat(X, sc.vis)
-        scale = physical_scale(X, p.width)
-        split, s_max = None, 1.0
-        if self.solver.name == "spectral":
-            split = partial(self.solver.depth_split, t=(p.detail_scale * sc.diag) ** 2,
-                            basis_size=p.basis_size)
-            s_max = 1.0 - float(p.spectral_compression)
+            recon_residual = _m.differential_residual(self.L, st.X, delta)
         Xc, clip, surface, solid, grid, budget = cut_and_close(
-            X, sc.faces, scale=scale, depth=p.depth, detail_scale=p.detail_scale, detail=p.detail,
-            base=p.base, solid_resolution=p.solid_resolution, split=split, s_max=s_max,
-            # With push the parts are already in order with a gap; coupling their bases
-            # at the overlap pairs then dents the front part at each pair (the notches
-            # along the demo torus's rim), so the budget scales each part's own base.
-            couple=None if split is not None or p.connect == "push" else self.overlap,
-            timings=timings, say=say,
-            visible=sc.vis,
-            hidden=(sc.viewpoint - shift, p.clearance, Vs[:, 2], self._uniform_laplacian())
+            st.X, sc.faces, scale=st.scale, depth=p.depth, detail_scale=p.detail_scale,
+            detail=p.detail if p.method == "seed" else 1.0, base=p.base,
+            solid_resolution=p.solid_resolution, split=st.split, s_max=st.s_max,
+            couple=st.couple, timings=timings, say=say, visible=st.visible,
+            hidden=(st.eye, p.clearance, Vs[:, 2], self._uniform_laplacian())
             if p.keep_hidden else None)
-        if self.solver.name == "spectral":
+        if p.method == "seed" and self.solver.name == "spectral":
             budget["spectral_compression"] = float(p.spectral_compression)
 
         t0 = clock()
         from .report import relief_metrics
 
         met = relief_metrics(
-            sc, p, Xc=Xc, Vin=Vin, Vs=Vs, shift=shift, scale=scale, clip=clip, surface=surface,
-            solid=solid, grid=grid, L=self.L, delta=delta, cons=cons, pseudo=pseudo, budget=budget,
-            lift=lift, anchored=anchored, solve_info=info, solver_choice=self.solver_choice,
+            sc, p, Xc=Xc, Vin=st.Vin, Vs=Vs, shift=shift, scale=st.scale, clip=clip,
+            surface=surface, solid=solid, grid=grid, L=self.L, delta=delta, cons=st.cons,
+            pseudo=st.pseudo, budget=budget, lift=st.lift, anchored=st.anchored,
+            solve_info=st.info, solver_choice=self.solver_choice,
             recon_residual=recon_residual, light=not metrics, cache=self._metric_cache)
+        met["method"] = p.method
+        if st.envelope is not None:
+            met["envelope"] = st.envelope
         timings["metrics"] = clock() - t0
         met["timings"] = timings
         met["total_time"] = float(sum(timings.values()))
@@ -303,12 +273,56 @@ class ReliefSession:
         sub = sc.sub
         vertex_map = np.full(sc.n, -1, np.int64)
         vertex_map[sub] = clip.vertex_map
-        att_in = replace(cons.attenuation, vertices=sub[cons.attenuation.vertices])
+        att_in = replace(st.cons.attenuation, vertices=sub[st.cons.attenuation.vertices])
         return ReliefResult(
             surface=surface, solid=solid, rotation=sc.rotation,
-            translation=sc.rotation.T @ shift, scale=scale, visible=sc.visible,
-            attenuation=att_in, constrained=sub[cons.vertices], vertex_map=vertex_map,
+            translation=sc.rotation.T @ shift, scale=st.scale, visible=sc.visible,
+            attenuation=att_in, constrained=sub[st.constrained], vertex_map=vertex_map,
             metrics=met, params=p)
+
+    def _envelope_stage(self, p: ReliefParams, timings: dict) -> Reconstruction:
+        """The envelope method (:func:`~spectral_relief.relief.envelope.envelope_relief`)."""
+        from .envelope import EnvelopeScene, envelope_relief
+
+        sc = self.scene
+        clock = time.perf_counter
+        shift, Vs, Vin = place_plane(sc, 0.0)
+        t0 = clock()
+        self._say("envelope")
+        if self._envelope is None:
+            self._envelope = EnvelopeScene(Vs, sc.faces, self.L, vis_tol=p.visibility_tol,
+                                           backend=p.backend)
+        env = self._envelope
+        # The plane as place_plane puts it, but over what this method sees
+        # (from +z, orthographically): seen vertices behind it would be cut,
+        # and their cut edges would widen the outline past the width.
+        zv = Vs[env.visible, 2]
+        dz = float(zv.min() + p.plane_offset * (zv.max() - zv.min()))
+        shift = shift + [0.0, 0.0, dz]
+        Vs = Vs - [0.0, 0.0, dz]
+        Vin = Vin - [0.0, 0.0, dz]
+        # The size rule is the seed's (physical_scale: the outline of what is in
+        # front of the plane), and what is in front depends on the solve.  The
+        # method is linear in the depth it is given while the budget binds, and
+        # a z scale keeps the set in front: so one solve at the input's outline,
+        # then a scale of z to the relief's own outline.
+        scale0 = physical_scale(Vs, p.width)
+        X, vis, info = envelope_relief(
+            Vs, sc.faces, depth=None if p.depth is None else p.depth / scale0, alpha=p.alpha,
+            silhouette=p.silhouette, gap=p.gap, resolution=p.envelope_resolution, scene=env)
+        scale = physical_scale(X, p.width)
+        if p.depth is not None and info["ratio"] < 1.0 and scale != scale0:
+            X[:, 2] *= scale0 / scale
+        timings["envelope"] = clock() - t0
+        # The method sees the scene along -z (orthographically): the occlusion
+        # stage casts from far along +z (100 diagonals, as proto24 measured; the
+        # caster's float32 rays lose precision farther out), so its moves of
+        # hidden vertices change their x and y by at most 1 % of the move.
+        eye = np.array([0.0, 0.0, float(Vs[:, 2].max()) + 100.0 * sc.diag])
+        return Reconstruction(X=X, Vs=Vs, Vin=Vin, shift=shift, scale=scale, visible=vis,
+                              eye=eye, cons=no_constraints(), constrained=env.fixed,
+                              info={"solver": "envelope", "backend": p.backend},
+                              envelope=info)
 
 
 def high_relief(V, F, *, params: ReliefParams | None = None,

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import spectral_relief as sr
-from spectral_relief import MeshError, ParameterError
+from spectral_relief import ParameterError
 from spectral_relief.relief import metrics as M
-from spectral_relief.meshops import describe, repair
+from spectral_relief.meshops import repair
 from spectral_relief.operators.laplacian import uniform_laplacian
 from spectral_relief.relief.parts import nearest_component_pairs
 from spectral_relief.relief import ReliefParams, high_relief, relief_frame
@@ -31,17 +31,26 @@ def scene():
     return small_scene()
 
 
-def test_relief_within_budget_and_in_front(scene):
+@pytest.mark.parametrize("method", ["envelope", "seed"])
+def test_relief_within_budget_and_in_front(scene, method):
     V, F, _ = scene
-    res = high_relief(V, F, params=ReliefParams(k=16, depth=0.4, base=0.1, solid_resolution=64))
+    res = high_relief(V, F, params=ReliefParams(method=method, k=16, depth=0.4, base=0.1,
+                                                solid_resolution=64))
     z = res.surface.vertices[:, 2]
     assert z.min() >= 0.0 and z.max() <= 0.4 + 1e-12
     m = res.metrics
-    assert m["depth_compression"]["applied"]
+    assert m["method"] == method
     assert m["visible_kept"] + m["visible_clipped"] == m["visible_vertices"]
-    assert m["attenuation_points"] <= 16 and m["parts"] == 2
+    assert m["parts"] == 2
     assert 0 < m["depth_order_preserved"] <= 1
-    assert set(m["timings"]) >= {"visibility", "attenuation", "reconstruction", "clip", "solid"}
+    assert set(m["timings"]) >= {"visibility", "clip", "solid"}
+    if method == "seed":
+        assert m["depth_compression"]["applied"]
+        assert m["attenuation_points"] <= 16
+        assert set(m["timings"]) >= {"attenuation", "reconstruction"}
+    else:  # the envelope is compressed to the budget by the method itself
+        assert m["envelope"]["ratio"] < 1 and z.max() == pytest.approx(0.4, rel=1e-9)
+        assert m["attenuation_points"] == 0 and "envelope" in m["timings"]
     assert is_watertight(*res.solid)
     # The clip leaves no slivers or doubled vertices where the relief touches the plane.
     from spectral_relief.meshops.normals import face_areas
@@ -49,8 +58,9 @@ def test_relief_within_budget_and_in_front(scene):
     S = res.surface.vertices
     assert face_areas(S, res.surface.faces).min() > 0
     assert np.unique(S, axis=0).shape[0] == S.shape[0]
-    # Every part has a constraint; constraints are visible input vertices.
-    assert res.visible[res.constrained].all()
+    if method == "seed":
+        # Every part has a constraint; constraints are visible input vertices.
+        assert res.visible[res.constrained].all()
 
 
 def test_constraints_at_their_positions_reconstruct_the_scene(scene):
@@ -64,8 +74,8 @@ def test_constraints_at_their_positions_reconstruct_the_scene(scene):
 
 def test_soft_and_cotan_and_no_perspective(scene):
     V, F, _ = scene
-    for params in (ReliefParams(k=8, constraints="soft", weight=100.0),
-                   ReliefParams(k=8, laplacian="cotan", perspective=False)):
+    for params in (ReliefParams(method="seed", k=8, constraints="soft", weight=100.0),
+                   ReliefParams(method="seed", k=8, laplacian="cotan", perspective=False)):
         res = high_relief(V, F, params=params)
         assert res.surface.vertices[:, 2].min() >= 0
         assert np.isfinite(res.surface.vertices).all()
@@ -91,7 +101,7 @@ def test_width_scales_to_mm(scene):
 
 def test_connect_nearest_adds_pseudo_edges(scene):
     V, F, n0 = scene
-    res = high_relief(V, F, params=ReliefParams(k=8, connect="nearest"))
+    res = high_relief(V, F, params=ReliefParams(method="seed", k=8, connect="nearest"))
     assert res.metrics["pseudo_edges"] >= 1
     labels = np.r_[np.zeros(n0, int), np.ones(len(V) - n0, int)]
     pairs = nearest_component_pairs(V, labels)
@@ -126,10 +136,11 @@ def test_default_push_keeps_overlapping_parts_in_front_on_the_demo_scene():
     from pathlib import Path
 
     m = sr.load(Path(__file__).resolve().parents[2] / "data" / "scene.ply")
-    base = ReliefParams(width=120, depth=8, base=2)
+    base = ReliefParams(method="seed", width=120, depth=8, base=2)
     pushed = high_relief(m.vertices, m.faces, params=base).metrics
     plain = high_relief(m.vertices, m.faces,
-                        params=ReliefParams(width=120, depth=8, base=2, connect="none")).metrics
+                        params=ReliefParams(method="seed", width=120, depth=8, base=2,
+                                            connect="none")).metrics
     assert pushed["parts_pushed"] >= 1 and pushed["push_max"] > 0
     assert pushed["visible_still_visible"] >= 0.99 > plain["visible_still_visible"]
     assert pushed["depth_order_preserved"] >= plain["depth_order_preserved"]
@@ -178,7 +189,7 @@ def test_hidden_part_is_dropped_and_counted(scene):
 
 @pytest.mark.parametrize("params,msg", [
     (dict(k=0), "k must be"), (dict(beta=0.0), "beta must be"), (dict(depth=-1.0), "depth must be"),
-    (dict(k=10**6), "visible vertices"), (dict(viewpoint=(0, 0, 0.5)), "inside or behind"),
+    (dict(method="seed", k=10**6), "visible vertices"), (dict(viewpoint=(0, 0, 0.5)), "inside or behind"),
     (dict(viewpoint=(0, 0, 10.0), vanishing=(0, 0, 10.0)), "a_z == u_z"),
     (dict(plane_offset=1.5), "plane_offset"), (dict(connect="all"), "connect"),
 ])
@@ -194,7 +205,8 @@ def test_cli_bad_parameters_write_nothing(tmp_path, scene, capsys):
     V, F, _ = scene
     src = sr.save(sr.Mesh(V, F), tmp_path / "scene.ply")
     out = tmp_path / "out.stl"
-    for args in (["--k", "0"], ["--beta", "-1"], ["--depth", "0"], ["--k", "100000"],
+    for args in (["--k", "0"], ["--beta", "-1"], ["--depth", "0"],
+                 ["--method", "seed", "--k", "100000"],
                  ["--viewpoint", "0,0,0.5"], ["--viewpoint", "0,0,9", "--vanishing", "0,0,9"]):
         assert main(["relief", str(src), "-o", str(out), *args]) == 2  # bad parameters (README, "Exit codes")
         err = capsys.readouterr().err.strip().splitlines()

@@ -217,7 +217,9 @@ def test_a_sheet_in_front_of_a_sphere_stays_in_front():
     o = np.column_stack([sheet_pts[over, :2], np.full(over.sum(), top)])
     t, _ = RayCaster(Vr, Fr).cast(o, np.array([0.0, 0.0, -1.0]))
     sphere_z = top - t
-    assert np.all(sheet_pts[over, 2] > sphere_z[np.isfinite(t)].max() - 1e-12)
+    hit = np.isfinite(t)
+    assert hit.sum() > 10
+    assert np.all(sheet_pts[over, 2][hit] > sphere_z[hit])
 
 
 @pytest.fixture(scope="module")

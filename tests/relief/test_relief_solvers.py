@@ -111,25 +111,25 @@ def test_a_component_without_constraint_is_an_error():
 def test_pipeline_exact_equals_direct(constraints, connect):
     V, F = two_parts()
     common = dict(k=12, constraints=constraints, connect=connect, depth=0.5, view="front")
-    a = high_relief(V, F, params=ReliefParams(solver="exact", **common))
-    b = high_relief(V, F, params=ReliefParams(solver="direct", **common))
+    a = high_relief(V, F, params=ReliefParams(method="seed", solver="exact", **common))
+    b = high_relief(V, F, params=ReliefParams(method="seed", solver="direct", **common))
     assert a.metrics["solver"] == "exact" and b.metrics["solver"] == "direct"
     assert _rel_diff(a.surface.vertices, b.surface.vertices) < 1e-8
 
 
 def test_auto_picks_exact_and_says_so():
     V, F = two_parts()
-    s = ReliefSession(V, F, params=ReliefParams(k=8, view="front"))
+    s = ReliefSession(V, F, params=ReliefParams(method="seed", k=8, view="front"))
     assert s.solver.name == "exact" and s.solver_choice.startswith("auto: exact")
     assert s.solve().metrics["solver_choice"] == s.solver_choice
 
 
 def test_session_resolve_equals_one_shot():
     V, F = two_parts()
-    s = ReliefSession(V, F, params=ReliefParams(k=8, view="front"))
+    s = ReliefSession(V, F, params=ReliefParams(method="seed", k=8, view="front"))
     for change in (dict(beta=0.3), dict(depth=0.4, plane_offset=0.1), dict(weight=3.0), dict(k=12)):
         r = s.solve(**change)
-        one = high_relief(V, F, params=ReliefParams(**{"k": 8, "view": "front", **change}))
+        one = high_relief(V, F, params=ReliefParams(method="seed", **{"k": 8, "view": "front", **change}))
         assert _rel_diff(r.surface.vertices, one.surface.vertices) < 1e-9
 
 

@@ -31,7 +31,7 @@ def scene():
 @pytest.fixture(scope="module")
 def session(scene):
     V, F = scene
-    return ReliefSession(V, F, params=ReliefParams(k=12, solver="spectral", basis_size=120))
+    return ReliefSession(V, F, params=ReliefParams(method="seed", k=12, solver="spectral", basis_size=120))
 
 
 def _by_input_vertex(res, n):
@@ -47,9 +47,9 @@ def test_full_basis_without_compression_equals_full_soft_solve(scene, laplacian)
     # m = n spans every function: the reduced problem is the full soft one.
     V, F = scene
     n = len(V)
-    full = high_relief(V, F, params=ReliefParams(k=12, constraints="soft", weight=10.0,
+    full = high_relief(V, F, params=ReliefParams(method="seed", k=12, constraints="soft", weight=10.0,
                                                   laplacian=laplacian))
-    red = high_relief(V, F, params=ReliefParams(k=12, solver="spectral", basis_size=n,
+    red = high_relief(V, F, params=ReliefParams(method="seed", k=12, solver="spectral", basis_size=n,
                                                  weight=10.0, laplacian=laplacian))
     a, b = _by_input_vertex(full, n), _by_input_vertex(red, n)
     assert np.array_equal(np.isnan(a), np.isnan(b))
@@ -65,7 +65,7 @@ def test_session_resolve_matches_a_fresh_session(scene, session):
     light = session.solve(k=8, beta=0.2, plane_offset=0.1, metrics=False)
     np.testing.assert_array_equal(light.surface.vertices, r1.surface.vertices)
     assert light.metrics["normal_deviation"] is None
-    fresh = ReliefSession(V, F, params=ReliefParams(k=8, beta=0.2, plane_offset=0.1,
+    fresh = ReliefSession(V, F, params=ReliefParams(method="seed", k=8, beta=0.2, plane_offset=0.1,
                                                     solver="spectral", basis_size=120))
     r2 = fresh.solve()
     np.testing.assert_allclose(r1.surface.vertices, r2.surface.vertices, atol=1e-9)
@@ -126,8 +126,8 @@ def test_refinement_brings_a_small_basis_closer_to_the_full_solve(scene):
     # it would add a shift of its own to what is compared.
     V, F = scene
     common = dict(k=12, weight=10.0, perspective=False, connect="none")
-    full = _by_input_vertex(high_relief(V, F, params=ReliefParams(constraints="soft", **common)), len(V))
-    s = ReliefSession(V, F, params=ReliefParams(solver="spectral", basis="exact", basis_size=30, **common))
+    full = _by_input_vertex(high_relief(V, F, params=ReliefParams(method="seed", constraints="soft", **common)), len(V))
+    s = ReliefSession(V, F, params=ReliefParams(method="seed", solver="spectral", basis="exact", basis_size=30, **common))
     assert s.solve().metrics["reduced"]["refine"] == 2  # the default with an exact basis
     errs = []
     for cycles in (0, 1, 3):
@@ -151,7 +151,7 @@ def test_refinement_brings_a_small_basis_closer_to_the_full_solve(scene):
 ])
 def test_bad_spectral_parameters(params, msg):
     with pytest.raises(ParameterError, match=msg):
-        ReliefParams(**params)
+        ReliefParams(method="seed", **params)
 
 
 def test_session_refuses_what_it_cannot_reuse(session):
@@ -171,7 +171,7 @@ def test_cli_spectral_relief_and_tune(tmp_path, scene, capsys, monkeypatch):
     V, F = scene
     src = sr.save(sr.Mesh(V, F), tmp_path / "scene.ply")
     out = tmp_path / "r.ply"
-    assert main(["relief", str(src), "-o", str(out), "--k", "8", "--solver", "spectral",
+    assert main(["relief", str(src), "-o", str(out), "--method", "seed", "--k", "8", "--solver", "spectral",
                  "--basis-size", "80", "--spectral-compression", "0.3", "--depth", "0.5",
                  "--refine", "1", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)
@@ -181,7 +181,7 @@ def test_cli_spectral_relief_and_tune(tmp_path, scene, capsys, monkeypatch):
              "k=0\n")
     monkeypatch.setattr("sys.stdin", io.StringIO(lines))
     pattern = str(tmp_path / "t{i}.ply")
-    assert main(["tune", str(src), "-o", pattern, "--k", "8", "--solver", "spectral",
+    assert main(["tune", str(src), "-o", pattern, "--method", "seed", "--k", "8", "--solver", "spectral",
                  "--basis-size", "80"]) == 2  # a bad parameter line (README, "Exit codes")
     recs = [json.loads(x) for x in capsys.readouterr().out.strip().splitlines()]
     assert len(recs) == 3
@@ -202,9 +202,9 @@ def test_scans_spectral_close_to_full_soft_and_improving(name):
     mesh, _ = repair(sr.load(shared_mesh(name)))
     V, F = mesh
     common = dict(perspective=False, weight=10.0)
-    full = high_relief(V, F, params=ReliefParams(constraints="soft", **common))
+    full = high_relief(V, F, params=ReliefParams(method="seed", constraints="soft", **common))
     a = _by_input_vertex(full, len(V))
-    session = ReliefSession(V, F, params=ReliefParams(solver="spectral", basis="exact",
+    session = ReliefSession(V, F, params=ReliefParams(method="seed", solver="spectral", basis="exact",
                                                       basis_size=300, **common))
     errs = []
     for m in (100, 200, 300):
@@ -222,7 +222,7 @@ def test_scans_spectral_close_to_full_soft_and_improving(name):
 def test_session_with_a_proxy_basis(scene):
     # The lifted basis path end to end on a small mesh (a 300-vertex proxy).
     V, F = scene
-    s = ReliefSession(V, F, params=ReliefParams(k=12, solver="spectral", basis="proxy",
+    s = ReliefSession(V, F, params=ReliefParams(method="seed", k=12, solver="spectral", basis="proxy",
                                                 proxy_vertices=300, basis_size=40, depth=0.4))
     sp_ = s.solver.space
     assert sp_.info["kind"] == "lifted" and sp_.P.shape[0] == len(V)
