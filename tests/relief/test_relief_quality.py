@@ -83,6 +83,20 @@ def test_a_flat_scene_seen_face_on_is_an_error_in_both_reliefs(tmp_path):
     assert auto_view(V, F)[0] in ("front", "back")
 
 
+@pytest.mark.parametrize("view", ["right", "top"])
+def test_a_flat_scene_seen_edge_on_is_refused(tmp_path, capsys, view):
+    from spectral_relief.cli.main import main
+
+    V, F = flat_figure()
+    with pytest.raises(MeshError, match="flat seen edge-on"):
+        high_relief(V, F, params=ReliefParams(view=view))
+    src = sr.save(sr.Mesh(V, F), tmp_path / "flat.ply")
+    assert main(["relief", str(src), "-o", str(tmp_path / "r.stl"), "--view", view]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "edge-on" in err[0]
+    assert not (tmp_path / "r.stl").exists()
+
+
 @pytest.mark.parametrize("ext,expected", [((4.0, 2.0, 1.0), ("front", "back")),
                                           ((1.0, 3.0, 2.0), ("right", "left")),
                                           ((3.0, 0.5, 2.0), ("top", "bottom"))])
