@@ -37,6 +37,9 @@ __all__ = ["EnvelopeScene", "compress_envelope", "envelope_relief", "HIDDEN_CLAM
 #: Hidden vertices the rebuild brings in front of the compressed envelope go
 #: this share of the depth behind it (proto24: 0.01).
 HIDDEN_CLAMP = 0.01
+#: A cut edge gets the ``gap`` step only where the map jumps by more than this
+#: share of its depth range across it (an occlusion, not a steep slope).
+JUMP = 0.02
 # Sampling: a map corner is on a vertex's side of a step when their heights
 # differ by less than this many pixels times the silhouette slope.
 _SIDE_PIXELS = 2.0
@@ -81,12 +84,19 @@ def compress_envelope(h: np.ndarray, mask: np.ndarray, pixel: float, *, alpha: f
         # One step per crossing of a discontinuity: a steep wall spans several
         # cut edges in a row, and only the first of each run (same sign) gets
         # the step, so its size does not grow with the wall's width.
-        ux = sx * ~np.pad((sx[:, 1:] == sx[:, :-1]) & (sx[:, 1:] != 0), ((0, 0), (1, 0)))
-        uy = sy * ~np.pad((sy[1:, :] == sy[:-1, :]) & (sy[1:, :] != 0), ((1, 0), (0, 0)))
+        # A part covering another jumps in one grid step; a steep but
+        # continuous surface (a cheek seen near its outline) climbs by many
+        # small ones: only jumps above JUMP of the depth range count.
+        rng = float(np.ptp(h[mask]))
+        jx = np.abs(np.diff(h, axis=1)) > JUMP * rng
+        jy = np.abs(np.diff(h, axis=0)) > JUMP * rng
+        ux = sx * jx * ~np.pad((sx[:, 1:] == sx[:, :-1]) & (sx[:, 1:] != 0), ((0, 0), (1, 0)))
+        uy = sy * jy * ~np.pad((sy[1:, :] == sy[:-1, :]) & (sy[1:, :] != 0), ((1, 0), (0, 0)))
         # Poisson is linear: the solve with a slope g on those edges is
-        # H0 + g H1.  After scaling to the target the step is g * pixel * target
-        # / span(g); the fixed point g * pixel = gap * span(g) keeps it at
-        # gap * target.  The steps may take at most half the span.
+        # H0 + g H1 (heights in slope-times-pixel units, as the bas relief's).
+        # After scaling to the target the step is g * target / span(g); the
+        # fixed point g = gap * span(g) keeps it at gap * target.  The steps may
+        # take at most half the span.
         H1, i1 = poisson_solve(mask, divergence_rhs(ux, uy), method="multigrid", tol=1e-10)
         iters += int(i1.get("iterations") or 0)
         a0, a1 = H0[mask], H1[mask]
@@ -97,7 +107,7 @@ def compress_envelope(h: np.ndarray, mask: np.ndarray, pixel: float, *, alpha: f
 
         g_cap = span(0.0) / max(float(np.ptp(a1)), 1e-300)
         for _ in range(100):
-            g_new = min(gap * span(g) / pixel, g_cap)
+            g_new = min(gap * span(g), g_cap)
             if abs(g_new - g) <= 1e-9 * max(g_new, 1e-300):
                 break
             g = g_new
