@@ -86,7 +86,7 @@ def memory_guard(name: str, n: int, params: ReliefParams) -> None:
     """Fail before the relief allocates when it would not fit in memory.
 
     Estimates the run of the solver that will run (``auto`` resolved as the
-    session resolves it) with :func:`spectral_relief.operators.memory.estimate_relief`
+    session resolves it; the envelope's hidden rebuild as a direct solve) with :func:`spectral_relief.operators.memory.estimate_relief`
     and raises :class:`~spectral_relief.errors.MemoryLimitError` (exit 1; in a
     batch a failed record) when it exceeds what the machine, or the batch
     worker's memory limit, leaves.
@@ -95,6 +95,13 @@ def memory_guard(name: str, n: int, params: ReliefParams) -> None:
     from ..relief.solvers import relief_solver_for
     from ..relief.spectral_solver import EXACT_BASIS_MAX_N
 
+    if params.method == "envelope":
+        # One factorisation of the hidden block, at most the whole operator:
+        # bounded by the direct solver's estimate.
+        require(estimate_relief(n, solver="direct"),
+                what=f"{name}: relief of {n} vertices (method envelope)",
+                hint="decimate the mesh (spectral-relief clean --decimate)")
+        return
     solver, _ = relief_solver_for(n, params)
     own = params.basis == "exact" or (params.basis == "auto" and n <= EXACT_BASIS_MAX_N)
     spectral = estimate_relief(n, solver="spectral", basis_size=params.basis_size,

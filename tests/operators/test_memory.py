@@ -81,7 +81,7 @@ def _batch_with_one_too_large_mesh(tmp_path, big, step: str, memory: str):
     (grid(64, 64), 'run = "compress"\nk = 20\npatch_size = 4096', "0.6GiB", "needs about"),
     # 360,000 vertices: exact about 1.3 GiB (over the limit), spectral about
     # 0.94 GiB, more than the limit leaves beside the worker's own resident size
-    (grid(600, 600), 'run = "relief"\nk = 8', "1GiB",
+    (grid(600, 600), 'run = "relief"\nmethod = "seed"\nk = 8', "1GiB",
      "relief of 360000 vertices (solver spectral): needs about"),
 ], ids=["compress", "relief"])
 def test_batch_records_a_too_large_mesh_as_failed_and_goes_on(tmp_path, big, step, memory,
@@ -105,7 +105,7 @@ def test_relief_too_large_fails_before_allocating(tmp_path, capsys, monkeypatch)
     p = save(Mesh(V, F), tmp_path / "g.ply")
     out = tmp_path / "g.stl"
     monkeypatch.setenv(LIMIT_ENV, _limit_above_rss(32 * 2**20))
-    rc = main(["relief", str(p), "-o", str(out), "--solver", "exact"])
+    rc = main(["relief", str(p), "-o", str(out), "--method", "seed", "--solver", "exact"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 1 and len(err) == 1, err
     assert "relief of 4096 vertices (solver exact): needs about 142 MiB" in err[0]
@@ -120,11 +120,24 @@ def test_relief_auto_falls_back_to_spectral_then_fails(monkeypatch):
 
     n = 100_000  # exact about 0.45 GiB, spectral about 0.77 GiB
     monkeypatch.setenv(LIMIT_ENV, _limit_above_rss(2**29))
-    assert relief_solver_for(n, ReliefParams())[0] == "spectral"  # exact over 70 % of 0.5 GiB
+    seed = ReliefParams(method="seed")
+    assert relief_solver_for(n, seed)[0] == "spectral"  # exact over 70 % of 0.5 GiB
     with pytest.raises(MemoryLimitError, match=r"\(solver spectral\): needs about 0\.\d GiB"):
+        memory_guard("m", n, seed)
+    monkeypatch.setenv(LIMIT_ENV, _limit_above_rss(2**30))
+    assert relief_solver_for(n, seed)[0] == "exact"
+    memory_guard("m", n, seed)  # fits: no error
+
+
+def test_relief_envelope_is_guarded_by_its_hidden_rebuild(monkeypatch):
+    from spectral_relief.cli.relief import memory_guard
+    from spectral_relief.relief import ReliefParams
+
+    n = 100_000  # a direct factor: about 0.45 GiB
+    monkeypatch.setenv(LIMIT_ENV, _limit_above_rss(2**28))
+    with pytest.raises(MemoryLimitError, match=r"\(method envelope\)"):
         memory_guard("m", n, ReliefParams())
     monkeypatch.setenv(LIMIT_ENV, _limit_above_rss(2**30))
-    assert relief_solver_for(n, ReliefParams())[0] == "exact"
-    memory_guard("m", n, ReliefParams())  # fits: no error
+    memory_guard("m", n, ReliefParams())
 
 
