@@ -270,6 +270,11 @@ def envelope_relief(V: np.ndarray, F: np.ndarray, *, depth: float | None, alpha:
     Hs, hs = sample_map(fm, V[vis], h_f, H_f, tol_z)
     z_vis = Hs + ratio * np.clip(zv - hs, -tol_z, tol_z)
     z_vis = np.where(zv >= 0, np.clip(z_vis, 0.0, target), ratio * zv)  # behind the plane: cut later
+    # The map's peak is a grid point; the vertices read it between grid points,
+    # a little lower (2e-4 of the depth measured): the relief uses all of it.
+    top = float(z_vis.max()) if z_vis.size else 0.0
+    if top > 0:
+        z_vis = z_vis * (target / top)
     z = scene.rebuild_hidden(V[:, 2], z_vis, ratio)
     # Hidden stays hidden: no hidden vertex in front of the new envelope at its
     # (x, y) (the highest corner around it, so a thin rim of the envelope does

@@ -62,9 +62,10 @@ class ReliefParams:
         surface is the bas relief's gradient compression of the scene's front
         envelope, scaled to the full ``depth``, the hidden surface rebuilt
         behind it from its differential coordinates; x and y are the forced
-        perspective's exactly.  Measured with reliefcheck on the shared scans
-        (issue 24, ``--width 120 --depth 8 --base 2``): no lumps or plates, and
-        appearance 0.42-0.60 where the seed gave 0.31-0.55.  ``seed``:
+        perspective's exactly.  Measured with reliefcheck on the 10 shared
+        scans, front and auto views (issue 24, ``--width 120 --depth 8 --base
+        2``, perspective strength 0.05): appearance 0.46-0.90, against the bas
+        relief's 0.42-0.88 (at 5 mm); roughness gain at most 1.13.  ``seed``:
         DESIGN.md 4, k-means attenuation points pulled toward the plane and
         the reconstruction from differential coordinates, then the
         detail-keeping depth compression.  Fixed for a session.
@@ -112,8 +113,17 @@ class ReliefParams:
         The vanishing point, in the input's coordinates.  Default: on the
         view axis, placed so that the back of the scene's bounding box
         shrinks by ``perspective_strength`` toward it.
-    perspective_strength : float, default 0.2
-        In (0, 1); used when ``vanishing`` is not given.
+    perspective_strength : float, default 0.05
+        In (0, 1); used when ``vanishing`` is not given: the back of the
+        scene's bounding box shrinks by this share toward the vanishing point.
+        0.05 since issue 24 (it was 0.2): reliefcheck's appearance compares
+        the relief with the orthographic input, and the deformation costs
+        what it moves.  Measured with the envelope method on the 10 shared
+        scans (front and auto views, ``--width 120 --depth 8 --base 2``,
+        machine load 6-13): appearance +0.010 to +0.065 (mean +0.035) at 0.05
+        against 0.2; high >= bas on 15 of 20 views against 6, all of issue
+        24's targets on 11 against 5.  The perspective is kept, four times
+        weaker; give 0.2 for the stronger effect.
     plane_offset : float, default 0.0
         Where the relief plane cuts the scene, as a fraction of the visible
         depth range: 0 puts it behind the deepest visible point, 0.5 halfway
@@ -224,7 +234,7 @@ class ReliefParams:
     viewpoint: Sequence[float] | None = None
     perspective: bool = True
     vanishing: Sequence[float] | None = None
-    perspective_strength: float = 0.2
+    perspective_strength: float = 0.05
     plane_offset: float = 0.0
     depth: float | None = None
     width: float | None = None

@@ -101,7 +101,7 @@ class Scene:
 
 
 def prepare_scene(V, F, *, view="auto", viewpoint=None, perspective: bool = True, vanishing=None,
-                  perspective_strength: float = 0.2, visibility_tol: float = 1e-4,
+                  perspective_strength: float = 0.05, visibility_tol: float = 1e-4,
                   say=None) -> Scene:
     """Stages 1-3: relief frame, forced perspective, visibility, parts.
 

@@ -19,7 +19,7 @@ from . import metrics as _m
 from ..errors import ParameterError
 from .constraints import (nearest_pseudo_edges, no_constraints, order_pseudo_edges,
                           overlap_pairs)
-from .finish import ReliefResult, cut_and_close, physical_scale
+from .finish import PLANE_SNAP, ReliefResult, cut_and_close, physical_scale
 from .params import SESSION_FIELDS, ReliefParams
 from .scene import denoise_depth, place_plane, prepare_scene
 from .seed import Reconstruction, seed_reconstruction
@@ -310,7 +310,7 @@ class ReliefSession:
         X, vis, info = envelope_relief(
             Vs, sc.faces, depth=None if p.depth is None else p.depth / scale0, alpha=p.alpha,
             silhouette=p.silhouette, gap=p.gap, resolution=p.envelope_resolution, scene=env)
-        scale = physical_scale(X, p.width)
+        scale = _clipped_scale(X, sc.edges, vis, p.width, PLANE_SNAP * float(X[vis, 2].max()))
         if p.depth is not None and info["ratio"] < 1.0 and scale != scale0:
             X[:, 2] *= scale0 / scale
         timings["envelope"] = clock() - t0
@@ -323,6 +323,24 @@ class ReliefSession:
                               eye=eye, cons=no_constraints(), constrained=env.fixed,
                               info={"solver": "envelope", "backend": p.backend},
                               envelope=info)
+
+
+def _clipped_scale(X: np.ndarray, E: np.ndarray, vis: np.ndarray, width: float | None,
+                   snap: float) -> float:
+    """:func:`physical_scale` of the surface that the clip will leave: the
+    vertices in front of the plane (hidden ones less than ``snap`` behind it go
+    onto it, :func:`~spectral_relief.relief.finish.snap_to_plane`) and the points
+    where edges cross the plane.  Every one of these is invariant under a scale
+    of z, so the outline is known before the finishing stages."""
+    if width is None:
+        return 1.0
+    z = np.where(~vis & (X[:, 2] < 0) & (X[:, 2] > -snap), 0.0, X[:, 2])
+    za, zb = z[E[:, 0]], z[E[:, 1]]
+    cross = (za >= 0) != (zb >= 0)
+    a, b = E[cross, 0], E[cross, 1]
+    t = (za[cross] / (za[cross] - zb[cross]))[:, None]
+    P = np.vstack([X[z >= 0, :2], X[a, :2] + t * (X[b, :2] - X[a, :2])])
+    return physical_scale(np.c_[P, np.zeros(len(P))], width)
 
 
 def high_relief(V, F, *, params: ReliefParams | None = None,
