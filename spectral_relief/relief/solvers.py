@@ -229,6 +229,11 @@ class ExactSolver:
         U = np.asarray(U, dtype=np.int64)
         missing = np.array([v for v in U.tolist() if v not in self._green], dtype=np.int64)
         if missing.size:
+            # All of U in one go, as a single relief computes them: CHOLMOD's block
+            # solve rounds a column differently with other columns beside it, and
+            # the clip turns such round-off into other faces (a tune line after a
+            # change of k must equal the relief command bit for bit).
+            missing = U
             def unit(s, e):  # centring makes them dense: build them block by block
                 B = np.zeros((self.n, e - s), order="F")
                 B[missing[s:e], np.arange(e - s)] = 1.0

@@ -94,7 +94,7 @@ def test_keep_hidden_uncovers_the_rocker_arms_visible_surface():
     from spectral_relief.meshops.repairing import repair
 
     V, F = repair(sr.load(shared_mesh("rocker-arm.obj")))[0]
-    kw = dict(width=120.0, depth=8.0, base=2.0, view="front")
+    kw = dict(width=120.0, depth=8.0, base=2.0, view="front", method="seed")  # the seed folds
     off = high_relief(V, F, params=ReliefParams(keep_hidden=False, **kw)).metrics
     on = high_relief(V, F, params=ReliefParams(**kw)).metrics  # the default
     # Measured: 0.656 -> 0.991 (docs/quality.md).

@@ -265,21 +265,27 @@ def test_scans_ten_percent_depth(name):
     # cheburashka the hollows that the compression keeps in front of the plane
     # cost more residual than linear scaling; see docs/architecture.md.)
     _, lin_normals = _linear_baseline(V, F, res.visible, depth)
-    hard = high_relief(V, F, params=ReliefParams(depth=depth, view="front", perspective=False,
-                                                  constraints="hard"))
+    # This is the seed method's claim (the envelope default trades mean normal
+    # deviation at its cut silhouettes for appearance, which docs/quality.md
+    # measures from the files with reliefcheck: 35.1 against linear's 34.1
+    # degrees on homer).
+    seed = dict(depth=depth, view="front", perspective=False, method="seed")
+    hard = high_relief(V, F, params=ReliefParams(constraints="hard", **seed))
     assert hard.metrics["normal_deviation"]["mean_deg"] < lin_normals
-    # The default soft energy spreads each point's pull over its neighbourhood
+    # The seed's soft energy spreads each point's pull over its neighbourhood
     # (no pinhole), which costs shape where the budget is tight: measured
     # 34.4 against linear's 34.1 degrees on homer, below linear on the others.
+    soft = high_relief(V, F, params=ReliefParams(**seed)).metrics
     slack = 1.02 if name == "homer.obj" else 1.0
-    assert m["normal_deviation"]["mean_deg"] < slack * lin_normals
+    assert soft["normal_deviation"]["mean_deg"] < slack * lin_normals
 
 
 @pytest.mark.meshes
 @pytest.mark.parametrize("connect", ["none", "nearest"])
 def test_teapot_every_visible_part_present(connect):
     V, F = sr.load(shared_mesh("teapot.obj"))
-    res = high_relief(V, F, params=ReliefParams(k=64, connect=connect, perspective=False))
+    res = high_relief(V, F, params=ReliefParams(method="seed", k=64, connect=connect,
+                                                            perspective=False))
     count, labels = face_components(len(V), F)
     assert count == 19
     for c in range(count):
@@ -294,7 +300,7 @@ def test_bunny_depth_shrinks_as_k_grows():
     from spectral_relief.relief import ReliefSession
 
     for constraints in ("hard", "soft"):
-        s = ReliefSession(V, F, params=ReliefParams(perspective=False, view="front",
+        s = ReliefSession(V, F, params=ReliefParams(method="seed", perspective=False, view="front",
                                                     constraints=constraints))
         ranges = [s.solve(k=k, metrics=False).metrics["output_depth_range"]
                   for k in (1, 4, 16, 64, 256)]

@@ -168,26 +168,10 @@ def test_width_and_view_mean_the_same_in_relief_and_basrelief():
 
 # -- needles, dimples, part order ------------------------------------------
 
-#: Solids with needles under the defaults, and why (docs/quality.md).
-KNOWN_NEEDLES = {
-    # keep_hidden uncovers the spout's far lip, which the reconstruction tilts
-    # against the input's slope (5-6 needles whatever the k-means seed or k):
-    # 6 cells of a one-cell-wide lip stand above the spout's inside.
-    "teapot.obj": "spout lip one cell wide once the hidden spout goes back (6 needles)",
-    # one face of three hidden vertices just past the outline stands 0.3 mm
-    # above the band that keep_hidden moved back (1 needle).
-    "spot.obj": "one hidden face past the outline, 0.3 mm high (1 needle)",
-}
-
-
-def _known_rim(p):
-    marks = [pytest.mark.xfail(strict=True, reason=KNOWN_NEEDLES[p.name])] \
-        if p.name in KNOWN_NEEDLES else []
-    return pytest.param(p, marks=marks, id=p.name)
-
-
 @pytest.mark.meshes
-@pytest.mark.parametrize("path", [_known_rim(p) for p in shared_mesh_paths()])
+# Under the seed method the teapot (6 needles: its spout lip, uncovered by keep_hidden) and
+# spot (1) had needles; the envelope default has none on any shared scan (docs/quality.md).
+@pytest.mark.parametrize("path", shared_mesh_paths(), ids=lambda p: p.name)
 def test_shared_mesh_solids_have_no_needles_and_no_dimples(path):
     V, F = repair(sr.load(path))[0]
     try:

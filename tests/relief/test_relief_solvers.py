@@ -93,11 +93,16 @@ def test_green_columns_are_cached_per_vertex():
     cons2 = _constraints(cons.vertices, cons.depth * 0.5)
     _, info = ex.solve(V, cons2, None, mode="soft", weight=5.0)
     assert ex.solves == first + 1 and info["new_columns"] == 1
-    # A set sharing half its vertices: Green's functions only for the new half.
+    # A set sharing half its vertices: all its Green's functions again, in one
+    # block as a single solve computes them (CHOLMOD rounds a column differently
+    # beside other columns; a tune line after a change of k equals relief so).
     C3 = np.unique(np.r_[cons.vertices[:10], cons.vertices[-2:],
                          np.setdiff1d(np.arange(40, 50), cons.vertices)])
-    _, info = ex.solve(V, _constraints(C3, V[C3, 2] * 0.2), None, mode="hard", weight=1.0)
-    assert info["new_columns"] == np.setdiff1d(C3, cons.vertices).size
+    X3, info = ex.solve(V, _constraints(C3, V[C3, 2] * 0.2), None, mode="hard", weight=1.0)
+    assert info["new_columns"] == C3.size
+    fresh = ExactSolver(uniform_laplacian(V, F), resolve=True)
+    Xf, _ = fresh.solve(V, _constraints(C3, V[C3, 2] * 0.2), None, mode="hard", weight=1.0)
+    assert np.array_equal(X3, Xf)
 
 
 def test_a_component_without_constraint_is_an_error():
