@@ -73,13 +73,30 @@ def _chunk_bounds(P: int, total: int) -> list[int]:
 
 def _reconstruct(bases: PatchBases, mp: np.ndarray, flat: np.ndarray, step: float) -> np.ndarray:
     # flat: (sum mp, 3) int coefficients, patch-major, in-patch index order.
-    n = bases.labels.size
-    out = np.zeros((n, 3))
+    # Patches with only their DC term are one vectorised step (the basis
+    # vector is 1/sqrt(n_p)); the others are one small product each.
     starts = np.r_[0, np.cumsum(mp)]
-    for p, (idx, U) in enumerate(zip(bases.members, bases.vectors)):
+    sizes = bases.sizes
+    scale = np.where(bases.constant, step / np.sqrt(np.maximum(sizes, 1)), 0.0)
+    out = flat[starts[:-1]].astype(np.float64)[bases.labels] * scale[bases.labels][:, None]
+    for p in np.flatnonzero(~bases.constant):
         c = flat[starts[p]:starts[p + 1]].astype(np.float64) * step
-        out[idx] = U[:, : mp[p]] @ c
+        out[bases.members[p]] = bases.vectors[p][:, : mp[p]] @ c
     return out
+
+
+def _project(bases: PatchBases, mp: np.ndarray, V: np.ndarray, step: float) -> np.ndarray:
+    # Quantised coefficients C_p = U_p^T V_p / step, patch-major (as _reconstruct reads them).
+    sizes = bases.sizes
+    dc = np.stack([np.bincount(bases.labels, weights=V[:, c], minlength=sizes.size)
+                   for c in range(3)], axis=1) / np.sqrt(np.maximum(sizes, 1))[:, None]
+    starts = np.r_[0, np.cumsum(mp)]
+    flat = np.zeros((int(starts[-1]), 3), dtype=np.int64)
+    flat[starts[:-1]] = np.rint(dc / step).astype(np.int64)
+    for p in np.flatnonzero(~bases.constant):
+        U = bases.vectors[p][:, : mp[p]]
+        flat[starts[p]:starts[p + 1]] = np.rint((U.T @ V[bases.members[p]]) / step).astype(np.int64)
+    return flat
 
 
 def _dc_residuals(q0: np.ndarray, sizes: np.ndarray) -> np.ndarray:
@@ -175,8 +192,7 @@ def encode(V, F, *, k: int, bits: int = 12, patch_size: int = 300,
     B = patch_bases(n, Fd, k=k, patch_size=patch_size)
     sizes = B.sizes
     mp = coefficients_per_patch(sizes, k)
-    flat = np.concatenate([np.rint((U[:, :m].T @ Vd[idx]) / step).astype(np.int64)
-                           for idx, U, m in zip(B.members, B.vectors, mp)])
+    flat = _project(B, mp, Vd, step)
     rec = _reconstruct(B, mp, flat, step)
     patch, j = coefficient_order(B, mp)
     starts = np.r_[0, np.cumsum(mp)]
@@ -252,7 +268,7 @@ def decode_srz(path, *, faces=None, coefficients: int | None = None) -> Decoded:
         n, order = head.n_vertices, "input"
         if F.size and int(F.max()) >= n:
             raise ParameterError(f"{path}: the given faces reference more than {n} vertices")
-    B = patch_bases(n, F, k=head.k, patch_size=head.patch_size)
+    B = patch_bases(n, F, k=head.k, patch_size=head.patch_size, constant_dc=head.version >= 3)
     mp = coefficients_per_patch(B.sizes, head.k)
     total = int(mp.sum())
     P = B.n_patches

@@ -37,6 +37,55 @@ def _draco():
     return DracoPy
 
 
+def _encode(V: np.ndarray, F: np.ndarray, bits: int) -> bytes:
+    return bytes(_draco().encode(V, F, quantization_bits=bits, compression_level=LEVEL))
+
+
+def _two_encodings(V: np.ndarray, F: np.ndarray) -> tuple[bytes, bytes]:
+    """The 1-bit blob (stored) and the fine one (for the vertex map), on both cores.
+
+    DracoPy holds the GIL, so the 1-bit coding runs in a forked child while
+    this process codes the fine one; where fork is unavailable, one after
+    the other.  Draco is deterministic, so the bytes do not depend on it.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    if V.shape[0] < 100_000 or "fork" not in mp.get_all_start_methods():
+        return _encode(V, F, 1), _encode(V, F, _MAP_BITS)
+    global _FORKED
+    _FORKED = (V, F)  # the child inherits the arrays: nothing to pickle
+    try:
+        with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork")) as ex:
+            job = ex.submit(_encode_forked)
+            fine = _encode(V, F, _MAP_BITS)
+            return job.result(), fine
+    finally:
+        _FORKED = None
+
+
+_FORKED = None
+
+
+def _encode_forked() -> bytes:
+    return _encode(*_FORKED, 1)
+
+
+def _match(V: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Input vertex nearest to each decoded position, and the distance.
+
+    A k-d tree built without balancing (faster to build, as fast to query
+    on scan vertices) and queried on both cores.  Draco's own quantisation
+    grid is not the one its header suggests to float64 (measured offsets up
+    to 0.64 cells), so an exact key match would miss.
+    """
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(V, balanced_tree=False, compact_nodes=False)
+    d, perm = tree.query(P, workers=2)
+    return perm.astype(np.int64), d
+
+
 def encode_connectivity(V: np.ndarray, F: np.ndarray) -> tuple[bytes, np.ndarray, np.ndarray]:
     """Draco-code the faces.
 
@@ -60,11 +109,9 @@ def encode_connectivity(V: np.ndarray, F: np.ndarray) -> tuple[bytes, np.ndarray
         When Draco cannot code the mesh.
     """
     D = _draco()
-    from scipy.spatial import cKDTree
-
     try:
-        blob = D.encode(V, F, quantization_bits=1, compression_level=LEVEL)
-        fine = D.decode(D.encode(V, F, quantization_bits=_MAP_BITS, compression_level=LEVEL))
+        blob, fine_blob = _two_encodings(V, F)
+        fine = D.decode(fine_blob)
     except Exception as exc:  # DracoPy raises its own EncodingFailedException and others
         raise MeshError(f"Draco cannot code this connectivity ({exc})") from exc
     faces = decode_connectivity(blob)[1]
@@ -72,11 +119,11 @@ def encode_connectivity(V: np.ndarray, F: np.ndarray) -> tuple[bytes, np.ndarray
         raise MeshError("Draco's vertex order depends on the position bits for this mesh; "
                         "use connectivity='external'")
     P = np.asarray(fine.points, dtype=np.float64)
-    d, perm = cKDTree(V).query(P)
+    perm, d = _match(V, P)
     tol = 4.0 * float(np.ptp(V, axis=0).max()) * 2.0 ** -_MAP_BITS
     if P.shape[0] and float(d.max()) > tol:
         raise MeshError("cannot match Draco's decoded vertices to the input")
-    return bytes(blob), perm.astype(np.int64), faces
+    return blob, perm, faces
 
 
 def decode_connectivity(blob: bytes) -> tuple[int, np.ndarray]:

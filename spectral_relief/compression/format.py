@@ -1,9 +1,9 @@
-"""The ``.srz`` file layout (version 2): sections, checksums, prefix reads.
+"""The ``.srz`` file layout (version 3): sections, checksums, prefix reads.
 
 Little-endian; every section ends with the CRC-32 of its bytes, so a
 truncated or corrupt file fails with a one-line :class:`MeshFileError`::
 
-    header      magic b"\\x89SRZ", struct "<HHIIIIHBxHd": version (2),
+    header      magic b"\\x89SRZ", struct "<HHIIIIHBxHd": version (3),
                 flags (bit 0: Draco connectivity embedded, else the
                 SHA-256 of the faces), vertices, faces, patches,
                 coefficients per coordinate k, patch size, bits, chunks,
@@ -13,6 +13,11 @@ truncated or corrupt file fails with a one-line :class:`MeshFileError`::
     chunks      chunk 0: the patches' constant (DC) coefficients; then the
                 others in ascending eigenvalue order over all patches, the
                 payload of :mod:`.coder` each; CRC-32 after each
+
+Version 3 has version 2's layout; what changed is the patch basis behind
+the numbers (a patch that keeps one coefficient uses the exact constant
+vector, no eigensolve), so a version-2 file is still read, and decoded with
+version 2's basis (:func:`.codec.decode_srz` passes the version on).
 
 The directory comes before the chunks, so a reader that wants only the first
 ``N`` coefficients reads the header, the connectivity, the directory and the
@@ -33,7 +38,9 @@ from ..errors import MeshFileError
 __all__ = ["Header", "MAGIC", "VERSION", "pack_srz", "read_srz"]
 
 MAGIC = b"\x89SRZ"
-VERSION = 2
+VERSION = 3
+#: Versions this reader decodes (2: every patch basis from an eigensolve).
+READABLE = (2, 3)
 FLAG_DRACO = 1
 _HEAD = struct.Struct("<HHIIIIHBxHd")
 _CRC = struct.Struct("<I")
@@ -52,6 +59,7 @@ class Header:
     bits: int
     n_chunks: int
     step: float
+    version: int = VERSION
 
 
 def _section(payload: bytes) -> bytes:
@@ -131,12 +139,12 @@ def read_srz(path, *, coefficients: int | None = None):
             raise MeshFileError(f"{name}: not a .srz file (bad magic)")
         raw = r.take(_HEAD.size, "header")
         version = struct.unpack_from("<H", raw)[0]
-        if version != VERSION:
+        if version not in READABLE:
             raise MeshFileError(f"{name}: .srz version {version} is not supported (this reader "
-                                f"reads version {VERSION})")
+                                f"reads versions {', '.join(map(str, READABLE))})")
         r.checked(magic + raw, "header")
         _, flags, n, m, P, k, psize, bits, nch, step = _HEAD.unpack(raw)
-        head = Header(flags, n, m, P, k, psize, bits, nch, step)
+        head = Header(flags, n, m, P, k, psize, bits, nch, step, version)
         if not (n >= 1 and 1 <= P <= n and 1 <= k <= n and np.isfinite(step) and step > 0):
             raise MeshFileError(f"{name}: corrupt .srz header (vertices={n}, patches={P}, "
                                 f"coefficients={k}, step={step})")

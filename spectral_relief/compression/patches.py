@@ -35,14 +35,99 @@ MAX_PATCH_SIZE = 4096
 
 
 def _graph(size: int, E: np.ndarray) -> sp.csr_matrix:
-    return sp.csr_matrix((np.ones(2 * E.shape[0]), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+    # int8 weights: graph searches only need the pattern, and 1-byte data
+    # make the CSR build (a counting sort of 2e entries) cheaper.
+    return sp.csr_matrix((np.ones(2 * E.shape[0], dtype=np.int8), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
                          shape=(size, size))
 
 
-def _farthest(d: np.ndarray, comp: np.ndarray, c: int) -> np.ndarray:
-    # Per component, the vertex of largest d (lowest index on ties).
-    o = np.lexsort((np.arange(d.size), -d, comp))
-    return o[np.searchsorted(comp[o], np.arange(c))]
+def _hops(G: sp.csr_matrix, sources: np.ndarray) -> np.ndarray:
+    """Hop distance of every vertex to the nearest source (float; inf where none reaches).
+
+    One source (a connected mesh): a breadth-first order, in which both the
+    levels and the positions of the parents are non-decreasing, so the level
+    boundaries follow from one ``searchsorted`` per level; measured 2.5x
+    faster than ``dijkstra(unweighted=True)`` at 0.56M vertices, same result.
+    """
+    from scipy.sparse.csgraph import breadth_first_order, dijkstra
+
+    if sources.size != 1:
+        return dijkstra(G, indices=sources, unweighted=True, min_only=True)
+    order, pred = breadth_first_order(G, int(sources[0]), directed=True)  # G is symmetric: no transpose
+    pos = np.empty(G.shape[0], dtype=np.int64)
+    pos[order] = np.arange(order.size)
+    pp = pos[pred[order[1:]]]  # parent position of the i+1-th vertex, non-decreasing
+    bounds = [0, 1]
+    while bounds[-1] < order.size:
+        bounds.append(int(np.searchsorted(pp, bounds[-1], side="left")) + 1)
+    d = np.full(G.shape[0], np.inf)
+    d[order] = np.repeat(np.arange(len(bounds) - 1, dtype=np.float64), np.diff(bounds))
+    return d
+
+
+def _farthest(d: np.ndarray, order: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    # Per component (vertices order[starts[c]:starts[c+1]], ascending), the
+    # vertex of largest d, lowest index on ties.
+    do = d[order]
+    top = np.maximum.reduceat(do, starts)
+    comp_of = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, order.size]))
+    cand = np.where(do == top[comp_of], order, order.size)
+    return np.minimum.reduceat(cand, starts)
+
+
+def _bisect(X: np.ndarray, order: np.ndarray, starts: np.ndarray, patch_size: int) -> tuple[np.ndarray, int]:
+    """Leaf label per vertex of the recursive median bisection, leaves in depth-first order.
+
+    All parts of one level are split at once (one sort per level, keyed by
+    part, coordinate and vertex: no ties, so the result is deterministic);
+    a part's code records its path (lower half 0, upper half 1), and sorting
+    the leaves by code shifted to the deepest level gives the depth-first
+    order of the recursive version.
+    """
+    n = X.shape[0]
+    Xi = X.astype(np.int64)
+    span = int(Xi.max()) + 1 if n else 1
+    vert = order
+    sizes = np.diff(np.r_[starts, n]).astype(np.int64)
+    code = np.arange(sizes.size, dtype=np.int64)
+    depth = 0
+    leaf = np.empty(n, dtype=np.int64)
+    leaf_key, leaf_depth = [], []
+    nleaf = 0
+    while vert.size:
+        done = sizes <= patch_size
+        if done.any():
+            pid = np.repeat(np.arange(sizes.size), sizes)
+            rank = np.cumsum(done) - 1 + nleaf
+            sel = done[pid]
+            leaf[vert[sel]] = rank[pid[sel]]
+            leaf_key.append(code[done])
+            leaf_depth.append(np.full(int(done.sum()), depth, dtype=np.int64))
+            nleaf += int(done.sum())
+            vert, sizes, code = vert[~sel], sizes[~done], code[~done]
+        if not vert.size:
+            break
+        A = sizes.size
+        st = np.r_[0, np.cumsum(sizes)[:-1]]
+        pid = np.repeat(np.arange(A), sizes)
+        Xs = Xi[vert]
+        axis = np.argmax(np.maximum.reduceat(Xs, st) - np.minimum.reduceat(Xs, st), axis=1)
+        coord = Xs[np.arange(vert.size), axis[pid]]
+        if A * span * n < 2 ** 62:
+            o = np.argsort(pid * (span * n) + coord * n + vert)
+        else:  # huge meshes: three keys instead of one
+            o = np.lexsort((vert, coord, pid))
+        vert = vert[o]
+        half = sizes // 2
+        sizes = np.stack([half, sizes - half], axis=1).reshape(-1)
+        code = (code[:, None] * 2 + np.arange(2)).reshape(-1)
+        keep = sizes > 0
+        sizes, code = sizes[keep], code[keep]
+        depth += 1
+    keys = np.concatenate(leaf_key) << (depth - np.concatenate(leaf_depth))
+    rank = np.empty(nleaf, dtype=np.int64)
+    rank[np.argsort(keys, kind="stable")] = np.arange(nleaf)
+    return rank[leaf], nleaf
 
 
 def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = None) -> np.ndarray:
@@ -72,7 +157,7 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
         Labels in ``[0, n_patches)``; every patch is connected and has at
         most ``patch_size`` vertices.
     """
-    from scipy.sparse.csgraph import connected_components, dijkstra
+    from scipy.sparse.csgraph import connected_components
 
     if not 16 <= int(patch_size) <= MAX_PATCH_SIZE:
         raise ParameterError(f"patch_size must be in [16, {MAX_PATCH_SIZE}], got {patch_size}")
@@ -83,28 +168,14 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
     c, comp = connected_components(G, directed=False)
     order = np.argsort(comp, kind="stable")
     starts = np.searchsorted(comp[order], np.arange(c))
-    d = dijkstra(G, indices=order[starts], unweighted=True, min_only=True)
+    d = _hops(G, order[starts])
     X = np.empty((n, 3))
     acc = np.full(n, np.inf)
     for i in range(3):
-        marks = _farthest(d if i == 0 else acc, comp, c)
-        X[:, i] = dijkstra(G, indices=marks, unweighted=True, min_only=True)
+        marks = _farthest(d if i == 0 else acc, order, starts)
+        X[:, i] = _hops(G, marks)
         acc = np.minimum(acc, X[:, i])
-    labels = np.empty(n, dtype=np.int64)
-    stack = np.split(order, starts[1:])[::-1]
-    nxt = 0
-    while stack:
-        idx = stack.pop()
-        if idx.size <= patch_size:
-            labels[idx] = nxt
-            nxt += 1
-            continue
-        Xi = X[idx]
-        axis = int(np.argmax(Xi.max(axis=0) - Xi.min(axis=0)))
-        o = np.lexsort((idx, Xi[:, axis]))  # by the coordinate, then vertex
-        half = idx.size // 2
-        stack.append(np.sort(idx[o[half:]]))
-        stack.append(np.sort(idx[o[:half]]))
+    labels, _ = _bisect(X, order, starts, int(patch_size))
     # Split parts that are not connected: one search over the intra-part edges.
     inner = E[labels[E[:, 0]] == labels[E[:, 1]]]
     _, pieces = connected_components(_graph(n, inner), directed=False)
@@ -134,12 +205,16 @@ class PatchBases:
         Eigenvalues, ascending.
     vectors : list of (n_p, j_p) float arrays
         Orthonormal eigenvectors, canonical signs (largest entry positive).
+    constant : (P,) bool array
+        Patches whose basis is the constant vector ``1/sqrt(n_p)`` alone
+        (one coefficient kept): computed, not solved for.
     """
 
     labels: np.ndarray
     members: list
     values: list
     vectors: list
+    constant: np.ndarray
 
     @property
     def n_patches(self) -> int:
@@ -170,7 +245,8 @@ def _patch_eigen(Ap: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
     return w, np.ascontiguousarray(U)
 
 
-def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2) -> PatchBases:
+def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
+                constant_dc: bool = True) -> PatchBases:
     """Partition and the first ``coefficients_per_patch(sizes, k)`` eigenpairs per patch.
 
     Parameters
@@ -185,6 +261,10 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2) -
     workers : int
         Threads over patches.  Each patch's solve runs with one BLAS thread
         and depends on nothing else, so the result does not depend on it.
+    constant_dc : bool
+        A patch that keeps one coefficient gets the exact constant vector
+        without an eigensolve (``.srz`` version 3); False solves every patch
+        as version 2 did, so that version-2 files decode to the same bits.
 
     Returns
     -------
@@ -211,16 +291,28 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2) -
     El = rank[E[eo]]
 
     def solve(p: int):
+        if const[p]:
+            # A patch is connected, so its lowest eigenvector is the constant
+            # one (eigenvalue 0): no eigensolve.  At the rates that matter on
+            # large scans most patches keep only this coefficient.
+            return np.zeros(1), np.full((int(sizes[p]), 1), 1.0 / np.sqrt(sizes[p]))
         Ap = np.zeros((int(sizes[p]), int(sizes[p])))
         e = El[ecut[p]:ecut[p + 1]]
         Ap[e[:, 0], e[:, 1]] = 1.0
         Ap[e[:, 1], e[:, 0]] = 1.0
         return _patch_eigen(Ap, int(mp[p]))
 
+    res = [None] * P
+    const = (mp == 1) if constant_dc else np.zeros(P, dtype=bool)
+    dense = np.flatnonzero(~const)
+    for p in np.flatnonzero(const):
+        res[p] = solve(p)
     with threadpool_limits(limits=1):
-        if workers > 1 and P > 1:
+        if workers > 1 and dense.size > 1:
             with ThreadPoolExecutor(max_workers=workers) as ex:
-                res = list(ex.map(solve, range(P)))
+                for p, r in zip(dense, ex.map(solve, dense)):
+                    res[p] = r
         else:
-            res = [solve(p) for p in range(P)]
-    return PatchBases(labels, members, [r[0] for r in res], [r[1] for r in res])
+            for p in dense:
+                res[p] = solve(p)
+    return PatchBases(labels, members, [r[0] for r in res], [r[1] for r in res], const)

@@ -8,7 +8,7 @@ import pytest
 from conftest import icosphere, shared_mesh
 from spectral_relief import compression as C
 from spectral_relief.compression.coder import decode_chunk, encode_chunk
-from spectral_relief.errors import MeshFileError, ParameterError, SpectralReliefError
+from spectral_relief.errors import MeshFileError, ParameterError
 
 
 def _bumpy(sub=3):
@@ -230,3 +230,42 @@ def test_cli_compress_decompress(tmp_path, capsys):
                  "--coefficients", "20", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["coefficients"] == max(20, rep["n_patches"])
     assert main(["decompress", str(tmp_path / "nope.srz"), "-o", str(tmp_path / "e.ply")]) == 1
+
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def test_version_2_files_still_decode_to_their_bits():
+    # torus-v2.srz: example_srz(size=12, k=5) written by the version-2 coder
+    # (every patch keeps one coefficient, so the version-3 basis would differ
+    # in its last bits); the .npy is what that coder decoded it to.
+    d = C.decode_srz(DATA / "torus-v2.srz")
+    assert np.array_equal(d.vertices, np.load(DATA / "torus-v2-decoded.npy"))
+
+
+def test_new_files_are_version_3_with_a_constant_dc_basis(tmp_path):
+    V, F = _bumpy(3)
+    enc = C.encode(V, F, k=8, bits=10, patch_size=64)
+    assert enc.data[4:6] == (3).to_bytes(2, "little")
+    B = C.patch_bases(V.shape[0], enc.faces, k=8, patch_size=64)
+    B2 = C.patch_bases(V.shape[0], enc.faces, k=8, patch_size=64, constant_dc=False)
+    mp = C.coefficients_per_patch(B.sizes, 8)
+    assert B.constant.any() and np.array_equal(B.constant, mp == 1)
+    for p in np.flatnonzero(B.constant):
+        # the eigensolver's lowest vector is the same constant, to rounding
+        assert np.abs(B.vectors[p] - B2.vectors[p]).max() < 1e-12
+    for p in np.flatnonzero(~B.constant):
+        assert np.array_equal(B.vectors[p], B2.vectors[p])
+
+
+def test_hop_distances_match_dijkstra():
+    from scipy.sparse.csgraph import dijkstra
+
+    from spectral_relief.compression.patches import _graph, _hops
+    from spectral_relief.meshops.topology import unique_edges
+
+    V, F = _bumpy(3)
+    G = _graph(V.shape[0], unique_edges(F))
+    for src in ([0], [5], [0, 17, 300]):
+        ref = dijkstra(G.astype(float), indices=src, unweighted=True, min_only=True)
+        assert np.array_equal(_hops(G, np.array(src)), ref)
