@@ -49,13 +49,18 @@ def command(mesh, output, k, bits, patch_size, no_connectivity, permutation, as_
 
 
 def _memory_guard(name: str, m, *, k: int, patch_size: int) -> None:
-    """Fail before the coder allocates when its patches would not fit in memory."""
+    """Fail before the coder allocates when its patches would not fit in memory.
+
+    The partition bounds every patch by ``patch_size`` vertices, so the
+    worst case (all patches full) bounds the estimate without computing the
+    partition (which took 2-3 s of the encode at 0.56M vertices).
+    """
     import numpy as np
 
-    from ..compression import partition
     from ..operators.memory import estimate_compress, require
 
-    sizes = np.bincount(partition(m.n_vertices, m.faces, patch_size=patch_size))
+    n = max(int(m.n_vertices), 1)
+    ps = min(int(patch_size), n)
+    sizes = np.r_[np.full(n // ps, ps), [n % ps]]
     require(estimate_compress(sizes, k=k), what=f"{name}: compress",
-            hint=f"its largest patch has {int(sizes.max())} vertices (of {m.n_vertices}); "
-                 "give a smaller --patch-size")
+            hint=f"its largest patch has {ps} vertices at most (of {n}); give a smaller --patch-size")

@@ -25,13 +25,24 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ParameterError
-from ..meshops.topology import unique_edges
 
-__all__ = ["partition", "PatchBases", "patch_bases", "coefficients_per_patch", "MAX_PATCH_SIZE"]
+__all__ = ["partition", "PatchBases", "patch_bases", "coefficients_per_patch", "face_edges", "MAX_PATCH_SIZE"]
 
 #: Largest allowed ``patch_size``: a dense patch Laplacian of 4096 vertices
 #: is 128 MB, its eigenvectors as much again.
 MAX_PATCH_SIZE = 4096
+
+
+def face_edges(F) -> np.ndarray:
+    """The three edges of every face, ``(3 m, 2)`` int64, repeats kept.
+
+    An interior edge appears twice (once per face); the graph searches and
+    the patch Laplacians (built by assignment) do not mind, and skipping the
+    de-duplication saves a sort of ``3 m`` keys (0.3 s at 0.56M vertices)
+    and the import of the mesh-operations package.
+    """
+    F = np.asarray(F, dtype=np.int64)
+    return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
 
 
 def _graph(size: int, E: np.ndarray) -> sp.csr_matrix:
@@ -149,7 +160,7 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
     patch_size : int
         Largest number of vertices in a patch, 16..4096.
     edges : (e, 2) int array, optional
-        :func:`spectral_relief.meshops.topology.unique_edges` of ``F``, when already computed.
+        The edges of ``F`` (:func:`face_edges`, or unique edges), when already computed.
 
     Returns
     -------
@@ -163,7 +174,7 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
         raise ParameterError(f"patch_size must be in [16, {MAX_PATCH_SIZE}], got {patch_size}")
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    E = unique_edges(F) if edges is None else edges
+    E = face_edges(F) if edges is None else edges
     G = _graph(n, E)
     c, comp = connected_components(G, directed=False)
     order = np.argsort(comp, kind="stable")
@@ -273,7 +284,7 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
     from threadpoolctl import threadpool_limits
 
     F = np.asarray(F, dtype=np.int64)
-    E = unique_edges(F)
+    E = face_edges(F)
     labels = partition(n, F, patch_size=patch_size, edges=E)
     P = int(labels.max()) + 1 if n else 0
     order = np.argsort(labels, kind="stable")

@@ -1,11 +1,17 @@
-"""Rate-distortion of the .srz coder against Draco, and its cost on every shared mesh.
+"""Rate-distortion and speed of the .srz coder against Draco, and its cost on every shared mesh.
 
-1. On the horse, the bunny, homer and a ~0.5M-vertex Loop-subdivided bunny
-   (made in the scratch folder): whole-file bits per vertex against the RMS
-   surface error, for our coder over a grid of (k, bits) and for Draco
-   (DracoPy, compression level 10) over its position quantisation bits, in the
-   same run, measured the same way; a plot (docs/images/compression-rd.png).
-2. ``compress`` and ``decompress`` (the CLI, each in its own process) on every
+1. On the horse, the bunny, homer, a ~0.56M-vertex Loop-subdivided bunny and
+   a ~2.2M-vertex midpoint-subdivided bunny (both made in the scratch
+   folder): whole-file bits per vertex against the RMS surface error, for our
+   coder over a grid of (k, bits, patch size) and for Draco (DracoPy,
+   compression level 10) over its position quantisation bits, in the same
+   run, measured the same way; a plot with a time panel
+   (docs/images/compression-rd.png).
+2. Speed (issue 27): for our points in 0.1-1% error, the ``compress`` and
+   ``decompress`` commands' wall time less the bare start-up of
+   ``decompress --help`` (measured just before), beside Draco in-process at
+   its setting of nearest error, timed right after: interleaved, same load.
+3. ``compress`` and ``decompress`` (the CLI, each in its own process) on every
    mesh in the shared folder: wall time and peak RSS.
 
 Error: points = the vertices plus area-uniform random samples (two per
@@ -18,7 +24,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -33,7 +38,7 @@ import _meshes  # noqa: E402
 machine_line = None  # set by tools/bench
 ROOT = Path(__file__).resolve().parents[2]
 PLOT = ROOT / "docs" / "images" / "compression-rd.png"
-BAND = (0.1, 1.0)  # % of the diagonal where the issue asks for <= 0.6x Draco
+BAND = (0.1, 1.0)  # % of the diagonal: the useful error range of issue 27
 
 
 def _samples(V, F, count, rng):
@@ -86,19 +91,101 @@ def _our_points(V, F, grid, scratch):
     rows = []
     path = scratch / "bench.srz"
     n = len(V)
-    for frac, bits in grid:
+    for frac, bits, ps in grid:
         k = max(1, int(round(frac * n)))
         t = time.perf_counter()
-        rep = C.compress(V, F, path, k=k, bits=bits)
+        rep = C.compress(V, F, path, k=k, bits=bits, patch_size=ps)
         te = time.perf_counter() - t
         t = time.perf_counter()
         d = C.decode_srz(path)
         td = time.perf_counter() - t
         exact = bool(np.array_equal(d.vertices, rep["reconstruction"]))
-        rows.append(dict(coder="ours", setting=f"k={k} ({frac:g} n), bits {bits}", bpv=rep["bits_per_vertex"],
-                         err=surface_rms(V, F, d.vertices, d.faces), enc=te, dec=td, exact=exact,
-                         conn=8 * rep["connectivity_bytes"] / n, patches=rep["n_patches"]))
+        rows.append(dict(coder="ours", setting=f"k={k} ({frac:g} n), bits {bits}, patch {ps}",
+                         args=["-k", str(k), "--bits", str(bits), "--patch-size", str(ps)],
+                         bpv=rep["bits_per_vertex"], err=surface_rms(V, F, d.vertices, d.faces), enc=te,
+                         dec=td, exact=exact, conn=8 * rep["connectivity_bytes"] / n, patches=rep["n_patches"]))
     return rows
+
+
+def midpoint_subdivided(name: str, iterations: int, scratch: Path) -> Path:
+    """A shared mesh, its unreferenced vertices dropped, midpoint-subdivided (cached, binary PLY)."""
+    import pymeshlab
+
+    out = Path(scratch) / f"{Path(name).stem}-mid{iterations}.ply"
+    if out.is_file():
+        return out
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(_meshes.shared(name)))
+    ms.apply_filter("meshing_remove_unreferenced_vertices")
+    ms.apply_filter("meshing_surface_subdivision_midpoint", iterations=iterations,
+                    threshold=pymeshlab.PercentageValue(0.0))
+    tmp = out.with_name(out.stem + f".{os.getpid()}.tmp.ply")
+    ms.save_current_mesh(str(tmp), binary=True, save_vertex_normal=False, save_vertex_color=False,
+                         save_face_color=False)
+    os.replace(tmp, out)
+    return out
+
+
+def _cli(args, cwd=ROOT):
+    t = time.perf_counter()
+    p = subprocess.run([sys.executable, "-m", "spectral_relief.cli.main", *args], capture_output=True,
+                       cwd=cwd, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"{args[0]} failed: {p.stderr.strip()[-300:]}")
+    return time.perf_counter() - t
+
+
+def _speed(V, F, rows, mesh_file: Path, scratch: Path, qs):
+    """Commands' time (less start-up) for our front's points in the band, Draco beside each."""
+    import DracoPy
+
+    ours = sorted((r for r in rows if r["coder"] == "ours" and BAND[0] <= r["err"] <= BAND[1]),
+                  key=lambda r: r["err"])
+    front = {tuple(x) for x in _front(ours)} if ours else set()
+    draco = [r for r in rows if r["coder"] == "Draco"]
+    out = []
+    for r in ours:
+        if (r["err"], r["bpv"]) not in front:
+            continue
+        srz, back = scratch / "speed.srz", scratch / "speed-back.ply"
+        start = _cli(["decompress", "--help"])
+        enc = _cli(["compress", str(mesh_file), "-o", str(srz), *r["args"]]) - start
+        dec = _cli(["decompress", str(srz), "-o", str(back)]) - start
+        whole = dec + start
+        d = min(draco, key=lambda x: abs(np.log(x["err"] / r["err"])))
+        q = int(d["setting"][1:])
+        t = time.perf_counter()
+        blob = DracoPy.encode(V, F, quantization_bits=q, compression_level=10)
+        de = time.perf_counter() - t
+        t = time.perf_counter()
+        DracoPy.decode(blob)
+        dd = time.perf_counter() - t
+        out.append(dict(setting=r["setting"], err=r["err"], bpv=r["bpv"], enc=enc, dec=dec, whole=whole,
+                        start=start, q=q, derr=d["err"], dbpv=d["bpv"], denc=de, ddec=dd,
+                        load=os.getloadavg()[0]))
+    return out
+
+
+def speed_section(speeds: dict) -> str:
+    """The issue-27 speed table (markdown)."""
+    lines = []
+    for name, rows in speeds.items():
+        for s in rows:
+            lines.append(f"| {name} | {s['setting']} | {s['err']:.3f} / {s['bpv']:.2f} | {s['enc']:.2f} / "
+                         f"{s['dec']:.2f} ({s['whole']:.2f}) | q{s['q']}: {s['derr']:.3f} / {s['dbpv']:.2f} | "
+                         f"{s['denc']:.2f} / {s['ddec']:.2f} | {s['enc'] / s['denc']:.1f} / "
+                         f"{s['dec'] / s['ddec']:.1f} | {s['load']:.1f} |")
+    return "\n".join([
+        "### Speed beside Draco (issue 27)\n",
+        "Ours: the `compress` and `decompress` commands' wall time (reading the mesh or the file, "
+        "coding, writing) less the bare start-up of `decompress --help` (in brackets: the whole "
+        "`decompress` wall time, start-up included), for every point of our front between "
+        f"{BAND[0]} and {BAND[1]}% error. Draco: DracoPy in this process at the setting of nearest "
+        "error, timed right after ours (interleaved, same load). Targets: decode <= 2x Draco, "
+        "encode <= 3x at scan sizes; the horse's whole `decompress` <= 1 s.\n",
+        "| mesh | ours: setting | error % / bpv | encode / decode s (decompress wall) | Draco: error % / "
+        "bpv | Draco encode / decode s | ratio encode / decode | load |",
+        "|---|---|---|---:|---|---:|---:|---:|", *lines, ""])
 
 
 def _front(rows):
@@ -118,12 +205,13 @@ def _bpv_at(front, e):
     return float(np.interp(np.log(e), np.log(front[:, 0]), front[:, 1]))
 
 
-def _ratio(ours, draco):
-    es = np.geomspace(*BAND, 25)
-    r = [(e, _bpv_at(ours, e), _bpv_at(draco, e)) for e in es]
+def _band_max(ours, draco, lo, hi):
+    """Largest ratio of our bpv to Draco's at equal error over [lo, hi], and the part covered."""
+    r = [(e, _bpv_at(ours, e), _bpv_at(draco, e)) for e in np.geomspace(lo, hi, 40)]
     r = [(e, a / b) for e, a, b in r if a is not None and b is not None]
-    covered = (min(e for e, _ in r), max(e for e, _ in r)) if r else None
-    return (max(x for _, x in r) if r else None), covered
+    if not r:
+        return None, None
+    return max(x for _, x in r), (min(e for e, _ in r), max(e for e, _ in r))
 
 
 def _cli_cost(mesh: Path, scratch: Path):
@@ -180,36 +268,44 @@ def cost_section(meshes: list, scratch: Path) -> str:
         "|---|---:|---|---:|---:|---:|---:|", *cost, ""])
 
 
+TARGETS = ((0.1, 0.4, 0.6), (0.4, 1.0, 0.8))  # issue 27: (from %, to %, largest ratio)
+
+
 def ratio_section(results: dict) -> str:
-    """Ratios of our bpv to Draco's at fixed errors (markdown)."""
+    """Ratios of our bpv to Draco's at fixed errors, and the issue's bands (markdown)."""
     lines = []
     marks = (0.1, 0.2, 0.3, 0.5, 1.0)
     for name, rows in results.items():
         ours = _front([r for r in rows if r["coder"] == "ours"])
         dr = _front([r for r in rows if r["coder"] == "Draco"])
-        ratio, cov = _ratio(ours, dr)
         cells = []
         for e in marks:
             a, b = _bpv_at(ours, e), _bpv_at(dr, e)
             cells.append("-" if a is None or b is None else f"{a:.2f} / {b:.2f} = {a / b:.2f}")
-        es = np.geomspace(*BAND, 200)
-        ok = [e for e in es if (_bpv_at(ours, e) is not None and _bpv_at(dr, e) is not None
-                                and _bpv_at(ours, e) <= 0.6 * _bpv_at(dr, e))]
-        ok_s = f"{min(ok):.2f}-{max(ok):.2f}%" if ok else "nowhere"
-        cov_s = f"{cov[0]:.2f}-{cov[1]:.2f}%" if cov else "no overlap"
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {'-' if ratio is None else f'{ratio:.2f}'} | "
-                     f"{cov_s} | {ok_s} |")
+        for lo, hi, target in TARGETS:
+            worst, cov = _band_max(ours, dr, lo, hi)
+            if worst is None:
+                cells.append("no overlap")
+            else:
+                ok = "yes" if worst <= target else "no"
+                cells.append(f"{worst:.2f} ({ok}; {cov[0]:.2f}-{cov[1]:.2f}%)")
+        conn = [r["conn"] for r in rows if r["coder"] == "ours"]
+        cells.append(f"{conn[0]:.2f}" if conn else "-")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join([
-        "### Ratio to Draco\n",
-        "Our bits per vertex / Draco's at equal error (each coder's Pareto front, linear "
-        f"interpolation in log error; '-' where a front does not reach). The issue's target is "
-        f"<= 0.6 over {BAND[0]}-{BAND[1]}% of the diagonal.\n",
-        "| mesh | " + " | ".join(f"at {e:g}%" for e in marks) + " | max over the band | band covered "
-        "by both | where <= 0.6 |",
-        "|---|" + "---:|" * len(marks) + "---:|---|---|", *lines, ""])
+        "### Size against Draco at equal error\n",
+        "Our bits per vertex / Draco's at equal error (each coder's Pareto front over all its "
+        "settings, linear interpolation in log error; '-' where a front does not reach). Issue 27's "
+        "targets: <= 0.6 over 0.1-0.4% of the diagonal and <= 0.8 over 0.4-1%; a band cell gives "
+        "the largest ratio in it, whether it meets the target, and the part of the band both "
+        "fronts cover. Connectivity: the embedded Draco Edgebreaker blob (1-bit positions), bits "
+        "per vertex.\n",
+        "| mesh | " + " | ".join(f"at {e:g}%" for e in marks) + " | max 0.1-0.4% (<= 0.6) | "
+        "max 0.4-1% (<= 0.8) | connectivity bpv |",
+        "|---|" + "---:|" * len(marks) + "---|---|---:|", *lines, ""])
 
 
-def _plot(results):
+def _plot(results, speeds):
     try:
         import matplotlib
     except ImportError:
@@ -217,52 +313,82 @@ def _plot(results):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.8))
-    for ax, (name, rows) in zip(np.atleast_1d(axes), results.items()):
-        for coder, style in (("ours", "o-"), ("Draco", "s--")):
+    cols = len(results)
+    fig, axes = plt.subplots(2, cols, figsize=(3.9 * cols, 7.0), squeeze=False)
+    for j, (name, rows) in enumerate(results.items()):
+        ax, at = axes[0, j], axes[1, j]
+        for coder, style, color in (("ours", "o-", "C0"), ("Draco", "s--", "C1")):
             pts = [r for r in rows if r["coder"] == coder]
             f = _front(pts)
-            ax.plot([r["err"] for r in pts], [r["bpv"] for r in pts], style[0], alpha=0.35,
-                    color="C0" if coder == "ours" else "C1")
-            ax.plot(f[:, 0], f[:, 1], style, color="C0" if coder == "ours" else "C1",
-                    label=".srz (ours)" if coder == "ours" else "Draco cl10")
-        ax.axvspan(*BAND, color="0.92", zorder=0)
-        ax.set_xscale("log")
-        ax.set_xlabel("RMS surface error (% of diagonal)")
+            label = ".srz (ours)" if coder == "ours" else "Draco cl10"
+            ax.plot([r["err"] for r in pts], [r["bpv"] for r in pts], style[0], alpha=0.3, color=color)
+            ax.plot(f[:, 0], f[:, 1], style, color=color, label=label)
+            if coder == "Draco":
+                at.plot([r["err"] for r in pts], [r["dec"] for r in pts], "s--", color=color,
+                        label="Draco decode")
+                at.plot([r["err"] for r in pts], [r["enc"] for r in pts], "^:", color=color,
+                        label="Draco encode")
+        sp = speeds.get(name, [])
+        if sp:
+            at.plot([s["err"] for s in sp], [s["dec"] for s in sp], "o-", color="C0",
+                    label="ours: decompress")
+            at.plot([s["err"] for s in sp], [s["enc"] for s in sp], "^:", color="C0",
+                    label="ours: compress")
+        for a in (ax, at):
+            a.axvspan(*BAND, color="0.92", zorder=0)
+            a.set_xscale("log")
+            a.grid(True, which="both", alpha=0.3)
+        at.set_yscale("log")
+        at.set_xlabel("RMS surface error (% of diagonal)")
         ax.set_title(name, fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
-    np.atleast_1d(axes)[0].set_ylabel("whole file, bits per vertex")
-    np.atleast_1d(axes)[0].legend()
+    axes[0, 0].set_ylabel("whole file, bits per vertex")
+    axes[1, 0].set_ylabel("seconds (ours: command less start-up)")
+    axes[0, 0].legend()
+    axes[1, 0].legend(fontsize=7)
     fig.tight_layout()
     PLOT.parent.mkdir(parents=True, exist_ok=True)
     tmp = PLOT.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    fig.savefig(tmp, dpi=100)
     os.replace(tmp, PLOT)
-    return f"Plot: `docs/images/compression-rd.png`."
+    return "Plot: `docs/images/compression-rd.png` (top: size against error; bottom: time against error)."
+
+
+SMALL_GRID = [(0.005, 8, 300), (0.01, 9, 300), (0.02, 10, 300), (0.04, 10, 300), (0.06, 11, 300),
+              (0.1, 11, 300), (0.15, 12, 300), (0.01, 9, 1000), (0.02, 10, 1000), (0.04, 11, 1000)]
+# Scan sizes: most points keep only each patch's DC term (no eigensolve), with
+# larger patches for the coarser end of the band.
+BIG_GRID = [(0.0005, 7, 2000), (0.0005, 8, 1000), (0.001, 8, 300), (0.005, 10, 300), (0.01, 10, 300),
+            (0.02, 11, 300)]
+HUGE_GRID = [(0.0005, 8, 2000), (0.0005, 8, 1000), (0.001, 9, 300), (0.01, 10, 300)]
 
 
 def run(scratch: Path, quick: bool) -> str:
     """Markdown section of the compression benchmark (see the module docstring)."""
     from spectral_relief.compression import faces_hash  # noqa: F401  (the checkout's package)
+    from spectral_relief.mesh import Mesh
+    from spectral_relief.meshio.io import save
 
     t0 = time.perf_counter()
     load0 = os.getloadavg()[0]
-    grid = [(0.005, 8), (0.01, 9), (0.02, 10), (0.04, 10), (0.06, 11), (0.1, 11), (0.15, 12)]
-    big_grid = [(0.001, 8), (0.002, 9), (0.005, 10), (0.01, 10), (0.02, 11)]
     qs = [3, 4, 5, 6, 7, 8, 9, 10]
-    meshes = {"horse (48,485 v)": _meshes.shared("horse.ply"),
-              "bunny (34,834 v used)": _meshes.shared("stanford-bunny.obj"),
-              "homer (6,002 v)": _meshes.shared("homer.obj")}
+    meshes = {"horse (48,485 v)": (_meshes.shared("horse.ply"), SMALL_GRID, qs),
+              "bunny (34,834 v used)": (_meshes.shared("stanford-bunny.obj"), SMALL_GRID, qs),
+              "homer (6,002 v)": (_meshes.shared("homer.obj"), SMALL_GRID, qs)}
     if not quick:
-        meshes["bunny Loop x2 (~0.56M v)"] = _meshes.subdivided("stanford-bunny.obj", 500_000, scratch)
+        meshes["bunny Loop x2 (~0.56M v)"] = (_meshes.subdivided("stanford-bunny.obj", 500_000, scratch),
+                                              BIG_GRID, qs)
+        meshes["bunny midpoint x3 (~2.2M v)"] = (midpoint_subdivided("stanford-bunny.obj", 3, scratch),
+                                                 HUGE_GRID, qs[1:6])
     else:
-        grid, qs = grid[::3], qs[::3]
-    results, rows_md = {}, []
-    for name, path in meshes.items():
+        meshes = {k: (p, g[::3], q[::3]) for k, (p, g, q) in meshes.items()}
+    results, speeds, rows_md = {}, {}, []
+    for name, (path, grid, mqs) in meshes.items():
         V, F = _meshes.used_part(*_meshes.load_arrays(path))
-        big = len(V) > 200_000
-        rows = _draco_points(V, F, qs) + _our_points(V, F, big_grid if big else grid, scratch)
-        results[f"{name}"] = rows
+        used = scratch / f"used-{Path(path).stem}.ply"  # what the commands read: the same arrays
+        save(Mesh(V, F), used)
+        rows = _draco_points(V, F, mqs) + _our_points(V, F, grid, scratch)
+        results[name] = rows
+        speeds[name] = _speed(V, F, rows, used, scratch, mqs)
         print(f"bench compression: {name} done at {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
     for name, rows in results.items():
         for r in rows:
@@ -270,30 +396,31 @@ def run(scratch: Path, quick: bool) -> str:
                      if r["coder"] == "ours" else "- | - | -")
             rows_md.append(f"| {name} | {r['coder']} | {r['setting']} | {r['bpv']:.3f} | {r['err']:.4f} | "
                            f"{r['enc']:.2f} | {r['dec']:.3f} | {extra} |")
-    (scratch / "compression-points.json").write_text(json.dumps(results))
-    plot_line = _plot(results)
+    (scratch / "compression-points.json").write_text(json.dumps({"points": results, "speed": speeds}))
+    plot_line = _plot(results, speeds)
     cost_meshes = [m for m in sorted(_meshes.SHARED_MESHES.glob("*.*"))
                    if m.suffix.lower() in (".obj", ".ply", ".off", ".stl")]
     if not quick:
-        cost_meshes.append(meshes["bunny Loop x2 (~0.56M v)"])
+        cost_meshes.append(meshes["bunny Loop x2 (~0.56M v)"][0])
     cost = cost_section(cost_meshes, scratch)
     load1 = os.getloadavg()[0]
-    out = ["## Compression: .srz against Draco (issue 18)\n",
+    out = ["## Compression: .srz against Draco (issues 18, 27)\n",
            f"Machine: {machine_line()}. Written by `tools/bench compression` "
            f"(tools/benchmarks/compression.py). The machine was shared with other developers' "
            f"sessions (1-minute load average {load0:.1f} at the start, {load1:.1f} at the end, on 2 "
-           "cores): wall times are inflated and noisy.\n",
+           "cores): wall times are inflated and noisy, ours and Draco's alike.\n",
            "Both coders on the same meshes in the same run (the unreferenced vertices of the bunny "
            "dropped first, for both). **bpv**: whole file (ours: header, Draco connectivity, "
            "coefficients; Draco: its .drc), bits over the vertex count. **Error**: RMS distance, "
            "both ways, from every vertex and two area-uniform samples per vertex of one surface "
            "to the nearest point of the other (exact point-to-triangle distance, open3d "
-           "RaycastingScene), over the bounding-box diagonal, in %. Ours: `compress -k K --bits B` "
-           "(patches of at most 300 vertices); Draco: DracoPy 2.2, compression level 10, position "
-           "bits q. Encode and decode: call time in this process (ours: including Draco's "
-           "connectivity coding and the patch eigenproblems, which the decoder solves again); "
-           "exact: the decoded vertices equal the encoder's quantised reconstruction bit for bit.\n",
+           "RaycastingScene), over the bounding-box diagonal, in %. Ours: `compress -k K --bits B "
+           "--patch-size S`; Draco: DracoPy, compression level 10, position bits q. Encode and "
+           "decode in the table of all points: call time in this process (ours: Draco's "
+           "connectivity coding, the partition and the patch eigenproblems included); exact: the "
+           "decoded vertices equal the encoder's quantised reconstruction bit for bit.\n",
            ratio_section(results),
+           speed_section(speeds),
            plot_line + "\n",
            "### All points\n",
            "| mesh | coder | setting | bpv | error (% diag) | encode (s) | decode (s) | connectivity bpv | "
