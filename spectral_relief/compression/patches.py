@@ -188,8 +188,13 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
         acc = np.minimum(acc, X[:, i])
     labels, _ = _bisect(X, order, starts, int(patch_size))
     # Split parts that are not connected: one search over the intra-part edges.
-    inner = E[labels[E[:, 0]] == labels[E[:, 1]]]
-    _, pieces = connected_components(_graph(n, inner), directed=False)
+    # The intra-part graph is G without its cross-part entries (a filter of
+    # G's arrays, cheaper than building a second graph from edges).
+    rows = np.repeat(np.arange(n), np.diff(G.indptr))
+    keep = labels[rows] == labels[G.indices]
+    indptr = np.r_[0, np.cumsum(np.bincount(rows[keep], minlength=n))]
+    inner = sp.csr_matrix((G.data[keep], G.indices[keep], indptr), shape=G.shape)
+    _, pieces = connected_components(inner, directed=False)
     # Number the pieces by (part, lowest vertex), so neighbouring parts keep near numbers.
     first = np.full(int(pieces.max()) + 1, n, dtype=np.int64)
     np.minimum.at(first, pieces, np.arange(n))
@@ -292,8 +297,9 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
     members = [order[bounds[p]:bounds[p + 1]] for p in range(P)]
     sizes = np.diff(bounds)
     mp = coefficients_per_patch(sizes, k)
-    # Intra-patch edges, grouped by patch, in patch-local numbering.
-    E = E[labels[E[:, 0]] == labels[E[:, 1]]]
+    const = (mp == 1) if constant_dc else np.zeros(P, dtype=bool)
+    # Intra-patch edges of the patches to solve, grouped by patch, in patch-local numbering.
+    E = E[(labels[E[:, 0]] == labels[E[:, 1]]) & ~const[labels[E[:, 0]]]]
     rank = np.empty(n, dtype=np.int64)
     rank[order] = np.arange(n) - bounds[labels[order]]
     elab = labels[E[:, 0]]
@@ -314,7 +320,6 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
         return _patch_eigen(Ap, int(mp[p]))
 
     res = [None] * P
-    const = (mp == 1) if constant_dc else np.zeros(P, dtype=bool)
     dense = np.flatnonzero(~const)
     for p in np.flatnonzero(const):
         res[p] = solve(p)

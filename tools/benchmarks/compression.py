@@ -354,7 +354,10 @@ def _plot(results, speeds):
 
 
 SMALL_GRID = [(0.005, 8, 300), (0.01, 9, 300), (0.02, 10, 300), (0.04, 10, 300), (0.06, 11, 300),
-              (0.1, 11, 300), (0.15, 12, 300), (0.01, 9, 1000), (0.02, 10, 1000), (0.04, 11, 1000)]
+              (0.1, 11, 300), (0.15, 12, 300), (0.01, 9, 1000), (0.02, 10, 1000), (0.04, 11, 1000),
+              (0.08, 11, 1000)]
+# Homer (6k vertices) has few patches of 300: bigger ones code it better and stay cheap.
+HOMER_GRID = SMALL_GRID + [(0.02, 10, 2000), (0.04, 11, 2000), (0.08, 12, 2000)]
 # Scan sizes: most points keep only each patch's DC term (no eigensolve), with
 # larger patches for the coarser end of the band.
 BIG_GRID = [(0.0005, 7, 2000), (0.0005, 8, 1000), (0.001, 8, 300), (0.005, 10, 300), (0.01, 10, 300),
@@ -373,7 +376,7 @@ def run(scratch: Path, quick: bool) -> str:
     qs = [3, 4, 5, 6, 7, 8, 9, 10]
     meshes = {"horse (48,485 v)": (_meshes.shared("horse.ply"), SMALL_GRID, qs),
               "bunny (34,834 v used)": (_meshes.shared("stanford-bunny.obj"), SMALL_GRID, qs),
-              "homer (6,002 v)": (_meshes.shared("homer.obj"), SMALL_GRID, qs)}
+              "homer (6,002 v)": (_meshes.shared("homer.obj"), HOMER_GRID, qs)}
     if not quick:
         meshes["bunny Loop x2 (~0.56M v)"] = (_meshes.subdivided("stanford-bunny.obj", 500_000, scratch),
                                               BIG_GRID, qs)
