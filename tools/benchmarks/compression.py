@@ -268,6 +268,49 @@ def cost_section(meshes: list, scratch: Path) -> str:
         "|---|---:|---|---:|---:|---:|---:|", *cost, ""])
 
 
+PHASES = (("read_srz", "read the file"), ("decode_connectivity", "Draco connectivity decode"),
+          ("_hops", "partition: 4 graph searches"), ("_bisect", "partition: bisection"),
+          ("partition", "partition in all"), ("patch_bases", "partition and bases"), ("decode_chunk", "range decoding"),
+          ("_reconstruct", "reconstruction"), ("decode_srz", "decode in all"))
+
+
+def profile_section(cases, scratch: Path) -> str:
+    """Where ``decode_srz`` spends its time (cProfile, cumulative seconds per phase; markdown)."""
+    import cProfile
+    import pstats
+
+    from spectral_relief import compression as C
+
+    heads, cols = [], []
+    for name, path, frac, bits, ps in cases:
+        V, F = _meshes.used_part(*_meshes.load_arrays(path))
+        srz = scratch / "profile.srz"
+        k = max(1, int(round(frac * len(V))))
+        C.compress(V, F, srz, k=k, bits=bits, patch_size=ps)
+        pr = cProfile.Profile()
+        pr.enable()
+        C.decode_srz(srz)
+        pr.disable()
+        st = pstats.Stats(pr).stats
+        cum = {}
+        for (_, _, fn), (_, _, _, ct, _) in st.items():
+            cum[fn] = cum.get(fn, 0.0) + ct
+        heads.append(f"{name}, k = {k} ({frac:g} n), bits {bits}, patch {ps}")
+        c = [cum.get(fn) for fn, _ in PHASES]
+        # The eigensolves run in worker threads, which cProfile does not see: bases less partition.
+        c.insert(5, cum.get("patch_bases", 0.0) - cum.get("partition", 0.0))
+        cols.append(c)
+    labels = [label for _, label in PHASES]
+    labels.insert(5, "patch eigensolves, 2 threads (bases less partition)")
+    rows = [f"| {label} | " + " | ".join("-" if c[i] is None else f"{c[i]:.2f}" for c in cols) + " |"
+            for i, label in enumerate(labels)]
+    return "\n".join([
+        "### Where the decoder spends its time\n",
+        f"cProfile of `decode_srz` in this process (load average {os.getloadavg()[0]:.1f}), "
+        "cumulative seconds per phase (phases nest: the partition is part of the bases).\n",
+        "| phase | " + " | ".join(heads) + " |", "|---|" + "---:|" * len(heads), *rows, ""])
+
+
 TARGETS = ((0.1, 0.4, 0.6), (0.4, 1.0, 0.8))  # issue 27: (from %, to %, largest ratio)
 
 
@@ -406,6 +449,11 @@ def run(scratch: Path, quick: bool) -> str:
     if not quick:
         cost_meshes.append(meshes["bunny Loop x2 (~0.56M v)"][0])
     cost = cost_section(cost_meshes, scratch)
+    prof_cases = [("horse", meshes["horse (48,485 v)"][0], 0.02, 10, 300)]
+    if not quick:
+        prof_cases.append(("bunny Loop x2", meshes["bunny Loop x2 (~0.56M v)"][0], 0.005, 10, 300))
+        prof_cases.append(("bunny Loop x2", meshes["bunny Loop x2 (~0.56M v)"][0], 0.01, 10, 300))
+    prof = profile_section(prof_cases, scratch)
     load1 = os.getloadavg()[0]
     out = ["## Compression: .srz against Draco (issues 18, 27)\n",
            f"Machine: {machine_line()}. Written by `tools/bench compression` "
@@ -424,6 +472,7 @@ def run(scratch: Path, quick: bool) -> str:
            "decoded vertices equal the encoder's quantised reconstruction bit for bit.\n",
            ratio_section(results),
            speed_section(speeds),
+           prof,
            plot_line + "\n",
            "### All points\n",
            "| mesh | coder | setting | bpv | error (% diag) | encode (s) | decode (s) | connectivity bpv | "
