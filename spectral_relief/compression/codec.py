@@ -5,7 +5,9 @@ Pipeline (encoder; the decoder runs the same steps from the file):
 1. Connectivity: Draco's Edgebreaker (:mod:`.connectivity`); its vertex order
    is the order the geometry is coded in.  Or ``connectivity="external"``:
    the faces stay with the caller and only their SHA-256 is stored.
-2. Patches and bases from the faces alone (:mod:`.patches`).
+2. Patches and bases from the faces alone (:mod:`.patches`); a patch that
+   keeps one coefficient has the constant vector as its basis, no eigensolve
+   (version 3; version-2 files are decoded with version 2's bases).
 3. Per patch, the first ``m_p = round(k n_p / n)`` coefficients
    ``C_p = U_p^T V_p`` (orthonormal basis, so a coefficient error is a
    vertex error of the same size), quantised with one uniform step

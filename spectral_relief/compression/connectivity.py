@@ -11,6 +11,8 @@ one-bit positions is 9,733 bytes (1.61 bits per vertex), against 23,831 at
 To learn the renumbering, the encoder codes the mesh a second time with
 20-bit positions, decodes it and matches the decoded positions to the input
 (nearest neighbour); it checks that both codings give the same faces.
+The two codings run at once on meshes of 100k vertices or more (the
+1-bit one in a forked child: DracoPy holds the GIL).
 Draco also merges vertices with identical coordinates, splits non-manifold
 vertices and drops vertices no face uses, so the decoded mesh may have a
 different vertex count; the permutation says where each decoded vertex came

@@ -5,15 +5,23 @@ the eigenbasis of its own uniform (graph) Laplacian, a small dense
 eigenproblem.  Encoder and decoder both compute the partition and the bases
 from the faces, with the same code, so nothing of them is stored.
 
-The partition is a recursive graph bisection: a patch larger than
-``patch_size`` is split at the median of the hop distance from a
-pseudo-peripheral vertex (two breadth-first searches), and each half is split
-into its connected components.  Every patch is therefore connected and holds
-at most ``patch_size`` vertices, which bounds the dense eigenproblems' memory
-(``patch_size**2`` floats) whatever the mesh: the old farthest-point
-partition put every vertex that no seed reached into patch 0, and the
-bunny's 1,113 unreferenced vertices made that one patch of 35k vertices
-(a 10 GB dense matrix, the OOM of issue 18).
+The partition is a recursive median bisection of every component in the
+space of hop distances to three landmarks (farthest-point picks); the
+parts that come out disconnected are split into their connected pieces.
+Every patch is therefore connected and holds at most ``patch_size``
+vertices, which bounds the dense eigenproblems' memory (``patch_size**2``
+floats) whatever the mesh: the old farthest-point partition put every
+vertex that no seed reached into patch 0, and the bunny's 1,113
+unreferenced vertices made that one patch of 35k vertices (a 10 GB dense
+matrix, the OOM of issue 18).
+
+Speed (issue 27, measured at 0.56M vertices): a patch that keeps a single
+coefficient needs no eigensolve (its lowest eigenvector is the constant);
+at the rates that matter on large scans that is most patches, and the
+decoder's 4.8 s of eigensolves fall to none.  The bisection splits all the
+parts of a level with one sort, the hop distances come from breadth-first
+orders, and the graph is built from the faces' edges with repeats: the same
+labels as before, 1.8x faster.
 """
 
 from __future__ import annotations
@@ -149,8 +157,8 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
     cut recursively at the median of its widest coordinate until no part
     exceeds ``patch_size`` (cuts along level sets of graph distances:
     compact, mostly connected parts), then parts that are not connected are
-    split into their connected pieces.  Seven graph searches in all; the
-    recursion itself is numpy on the coordinates.
+    split into their connected pieces.  Four breadth-first searches and two
+    component labellings in all; the recursion is one sort per level.
 
     Parameters
     ----------
