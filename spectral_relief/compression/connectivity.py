@@ -28,6 +28,9 @@ from ..errors import DependencyError, MeshError, MeshFileError
 __all__ = ["encode_connectivity", "decode_connectivity"]
 
 LEVEL = 10
+#: Below this many vertices Draco's two codings run one after the other (a
+#: fork costs more than the second coding saves).
+FORK_MIN_VERTICES = 100_000
 _MAP_BITS = 20
 
 
@@ -53,7 +56,7 @@ def _two_encodings(V: np.ndarray, F: np.ndarray) -> tuple[bytes, bytes]:
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
-    if V.shape[0] < 100_000 or "fork" not in mp.get_all_start_methods():
+    if V.shape[0] < FORK_MIN_VERTICES or "fork" not in mp.get_all_start_methods():
         return _encode(V, F, 1), _encode(V, F, _MAP_BITS)
     global _FORKED
     _FORKED = (V, F)  # the child inherits the arrays: nothing to pickle

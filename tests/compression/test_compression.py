@@ -269,3 +269,35 @@ def test_hop_distances_match_dijkstra():
     for src in ([0], [5], [0, 17, 300]):
         ref = dijkstra(G.astype(float), indices=src, unweighted=True, min_only=True)
         assert np.array_equal(_hops(G, np.array(src)), ref)
+
+
+def test_partition_from_repeated_face_edges_equals_unique_edges():
+    from spectral_relief.meshops.topology import unique_edges
+
+    V, F = _bumpy(3)
+    for ps in (16, 64):
+        a = C.partition(V.shape[0], F, patch_size=ps)
+        b = C.partition(V.shape[0], F, patch_size=ps, edges=unique_edges(F))
+        assert np.array_equal(a, b) and a.max() > 2
+
+
+def test_draco_codings_in_a_forked_child_give_the_same_bytes(monkeypatch):
+    from spectral_relief.compression import connectivity as K
+
+    V, F = _bumpy(2)
+    serial = K._two_encodings(V, F)
+    monkeypatch.setattr(K, "FORK_MIN_VERTICES", 0)
+    assert K._two_encodings(V, F) == serial
+
+
+def test_vertex_match_is_the_nearest_input_vertex():
+    from scipy.spatial import cKDTree
+
+    from spectral_relief.compression.connectivity import _match
+
+    rng = np.random.default_rng(3)
+    V = rng.random((500, 3))
+    P = V[rng.permutation(500)] + 1e-7 * rng.standard_normal((500, 3))
+    perm, d = _match(V, P)
+    ref_d, ref = cKDTree(V).query(P)
+    assert np.array_equal(perm, ref) and np.allclose(d, ref_d) and np.allclose(V[perm], P, atol=1e-6)
