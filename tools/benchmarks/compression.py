@@ -311,6 +311,40 @@ def profile_section(cases, scratch: Path) -> str:
         "| phase | " + " | ".join(heads) + " |", "|---|" + "---:|" * len(heads), *rows, ""])
 
 
+def valence_section(meshes: list) -> str:
+    """Draco's connectivity bits beside the valence entropy, on every mesh (markdown).
+
+    The order-0 entropy of the vertex valences is what a Touma-Gotsman coder
+    spends on a closed manifold mesh before its split codes and before any
+    context modelling (which takes it lower): a first measure of where such
+    a coder would pay.  Draco's bits: its whole blob with 1-bit positions,
+    as ``.srz`` embeds it.
+    """
+    import DracoPy
+
+    from spectral_relief.meshops.topology import edge_face_counts
+
+    lines = []
+    for path in meshes:
+        V, F = _meshes.used_part(*_meshes.load_arrays(path))
+        n = len(V)
+        blob = DracoPy.encode(V, F, quantization_bits=1, compression_level=10)
+        E, count = edge_face_counts(F)
+        p = np.bincount(np.bincount(E.ravel(), minlength=n)) / n
+        p = p[p > 0]
+        H = float(-(p * np.log2(p)).sum())
+        lines.append(f"| {Path(path).name} | {n:,} | {8 * len(blob) / n:.2f} | {H:.2f} | "
+                     f"{H / (8 * len(blob) / n):.2f} | {int((count != 2).sum()):,} |")
+    return "\n".join([
+        "### Connectivity: Draco's bits and the valence entropy\n",
+        "Draco: the Edgebreaker blob with 1-bit positions that `.srz` embeds (bits per vertex). "
+        "Valence entropy: order-0 entropy of the vertex valences, bits per vertex: what a "
+        "valence-driven (Touma-Gotsman) coder spends on a closed manifold mesh before split "
+        "codes and context modelling. No such coder is in `.srz` yet.\n",
+        "| mesh | vertices | Draco bpv | valence entropy bpv | ratio | boundary or non-manifold edges |",
+        "|---|---:|---:|---:|---:|---:|", *lines, ""])
+
+
 TARGETS = ((0.1, 0.4, 0.6), (0.4, 1.0, 0.8))  # issue 27: (from %, to %, largest ratio)
 
 
@@ -454,6 +488,7 @@ def run(scratch: Path, quick: bool) -> str:
         prof_cases.append(("bunny Loop x2", meshes["bunny Loop x2 (~0.56M v)"][0], 0.005, 10, 300))
         prof_cases.append(("bunny Loop x2", meshes["bunny Loop x2 (~0.56M v)"][0], 0.01, 10, 300))
     prof = profile_section(prof_cases, scratch)
+    valence = valence_section(cost_meshes)
     load1 = os.getloadavg()[0]
     out = ["## Compression: .srz against Draco (issues 18, 27)\n",
            f"Machine: {machine_line()}. Written by `tools/bench compression` "
@@ -479,5 +514,6 @@ def run(scratch: Path, quick: bool) -> str:
            "patches | exact |",
            "|---|---|---|---:|---:|---:|---:|---:|---:|---|", *rows_md, "",
            cost,
+           valence,
            f"Whole benchmark: {time.perf_counter() - t0:.0f} s.\n"]
     return "\n".join(out)
