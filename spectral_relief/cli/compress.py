@@ -51,16 +51,17 @@ def command(mesh, output, k, bits, patch_size, no_connectivity, permutation, as_
 def _memory_guard(name: str, m, *, k: int, patch_size: int) -> None:
     """Fail before the coder allocates when its patches would not fit in memory.
 
-    The partition bounds every patch by ``patch_size`` vertices, so the
-    worst case (all patches full) bounds the estimate without computing the
-    partition (which took 2-3 s of the encode at 0.56M vertices).
+    A bound that needs no partition (which took 2-3 s of the encode at 0.56M
+    vertices): every patch has at most ``patch_size`` vertices; a patch
+    solved densely holds about 5 ``s x s`` matrices (two at once, one per
+    thread); a patch keeps ``n_p m_p`` floats of basis, and with
+    ``m_p <= 1.5 + k n_p / n`` that sums to at most ``1.5 n + k s``; plus
+    the codes and the per-vertex work arrays.
     """
-    import numpy as np
-
-    from ..operators.memory import estimate_compress, require
+    from ..operators.memory import require
 
     n = max(int(m.n_vertices), 1)
     ps = min(int(patch_size), n)
-    sizes = np.r_[np.full(n // ps, ps), [n % ps]]
-    require(estimate_compress(sizes, k=k), what=f"{name}: compress",
+    need = 8 * (2 * 5 * ps * ps + (1.5 * n + k * ps) + 3 * k + 64 * n)
+    require(int(need), what=f"{name}: compress",
             hint=f"its largest patch has {ps} vertices at most (of {n}); give a smaller --patch-size")
