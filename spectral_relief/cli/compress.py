@@ -49,13 +49,19 @@ def command(mesh, output, k, bits, patch_size, no_connectivity, permutation, as_
 
 
 def _memory_guard(name: str, m, *, k: int, patch_size: int) -> None:
-    """Fail before the coder allocates when its patches would not fit in memory."""
-    import numpy as np
+    """Fail before the coder allocates when its patches would not fit in memory.
 
-    from ..compression import partition
-    from ..operators.memory import estimate_compress, require
+    A bound that needs no partition (which took 2-3 s of the encode at 0.56M
+    vertices): every patch has at most ``patch_size`` vertices; a patch
+    solved densely holds about 5 ``s x s`` matrices (two at once, one per
+    thread); a patch keeps ``n_p m_p`` floats of basis, and with
+    ``m_p <= 1.5 + k n_p / n`` that sums to at most ``1.5 n + k s``; plus
+    the codes and the per-vertex work arrays.
+    """
+    from ..operators.memory import require
 
-    sizes = np.bincount(partition(m.n_vertices, m.faces, patch_size=patch_size))
-    require(estimate_compress(sizes, k=k), what=f"{name}: compress",
-            hint=f"its largest patch has {int(sizes.max())} vertices (of {m.n_vertices}); "
-                 "give a smaller --patch-size")
+    n = max(int(m.n_vertices), 1)
+    ps = min(int(patch_size), n)
+    need = 8 * (2 * 5 * ps * ps + (1.5 * n + k * ps) + 3 * k + 64 * n)
+    require(int(need), what=f"{name}: compress",
+            hint=f"its largest patch has {ps} vertices at most (of {n}); give a smaller --patch-size")
