@@ -2,7 +2,7 @@
 """The high relief against the bas relief on every shared scan, judged from the files.
 
 Usage: tools/quality.py [--out docs/quality.md] [--views front,auto]
-                        [--methods default,seed] [--sheets DIR] [MESH ...]
+                        [--methods default,seed:front] [--sheets DIR] [MESH ...]
 
 For each scan of ``../shared/meshes`` and each view, the commands a user runs
 write the solids:
@@ -18,7 +18,7 @@ steps gain, needles.  The table goes between the ``quality-table`` markers of
 ``--out``; the issue's criteria are checked per row (appearance >= the bas
 relief's, roughness and steps gain <= 1.5, needles <= the input's + 1).
 
-``--sheets DIR`` also writes one picture per scan: input | high relief | bas
+``--sheets DIR`` also writes one picture per scan (the first view, the first method): input | high relief | bas
 relief under the same raking light, and the high relief seen 30 degrees off
 its axis, rendered by this package's ray caster from the same files.
 """
@@ -133,7 +133,8 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "quality.md")
     ap.add_argument("--views", default="front,auto")
     ap.add_argument("--methods", default="default",
-                    help="comma-separated: default (no --method) and/or method names")
+                    help="comma-separated: default (no --method) and/or method names, each "
+                         "optionally limited to views: seed:front+auto")
     ap.add_argument("--sheets", type=Path, help="folder for one picture per scan")
     ap.add_argument("--json", type=Path, help="also write every figure as JSON lines here")
     args = ap.parse_args()
@@ -148,7 +149,10 @@ def main() -> int:
             mesh = MESHES / name
             scan = Path(name).stem
             for view in args.views.split(","):
-                for method in args.methods.split(","):
+                for spec in args.methods.split(","):
+                    method, _, only = spec.partition(":")
+                    if only and view not in only.split("+"):
+                        continue
                     row = {"scan": scan, "view": view, "method": method}
                     hi, bs = tmp / f"{scan}-{view}-{method}.stl", tmp / f"{scan}-{view}-bas.stl"
                     try:
@@ -159,9 +163,10 @@ def main() -> int:
                         row.update(high=reliefcheck(mesh, hi, seen),
                                    bas=reliefcheck(mesh, bs, seen), seconds=wall)
                         row["verdict"] = verdict(row["high"], row["bas"])
-                        if args.sheets and method == args.methods.split(",")[0]:
+                        if (args.sheets and spec == args.methods.split(",")[0]
+                                and view == args.views.split(",")[0]):
                             args.sheets.mkdir(parents=True, exist_ok=True)
-                            sheet(mesh, hi, bs, seen, args.sheets / f"{scan}-{view}.png")
+                            sheet(mesh, hi, bs, seen, args.sheets / f"{scan}.png")
                     except RuntimeError as exc:
                         row["error"] = str(exc)
                     rows.append(row)

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mesh import check_mesh_arrays
 from ..errors import MeshFileError, ParameterError
+from ..mesh import check_mesh_arrays
 from .coder import decode_chunk, encode_chunk
 from .connectivity import decode_connectivity, encode_connectivity
 from .format import FLAG_DRACO, Header, pack_srz, read_srz
