@@ -1,5 +1,7 @@
-"""The Laplacian eigenbasis of a mesh as an object: projection, reconstruction,
-truncation, and its file format (what the cache and ``eigen -o`` write).
+"""The Laplacian eigenbasis of a mesh as an object.
+
+Projection, reconstruction, truncation, and its file format (what the cache
+and ``eigen -o`` write).
 
 The basis holds the pairs of ``L phi = lambda M phi`` (DESIGN.md sections 3
 and 5): ``L`` positive semi-definite (cotangent or uniform), ``M`` the lumped
@@ -34,9 +36,12 @@ def mesh_hash(V: np.ndarray, F: np.ndarray) -> str:
 
 
 def _frozen(a) -> np.ndarray:
-    """A read-only float64 array: read-only input is kept as it is (views of a
-    basis share its memory), anything writable is copied first, so a basis
-    never aliases an array its caller can still change."""
+    """Return a read-only float64 array holding ``a``.
+
+    Read-only input is kept as it is (views of a basis share its memory),
+    anything writable is copied first, so a basis never aliases an array its
+    caller can still change.
+    """
     arr = np.asarray(a, dtype=np.float64)
     if arr.flags.writeable:
         arr = arr.copy()
@@ -147,11 +152,29 @@ class SpectralBasis:
         return self.project(X) ** 2
 
     def truncate(self, m: int) -> "SpectralBasis":
-        """The basis of the lowest ``m`` pairs (a view, no copy of the mass)."""
+        """Return the basis of the lowest ``m`` pairs (a view, no copy of the mass).
+
+        Parameters
+        ----------
+        m : int
+            Number of pairs kept, ``1 <= m <= k``.
+
+        Returns
+        -------
+        SpectralBasis
+            The first ``m`` eigenpairs, sharing this basis's arrays; its
+            ``info`` records ``truncated_from``.
+
+        Raises
+        ------
+        ParameterError
+            When ``m`` is outside ``[1, k]``.
+        """
         if not 1 <= m <= self.k:
             raise ParameterError(f"m must be in [1, {self.k}], got {m}")
         return SpectralBasis(self.eigenvalues[:m], self.eigenvectors[:, :m], self.mass,
-                             self.laplacian_kind, self.mesh_hash, {**self.info, "truncated_from": self.k})
+                             self.laplacian_kind, self.mesh_hash,
+                             {**self.info, "truncated_from": self.k})
 
     def _signal(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=np.float64)
@@ -193,11 +216,13 @@ class SpectralBasis:
                 lam = z["eigenvalues"]
                 phi = z["eigenvectors"]
                 n = phi.shape[0]
-                mass = sp.csr_matrix((z["mass_data"], z["mass_indices"], z["mass_indptr"]), shape=(n, n))
+                mass = sp.csr_matrix((z["mass_data"], z["mass_indices"], z["mass_indptr"]),
+                                     shape=(n, n))
             if meta.get("format") != FORMAT_VERSION:
                 raise ParameterError(f"{path}: basis format {meta.get('format')} is not supported "
                                      f"(expected {FORMAT_VERSION}); recompute it")
-            return cls(lam, phi, mass, meta["laplacian_kind"], meta["mesh_hash"], meta.get("info", {}))
+            return cls(lam, phi, mass, meta["laplacian_kind"], meta["mesh_hash"],
+                       meta.get("info", {}))
         except ParameterError:
             raise
         except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:

@@ -1,10 +1,11 @@
-"""Block LOBPCG for ``L x = lambda M x`` with a diagonal ``M``, and the pieces the
-block eigensolvers share.
+"""Block LOBPCG for ``L x = lambda M x`` with a diagonal ``M``.
+
+Also the pieces the block eigensolvers share.
 
 :func:`block_eigsh`, used to polish the Ritz vectors of
 :func:`spectral_relief.spectral.krylov.krylov_eigsh` when its basis reaches
-the memory cap, is LOBPCG (Knyazev 2001) with the
-exact shift-invert operator ``(L - sigma M)^-1`` as preconditioner: every iteration solves all active
+the memory cap, is LOBPCG (Knyazev 2001) with the exact shift-invert operator
+``(L - sigma M)^-1`` as preconditioner: every iteration solves all active
 right-hand sides in one call (CHOLMOD's supernodal solve is BLAS-3), and all
 orthogonalisation and Rayleigh-Ritz work is matrix-matrix products.
 
@@ -19,11 +20,11 @@ memory is about ``3 p n`` floats for a block of ``p`` columns.
 from __future__ import annotations
 
 import time
+from typing import cast
 
 import numpy as np
 import scipy.linalg as la
 import scipy.sparse as sp
-
 
 __all__ = ["block_eigsh", "mass_scaled", "orth_against"]
 
@@ -37,8 +38,11 @@ def orth_against(Z: np.ndarray, Y: np.ndarray) -> None:
 
 
 def _svqb(Z: np.ndarray, drop: float = 1e-10) -> np.ndarray:
-    """Orthonormalise the columns of Z (SVQB, Stathopoulos & Wu 2002), dropping
-    directions that are numerically dependent."""
+    """Orthonormalise the columns of Z (SVQB, Stathopoulos & Wu 2002).
+
+    Directions that are numerically dependent (relative singular value of the
+    Gram matrix below ``drop``) are dropped, so the result may be narrower.
+    """
     G = Z.T @ Z
     d = np.sqrt(np.maximum(np.diag(G), 1e-300))
     G = G / d[:, None] / d[None, :]
@@ -49,8 +53,24 @@ def _svqb(Z: np.ndarray, drop: float = 1e-10) -> np.ndarray:
 
 
 def mass_scaled(L, mdiag):
-    """``M^(1/2)``, ``M^(-1/2)`` (diagonals) and ``M^(-1/2) L M^(-1/2)`` for a lumped mass:
-    the generalised problem ``L x = lambda M x`` as a standard symmetric one."""
+    """Rewrite ``L x = lambda M x`` for a lumped mass as a standard symmetric problem.
+
+    Parameters
+    ----------
+    L : (n, n) sparse matrix
+        The symmetric operator.
+    mdiag : (n,) float array
+        The diagonal of the lumped mass matrix ``M`` (positive).
+
+    Returns
+    -------
+    sq : (n,) float array
+        The diagonal of ``M^(1/2)``.
+    isq : (n,) float array
+        The diagonal of ``M^(-1/2)``.
+    Ls : (n, n) CSR matrix
+        ``M^(-1/2) L M^(-1/2)``.
+    """
     sq = np.sqrt(np.asarray(mdiag, dtype=np.float64))
     isq = 1.0 / sq
     Dm = sp.diags(isq)
@@ -140,11 +160,12 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
     Y = Y @ C
     LY = LY @ C
     P = None
-    p_act = None
+    p_act: np.ndarray | None = None
     it = 0
     res = np.full(p, np.inf)
     wnorm = mdiag[:, None]
-    for it in range(1, maxiter + 1):
+    # ``it`` is read after the loop (the iteration count in ``info``).
+    for it in range(1, maxiter + 1):  # noqa: B007
         R = LY - Y * theta
         # residual in x-space: |m^(1/2) R'| / (|lambda| |m^(1/2) y|)
         num = np.sqrt(np.einsum("ij,ij,i->j", R, R, mdiag))
@@ -161,7 +182,7 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
         blocks = [W]
         if P is not None:
             # keep previous directions only for columns still active
-            keep = np.isin(p_act, act)
+            keep = np.isin(cast(np.ndarray, p_act), act)  # set together with P
             if keep.any():
                 blocks.append(P[:, keep])
         Z = np.hstack(blocks) if len(blocks) > 1 else W
@@ -193,10 +214,11 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
             pr = zr @ Cz_act
             Y[r:r + _ROWS] = Y[r:r + _ROWS] @ Cy + zr @ Cz
             Pbuf[r:r + _ROWS, :na] = pr
-        P = Pbuf[:, :na]
+        # P and LY are read by the next iteration (ruff loses them at the ``del``s)
+        P = Pbuf[:, :na]  # noqa: F841
         del Z, Pbuf
         theta = vals
-        LY = Lmul(Y)
+        LY = Lmul(Y)  # noqa: F841
     else:
         it = maxiter
     # Final Rayleigh-Ritz quantities are exact: LY was recomputed from Y.

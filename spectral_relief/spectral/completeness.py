@@ -11,20 +11,19 @@ of the 11-fold l = 5 cluster) is replaced by 41.96.
 
 :func:`complete_pairs` counts the eigenvalues of ``L x = lambda M x`` below a
 shift ``s`` just above the last one returned: by Sylvester's law of inertia
-the count is the number of negative pivots of an ``L D L^T`` factorisation
-of ``L - s M`` (:func:`spectral_relief.operators.backends.inertia`), which no
-cluster can fool.  Its cost grows faster than the eigensolve's (CHOLMOD's
-simplicial ``L D L^T`` has no BLAS-3; one thread, one count: 0.08 s at 10k
-vertices against a 0.5 s eigensolve, 0.4-1.0 s at 41k against 3-4 s, about
-10 s at 164k against 18-24 s, 23 s at 556k where the supernodal ``L L^T``
-takes 3.4 s), so above ``INERTIA_MAX_N`` vertices a deflated shift-invert
-probe on the M-orthogonal complement of the returned vectors, from a fresh
-random start and with the eigensolver's factor, looks for an eigenvalue
-below the last one instead: a cluster cannot hide from it (one copy is
-enough to see a miss), only a start vector exactly orthogonal to the missing
-eigenvector could.  A miss is repaired by the same
-deflated solve (the missing pairs are the lowest of the complement), and the
-count is taken again; a miss that stays is a :class:`SolverError`.
+the count is the number of negative pivots of an ``L D L^T`` factorisation of
+``L - s M`` (:func:`spectral_relief.operators.backends.inertia`), which no
+cluster can fool. Its cost grows faster than the eigensolve's (CHOLMOD's
+simplicial ``L D L^T`` has no BLAS-3 and runs on one thread, one count per
+call; measured: docs/benchmarks/docstring_timings.md), so above
+``INERTIA_MAX_N`` vertices a deflated shift-invert probe on the M-orthogonal
+complement of the returned vectors, from a fresh random start and with the
+eigensolver's factor, looks for an eigenvalue below the last one instead: a
+cluster cannot hide from it (one copy is enough to see a miss), only a start
+vector exactly orthogonal to the missing eigenvector could. A miss is repaired
+by the same deflated solve (the missing pairs are the lowest of the
+complement), and the count is taken again; a miss that stays is a
+:class:`SolverError`.
 """
 
 from __future__ import annotations
@@ -107,7 +106,8 @@ def complete_pairs(L, M, lam: np.ndarray, phi: np.ndarray, *, solve, sigma: floa
         if rnd == _ROUNDS or solve is None:
             what = "some" if missing is None else str(missing)
             raise SolverError(f"the eigensolver missed {what} of the lowest {k} eigenpairs and "
-                              f"{rnd} repairs did not find them; raise maxiter or use method='dense'")
+                              f"{rnd} repairs did not find them; raise maxiter or use "
+                              "method='dense'")
         # Exactly the missing count (the probe: one): asking for more converges
         # copies of the next cluster too, 2-4x the time (the 40k icosphere).
         want = min(n - k - 1, missing or 1)

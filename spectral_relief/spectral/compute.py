@@ -33,8 +33,7 @@ right-hand sides per solve, all orthogonalisation as matrix-matrix products,
 Rayleigh-Ritz on the Lanczos matrix and residuals estimated from the Lanczos
 relation (checked explicitly at the end), polished by a shift-invert LOBPCG
 when its basis hits the memory cap; faster for many pairs and on large meshes
-(556k-vertex bunny: k = 50 in 17.1 s, k = 200 in 57.1 s in docs/benchmarks/eigen.md;
-ARPACK with the same CHOLMOD factor took 30.3-30.9 s at k = 50 in an earlier run).  ``"dense"``:
+(docs/benchmarks/eigen.md, docs/benchmarks/docstring_timings.md).  ``"dense"``:
 LAPACK on the full matrices, for small meshes (and the only way to get all
 ``n`` pairs).  ``"auto"`` picks dense for ``n <= 1500`` or ``k >= n - 1``,
 block for ``k >= 100`` or ``n >= 100,000`` (with a lumped mass), else arpack.
@@ -47,6 +46,7 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import Literal, cast
 
 import numpy as np
 import scipy.sparse as sp
@@ -72,7 +72,7 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
                   method: str = "auto", cache=None, start: "SpectralBasis | None" = None,
                   threads: int | None = 1, maxiter: int | None = None,
                   progress=None) -> SpectralBasis:
-    """The lowest ``k`` eigenpairs of the mesh Laplacian.
+    """Compute the lowest ``k`` eigenpairs of the mesh Laplacian.
 
     Parameters
     ----------
@@ -166,17 +166,16 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
             except ParameterError:
                 pass  # a corrupt cache entry is recomputed and overwritten
 
-    from ..operators.laplacian import laplacian as _operators
-
     # Unreferenced vertices have no area: leave them out of the eigenproblem
     # (their eigenvector rows and mass are 0; see the module notes).
     from ..meshops.topology import drop_unreferenced, vertex_components
+    from ..operators.laplacian import laplacian as _operators
 
     Vs, Fs, used = drop_unreferenced(V, F)
     if k > Vs.shape[0]:
         raise ParameterError(f"k={k} exceeds the {Vs.shape[0]} vertices used by faces")
     t0 = time.perf_counter()
-    L, M = _operators(Vs, Fs, kind=laplacian)
+    L, M = _operators(Vs, Fs, kind=cast(Literal["uniform", "cotan"], laplacian))
     t_ops = time.perf_counter() - t0
     labels = vertex_components(Vs.shape[0], Fs)[1]
     try:
@@ -187,7 +186,8 @@ def compute_basis(V, F, k: int, *, laplacian: str = "cotan", sigma: float | None
     except SolverError as exc:
         if isinstance(exc.partial, tuple):  # eigenpairs' partial pairs, as a basis
             lam_p, phi_p, info_p = exc.partial
-            raise SolverError(str(exc), partial=SpectralBasis(lam_p, phi_p, M, laplacian, h, info_p)) from exc
+            partial = SpectralBasis(lam_p, phi_p, M, laplacian, h, info_p)
+            raise SolverError(str(exc), partial=partial) from exc
         raise
     info = {**info, "laplacian_seconds": t_ops, "n": n, "k": k,
             "unreferenced_vertices": int(n - Vs.shape[0])}
@@ -225,7 +225,8 @@ def residuals(basis: SpectralBasis, L) -> np.ndarray:
     R = L @ phi - Mphi * lam
     pos = lam[lam > 1e-12 * max(1.0, float(np.abs(lam).max()))]
     floor = float(pos.min()) if pos.size else 1.0
-    return np.linalg.norm(R, axis=0) / (np.maximum(np.abs(lam), floor) * np.linalg.norm(Mphi, axis=0))
+    return np.linalg.norm(R, axis=0) / (np.maximum(np.abs(lam), floor)
+                                        * np.linalg.norm(Mphi, axis=0))
 
 
 

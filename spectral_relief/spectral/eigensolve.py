@@ -25,6 +25,19 @@ _BLOCK_MIN_N = 100_000  # from here on the block method beat ARPACK at every k m
 
 
 def default_sigma(M: sp.spmatrix) -> float:
+    """Return the default shift of the shift-invert eigensolve.
+
+    Parameters
+    ----------
+    M : (n, n) sparse matrix
+        The mass matrix; its diagonal sum is taken as the surface area.
+
+    Returns
+    -------
+    float
+        A negative shift, a tenth of the Weyl estimate ``4 pi / area`` of the
+        first non-zero eigenvalue.
+    """
     # Weyl's law: lambda_j ~ 4 pi j / area.  A shift a tenth of the first
     # non-zero eigenvalue below 0 keeps L - sigma M positive definite and
     # well conditioned while staying close to the wanted end of the spectrum.
@@ -54,7 +67,7 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
         BLAS/OpenMP threads during the solve (threadpoolctl); ``None`` leaves
         the libraries' defaults.  One thread by default: numpy's OpenBLAS and
         CHOLMOD's BLAS each start their own pool, and on 2 shared cores they
-        fight (a 2562 x 46 block update ran 45x slower with default threads).
+        fight (measured: docs/benchmarks/docstring_timings.md).
         The factorisation before the solve runs alone and uses every core
         this process may use (at least ``threads``; ``OPENBLAS_NUM_THREADS``,
         ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` cap it); with ``None`` it
@@ -83,7 +96,8 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
         else:
             method = "arpack"
     if method in ("arpack", "block") and k >= n - 1:
-        raise ParameterError(f"method {method!r} needs k < n - 1 (got k={k}, n={n}); use method='dense'")
+        raise ParameterError(f"method {method!r} needs k < n - 1 (got k={k}, n={n}); "
+                             "use method='dense'")
     if method == "block" and not _is_diagonal(M):
         raise ParameterError("method 'block' needs a diagonal (lumped) mass matrix")
     if tol is None:
@@ -96,7 +110,8 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
         import scipy.linalg
 
         if n > 20000:
-            raise ParameterError(f"method 'dense' on {n} vertices would need {8 * n * n / 2**30:.0f} GiB")
+            raise ParameterError(f"method 'dense' on {n} vertices would need "
+                                 f"{8 * n * n / 2**30:.0f} GiB")
         say(f"dense eigensolve, {k} of {n} pairs")
         with threadpool_limits(limits=threads):
             lam, phi = scipy.linalg.eigh(L.toarray(), M.toarray(), subset_by_index=[0, k - 1])
@@ -137,10 +152,13 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
 
 
 def _factor_threads(threads: int | None) -> int | None:
-    """BLAS threads for the one-off factorisation: the cores this process may
-    use (its CPU affinity, as the BLAS library's own default), unless
+    """Return the BLAS threads for the one-off factorisation.
+
+    The cores this process may use (its CPU affinity, as the BLAS library's
+    own default), unless
     ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` caps
-    them (as Dask does for its workers); never fewer than ``threads``."""
+    them (as Dask does for its workers); never fewer than ``threads``.
+    """
     if threads is None:
         return None
     try:
@@ -172,8 +190,8 @@ def _block(L, M, k, sigma, fac, tol, seed, labels, info, maxiter, start):
         if labels is not None:
             # the null space is known exactly: one indicator per component
             locked = _indicators(labels, mdiag, k)
-        lam, phi, binfo = krylov_eigsh(L, mdiag, k, sigma=sigma, solve=fac.solve, tol=rtol, seed=seed,
-                                       max_dim=max_dim, locked=locked)
+        lam, phi, binfo = krylov_eigsh(L, mdiag, k, sigma=sigma, solve=fac.solve, tol=rtol,
+                                       seed=seed, max_dim=max_dim, locked=locked)
         info.update(binfo)
         if binfo["converged"]:
             return lam, phi

@@ -21,6 +21,8 @@ Transfer functions (gain arrays over a basis' eigenvalues):
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from ..errors import ParameterError
@@ -109,7 +111,8 @@ def apply_filter(basis, signal, gains, *, keep_residual: bool = False) -> np.nda
     S = basis._signal(signal)
     g = np.asarray(gains, dtype=np.float64)
     if g.ndim != 1 or g.size > basis.k:
-        raise ParameterError(f"gains must be a vector of at most {basis.k} values, got shape {g.shape}")
+        raise ParameterError(f"gains must be a vector of at most {basis.k} values, "
+                             f"got shape {g.shape}")
     X = basis.project(S)
     j = g.size
     gX = X[:j] * (g[:, None] if X.ndim == 2 else g)
@@ -172,12 +175,14 @@ def smooth(V, F, *, basis=None, k: int | None = None, lowpass: int | None = None
     chosen = [name for name, v in (("lowpass", lowpass), ("heat", heat), ("bandpass", bandpass))
               if v is not None]
     if len(chosen) != 1:
-        raise ParameterError(f"give exactly one of lowpass, heat, bandpass (got {chosen or 'none'})")
+        raise ParameterError("give exactly one of lowpass, heat, bandpass "
+                             f"(got {chosen or 'none'})")
     V = np.asarray(V, dtype=np.float64)
     n = V.shape[0]
     if basis is None:
         used = int(np.unique(np.asarray(F)).size)  # the eigenproblem leaves out unused vertices
-        kk = k if k is not None else (min(int(lowpass), used) if lowpass is not None else min(used, 200))
+        kk = k if k is not None else (min(int(lowpass), used) if lowpass is not None
+                                      else min(used, 200))
         basis = compute_basis(V, F, kk, laplacian=laplacian, **basis_options)
     elif basis.n != n:
         raise ParameterError(f"basis has {basis.n} vertices but the mesh has {n}")
@@ -188,7 +193,7 @@ def smooth(V, F, *, basis=None, k: int | None = None, lowpass: int | None = None
     elif heat is not None:
         g = heat_kernel(basis.eigenvalues, heat)
     else:
-        low, high = bandpass
+        low, high = cast(tuple[float, float], bandpass)  # the one filter chosen
         g = butterworth(basis.eigenvalues, low=low, high=high, order=order)
     S = V if signal is None else signal
     return apply_filter(basis, S, g, keep_residual=keep_residual)

@@ -1,6 +1,7 @@
 """Hardware kernels of the block eigensolvers: GIL-free BLAS and threaded row halves.
 
-Kept apart from the mathematics (:mod:`spectral_relief.spectral.krylov`, :mod:`spectral_relief.spectral.block`):
+Kept apart from the mathematics (:mod:`spectral_relief.spectral.krylov`,
+:mod:`spectral_relief.spectral.block`):
 ``gemm`` calls numpy's own OpenBLAS ``dgemm`` through ctypes, which releases
 the GIL (numpy 2.4's ``matmul`` held it for tall-skinny products, so the two
 row-half threads ran one after the other); ``t_dot``, ``t_sub``, ``t_mul``
@@ -12,6 +13,7 @@ the Krylov basis without page-fault stalls (DESIGN.md 11).
 from __future__ import annotations
 
 import os
+from typing import Literal, cast
 
 import numpy as np
 import scipy.sparse as sp
@@ -52,7 +54,7 @@ def dgemm():
 
             libs = sorted(glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir,
                                                  "numpy.libs", "libscipy_openblas64_*.so*")))
-            f = getattr(ctypes.CDLL(libs[0]), "scipy_cblas_dgemm64_")
+            f = ctypes.CDLL(libs[0]).scipy_cblas_dgemm64_
             i64, vp = ctypes.c_int64, ctypes.c_void_p
             f.argtypes = [ctypes.c_int, ctypes.c_int, ctypes.c_int, i64, i64, i64, ctypes.c_double,
                           vp, i64, vp, i64, ctypes.c_double, vp, i64]
@@ -65,9 +67,20 @@ def dgemm():
 
 
 def blas_view(A: np.ndarray):
-    """``(pointer, leading dimension, transposed)`` of a 2-D float64 array that
-    BLAS reads in place (column-major, or row-major as a transposed
-    column-major), else None."""
+    """Describe a 2-D float64 array as BLAS reads it in place.
+
+    Parameters
+    ----------
+    A : (r, c) array
+        Any array; only float64 matrices with unit stride along one axis qualify.
+
+    Returns
+    -------
+    tuple of (int, int, bool) or None
+        ``(pointer, leading dimension, transposed)``: column-major, or
+        row-major as a transposed column-major; None when BLAS cannot read
+        ``A`` without a copy.
+    """
     if A.dtype != np.float64 or A.ndim != 2 or min(A.shape) < 1:
         return None
     (s0, s1), (r, c) = A.strides, A.shape
@@ -79,8 +92,20 @@ def blas_view(A: np.ndarray):
 
 
 def gemm(alpha: float, A: np.ndarray, B: np.ndarray, beta: float, C: np.ndarray) -> None:
-    """``C = alpha A B + beta C`` in place (BLAS dgemm through ctypes when it
-    can read the arrays as they are, else numpy)."""
+    """Compute ``C = alpha A B + beta C`` in place.
+
+    BLAS dgemm through ctypes when it can read the arrays as they are (and
+    ``C`` is writeable and shares no memory with ``A`` or ``B``), else numpy.
+
+    Parameters
+    ----------
+    alpha, beta : float
+        The scale factors.
+    A : (p, q) float array
+    B : (q, r) float array
+    C : (p, r) float array
+        Overwritten with the result.
+    """
     f = dgemm()
     # BLAS only for what it can do safely: matching shapes (no bounds checks
     # there), a writeable output that shares no memory with the inputs.
@@ -151,8 +176,17 @@ def t_sub(W: np.ndarray, Q: np.ndarray, C: np.ndarray) -> None:
 
 
 def t_mul(Q: np.ndarray, S: np.ndarray, out: np.ndarray) -> None:
-    """``out[:] = Q S`` for tall ``Q``: row halves on two threads (compute-bound
-    here, so two cores give close to 2x)."""
+    """Compute ``out[:] = Q S`` for tall ``Q``, row halves on two threads.
+
+    Compute-bound here, so two cores give close to 2x.
+
+    Parameters
+    ----------
+    Q : (n, p) float array
+    S : (p, r) float array
+    out : (n, r) float array
+        Overwritten with the product.
+    """
     sl = row_slices(Q.shape[0])
     if len(sl) == 1:
         np.matmul(Q, S, out=out)
@@ -168,9 +202,20 @@ _SPMM_ROWS = 32768  # row chunk of the threaded sparse products
 
 
 def row_blocks(A) -> list:
-    """``A`` (CSR) cut once into row chunks for :func:`spmm_rows`, grouped by the
-    thread (:func:`row_slices`) that multiplies them (slicing a CSR matrix
-    copies it, so this is done once per matrix)."""
+    """Cut ``A`` once into CSR row chunks for :func:`spmm_rows`.
+
+    The chunks are grouped by the thread (:func:`row_slices`) that multiplies
+    them; slicing a CSR matrix copies it, so this is done once per matrix.
+
+    Parameters
+    ----------
+    A : (n, q) sparse matrix
+
+    Returns
+    -------
+    list of list of (slice, CSR matrix)
+        One list per thread, each of ``(rows, A[rows])`` chunks.
+    """
     A = sp.csr_matrix(A)
     return [[(slice(c, min(r.stop, c + _SPMM_ROWS)), A[c:min(r.stop, c + _SPMM_ROWS)])
              for c in range(r.start, r.stop, _SPMM_ROWS)] for r in row_slices(A.shape[0])]
@@ -178,14 +223,29 @@ def row_blocks(A) -> list:
 
 def spmm_rows(blocks: list, X: np.ndarray, out: np.ndarray | None = None,
             shift: np.ndarray | None = None) -> np.ndarray:
-    """``A X`` (or ``A X - X diag(shift)``) for ``A`` given as :func:`row_blocks`
-    and a dense ``X``: one thread per group of row chunks (scipy's sparse
-    kernels release the GIL).
+    """Compute ``A X`` (or ``A X - X diag(shift)``) for ``A`` cut by :func:`row_blocks`.
+
+    One thread per group of row chunks (scipy's sparse kernels release the GIL).
 
     ``X`` is made C-ordered first (scipy's CSR kernel reads it row by row).
     Each chunk's product is a small temporary the allocator recycles, written
     into ``out``: fresh pages for an ``n x k`` temporary cost more than the
     product itself at 0.5M rows on this project's machine (first-touch faults).
+
+    Parameters
+    ----------
+    blocks : list
+        ``A`` as :func:`row_blocks` gives it, ``A`` of shape (n, q).
+    X : (q, r) float array
+    out : (n, r) float array, optional
+        Written with the result; a new array when None.
+    shift : (r,) float array, optional
+        Subtract ``X diag(shift)`` (square ``A`` only).
+
+    Returns
+    -------
+    (n, r) float array
+        ``out``.
     """
     X = np.ascontiguousarray(X)
     n = blocks[-1][-1][0].stop
@@ -206,15 +266,16 @@ def spmm_rows(blocks: list, X: np.ndarray, out: np.ndarray | None = None,
     return out
 
 
-def basis_buffer(n: int, cols: int, order: str = "F") -> np.ndarray:
-    """An uninitialised ``(n, cols)`` array (Fortran order by default) for the
-    Krylov basis or the Ritz vectors.
+def basis_buffer(n: int, cols: int, order: Literal["C", "F"] = "F") -> np.ndarray:
+    """Allocate an uninitialised ``(n, cols)`` array for the Krylov basis or Ritz vectors.
+
+    Fortran order by default (``order="C"`` for row-major).
 
     Its pages are faulted in one block at a time as the basis grows.  numpy
     asks the kernel for transparent huge pages on large arrays; where the
     kernel compacts memory on such a fault (``defrag = madvise``, the Debian
-    default), each first touch of a block stalled: 3.0 s of a 24 s k = 50
-    solve at 556k vertices on this project's machine.  An anonymous map
+    default), each first touch of a block stalled (measured:
+    docs/benchmarks/docstring_timings.md).  An anonymous map
     advised ``MADV_NOHUGEPAGE`` faults 4 KiB pages without compaction.
     """
     import mmap
@@ -234,8 +295,9 @@ def basis_buffer(n: int, cols: int, order: str = "F") -> np.ndarray:
 class Prefault:
     """Touch the Krylov basis' pages a few blocks ahead, on a thread of its own.
 
-    The first write into a new block of the basis faults its pages in (22-26
-    ms per 4 x 0.5M block here, 1.3 s of a k = 50 solve).  ``ctypes.memset``
+    The first write into a new block of the basis faults its pages in (a
+    noticeable share of a solve: docs/benchmarks/docstring_timings.md).
+    ``ctypes.memset``
     releases the GIL, so the faults are taken while the main thread is in a
     solve.  Only for a :func:`basis_buffer` in Fortran order.
     """
@@ -245,7 +307,7 @@ class Prefault:
         from concurrent.futures import ThreadPoolExecutor
 
         self._memset = ctypes.memset
-        self._Q = Q
+        self._Q: np.ndarray | None = Q
         self._col = 8 * Q.shape[0]
         self._ncols = Q.shape[1]
         self._done = written  # columns touched so far (never written to again here)
@@ -254,12 +316,15 @@ class Prefault:
 
     def ahead(self, start: int, upto: int) -> None:
         """Fault in columns ``[start, upto)`` not touched yet (in the background).
-        The caller writes none of them before :meth:`wait`."""
+
+        The caller writes none of them before :meth:`wait`.
+        """
         lo, upto = max(start, self._done), min(upto, self._ncols)
         if upto > lo:
             self._done = upto
             # Q goes with the job, so it outlives the job even if the caller fails
-            self._jobs.append(self._pool.submit(self._touch, self._Q, lo, upto))
+            self._jobs.append(self._pool.submit(self._touch, cast(np.ndarray, self._Q), lo,
+                                                upto))
 
     def _touch(self, Q: np.ndarray, lo: int, upto: int) -> None:
         self._memset(Q.ctypes.data + lo * self._col, 0, (upto - lo) * self._col)
@@ -271,5 +336,6 @@ class Prefault:
         self._jobs.clear()
 
     def close(self) -> None:
+        """Wait for the worker thread, shut it down and drop the buffer."""
         self._pool.shutdown(wait=True)
         self._Q = None

@@ -30,9 +30,12 @@ def _col_norms(W: np.ndarray) -> np.ndarray:
 
 
 def _cholqr(W: np.ndarray, out: np.ndarray | None = None):
-    """``W = Q R`` by Cholesky QR, twice (CholQR2: orthogonal to round-off for
-    cond(W) up to ~1e7); all BLAS-3.  None when W is (nearly) rank deficient.
-    ``Q`` is written into ``out`` when given (a block of the basis: no copy)."""
+    """Factor ``W = Q R`` by Cholesky QR, twice.
+
+    CholQR2: orthogonal to round-off for cond(W) up to ~1e7; all BLAS-3.
+    None when W is (nearly) rank deficient.
+    ``Q`` is written into ``out`` when given (a block of the basis: no copy).
+    """
     R = np.eye(W.shape[1])
     Q = W
     for p in range(2):
@@ -89,9 +92,8 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     block : int, optional
         Right-hand sides per solve; default 6 for k < 100, else 8 (a block of
         b has polynomial degree dim / b: small k needs the degree more than
-        the cheaper multi-RHS solves).  At k = 50, 6 took 4.0-4.2 s against
-        4.7 s for 4 at 139k vertices, 15.7-15.9 s against 16.2-17.7 s at 556k
-        (basis 222 against 192-196); 8 was slower at 556k (18.4-19.2 s).
+        the cheaper multi-RHS solves; measured:
+        docs/benchmarks/docstring_timings.md).
     max_dim : int, optional
         Largest basis, default ``max(4 k, k + 200)`` (memory: ``8 n max_dim`` bytes).
     locked : (n, c) float array, optional
@@ -141,7 +143,8 @@ def krylov_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: floa
     def fresh(m):
         """Random directions orthonormal to the first m columns of Q."""
         W = rng.standard_normal((n, b))
-        orth_against(W, Q[:, :m])
+        # Q is deleted only after the loop, when fresh is no longer called.
+        orth_against(W, Q[:, :m])  # noqa: F821
         return la.qr(W, mode="economic")[0]
 
     Q[:, c0:c0 + b] = fresh(c0)

@@ -2,10 +2,10 @@
 
 Computing 200+ exact eigenpairs of a mesh with millions of vertices costs
 minutes (DESIGN.md 11).  Here a proxy of ~20k vertices (vertex clustering,
-O(n): :func:`spectral_relief.meshops.simplify.cluster_vertices`) defines a prolongation operator ``P`` (n x q): each full
-vertex takes the barycentric interpolation of the proxy's values at its
-closest point on the proxy surface (open3d's closest-point query), smoothed by
-a few Jacobi steps of the full mesh's own operator,
+O(n): :func:`spectral_relief.meshops.simplify.cluster_vertices`) defines a
+prolongation operator ``P`` (n x q): each full vertex takes the barycentric
+interpolation of the proxy's values at its closest point on the proxy surface
+(open3d's closest-point query), smoothed by a few Jacobi steps of the full mesh's own operator,
 ``P <- (I - omega D^-1 L)^s P`` (smoothed prolongation, as in
 smoothed-aggregation multigrid), which softens the kinks piecewise-linear
 interpolation leaves at proxy edges.  The basis is the lowest eigenvectors of
@@ -38,11 +38,11 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from ..mesh import check_mesh_arrays
 from ..errors import MeshError, ParameterError, SolverError
+from ..mesh import check_mesh_arrays
 
-__all__ = ["barycentric_coordinates", "closest_barycentric", "prolongation_matrix", "smooth_prolongation", "build_proxy",
-           "lifted_subspace"]
+__all__ = ["barycentric_coordinates", "closest_barycentric", "prolongation_matrix",
+           "smooth_prolongation", "build_proxy", "lifted_subspace"]
 
 
 def closest_barycentric(points, V, F) -> tuple[np.ndarray, np.ndarray]:
@@ -147,14 +147,14 @@ def smooth_prolongation(P, L, *, steps: int = 1, omega: float = 0.5) -> sp.csr_m
 
 
 def build_proxy(V, F, *, target_vertices: int = 20000, method: str = "clustering"):
-    """A decimated, repaired proxy of the mesh with about ``target_vertices`` vertices.
+    """Build a decimated, repaired proxy of the mesh with about ``target_vertices`` vertices.
 
     Parameters
     ----------
     method : {"clustering", "clustering+quadric", "quadric"}
         Vertex clustering (O(n), :func:`~spectral_relief.meshops.simplify.cluster_vertices`;
-        1.2-1.8 s at 2.2M vertices with the repair), quadric edge collapse (better,
-        ~85 s at 2M vertices here), or clustering to ~4x the target followed
+        fast), quadric edge collapse (better, much slower: timings in
+        docs/benchmarks/docstring_timings.md), or clustering to ~4x the target followed
         by quadric edge collapse to the target.
 
     Returns
@@ -162,8 +162,8 @@ def build_proxy(V, F, *, target_vertices: int = 20000, method: str = "clustering
     Mesh
         Unchanged (repaired) when the mesh is already small enough.
     """
-    from ..meshops import decimate, repair
     from ..mesh import Mesh
+    from ..meshops import decimate, repair
 
     V, F = check_mesh_arrays(V, F)
     mesh = Mesh(V, F)
@@ -178,7 +178,8 @@ def build_proxy(V, F, *, target_vertices: int = 20000, method: str = "clustering
     elif method == "quadric":
         out = decimate(mesh, target_faces=target_faces, method="quadric")
     else:
-        mid = decimate(mesh, target_faces=min(4 * target_faces, mesh.n_faces - 1), method="clustering")
+        mid = decimate(mesh, target_faces=min(4 * target_faces, mesh.n_faces - 1),
+                       method="clustering")
         out = decimate(mid, target_faces=target_faces, method="quadric")
     return repair(out)[0]
 
@@ -186,7 +187,7 @@ def build_proxy(V, F, *, target_vertices: int = 20000, method: str = "clustering
 def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices: int = 20000,
                     method: str = "clustering", smoothing: int = 4, L=None, proxy=None,
                     tol: float = 1e-4, threads: int | None = 1):
-    """A basis of ``m`` smooth functions on ``(V, F)`` built through a proxy.
+    """Build a basis of ``m`` smooth functions on ``(V, F)`` through a proxy.
 
     1. The proxy: a decimated copy with about ``proxy_vertices`` vertices
        (:func:`build_proxy`).
@@ -227,8 +228,8 @@ def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices:
     Subspace
         ``Phi = P W``; ``info`` records the proxy size, nnz and the time of each step.
     """
-    from .subspace import Subspace
     from .eigensolve import eigenpairs
+    from .subspace import Subspace
 
     V, F = check_mesh_arrays(V, F)
     info: dict = {"kind": "lifted", "proxy_method": method, "smoothing": int(smoothing)}
@@ -239,7 +240,8 @@ def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices:
     info["proxy_vertices"] = proxy.n_vertices
     if m >= proxy.n_vertices - 1:
         raise ParameterError(f"basis size {m} needs a proxy of more than {m + 1} vertices "
-                             f"(it has {proxy.n_vertices}); lower basis_size or raise proxy_vertices")
+                             f"(it has {proxy.n_vertices}); lower basis_size or raise "
+                             "proxy_vertices")
     t0 = time.perf_counter()
     if L is None:
         from ..operators.laplacian import cotangent_laplacian, uniform_laplacian

@@ -50,21 +50,46 @@ class Subspace:
 
     @classmethod
     def from_basis(cls, basis, m: int | None = None) -> "Subspace":
-        """The first ``m`` vectors of a :class:`spectral.SpectralBasis`."""
+        """Make the subspace of the first ``m`` vectors of a :class:`spectral.SpectralBasis`.
+
+        Parameters
+        ----------
+        basis : SpectralBasis
+        m : int, optional
+            Number of vectors; all ``basis.k`` when None.
+
+        Returns
+        -------
+        Subspace
+            An exact subspace (no prolongation) with ``info["kind"] = "exact"``.
+        """
         m = basis.k if m is None else int(m)
         return cls(basis.eigenvectors[:, :m], basis.eigenvalues[:m],
                    info={**basis.info, "kind": "exact"})
 
     @property
     def n(self) -> int:
+        """Number of vertices (rows of ``Phi``)."""
         return int(self.W.shape[0] if self.P is None else self.P.shape[0])
 
     @property
     def m(self) -> int:
+        """Number of basis vectors (columns of ``Phi``)."""
         return int(self.W.shape[1])
 
     def restrict(self, rows) -> "Subspace":
-        """The basis on a subset of the vertices (rows of ``Phi``)."""
+        """Restrict the basis to a subset of the vertices (rows of ``Phi``).
+
+        Parameters
+        ----------
+        rows : (r,) int or (n,) bool array
+            The vertices kept.
+
+        Returns
+        -------
+        Subspace
+            The same frequencies on the ``r`` vertices kept.
+        """
         rows = np.asarray(rows)
         if self.P is None:
             return Subspace(self.W[rows], self.eigenvalues, info=self.info)
@@ -114,7 +139,22 @@ class Subspace:
         return 0.5 * (G + G.T)
 
     def rotated(self, Y: np.ndarray, eigenvalues: np.ndarray, **info) -> "Subspace":
-        """The basis ``Phi @ Y`` with new frequencies."""
+        """Return the basis ``Phi @ Y`` with new frequencies.
+
+        Parameters
+        ----------
+        Y : (m, m2) float array
+            The rotation (or selection) of the columns.
+        eigenvalues : (m2,) float array
+            The frequencies of the new columns.
+        **info
+            Entries added to the new subspace's ``info``.
+
+        Returns
+        -------
+        Subspace
+            Sharing the prolongation and its cached coarse matrices.
+        """
         out = Subspace(self.W @ Y, eigenvalues, prolongation=self.P, info={**self.info, **info})
         out._coarse = self._coarse
         return out
