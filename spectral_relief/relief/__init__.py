@@ -14,9 +14,9 @@ factorisation or basis) for many solves:
    plane and the solid (``finish``); metrics (``report``, ``quality``).
 """
 
+from ..geometry.autoview import auto_view
 from .finish import ReliefResult
 from .params import SESSION_FIELDS, ReliefParams
-from ..geometry.autoview import auto_view
 from .scene import relief_frame
 from .session import ReliefSession, high_relief
 

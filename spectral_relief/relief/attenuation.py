@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mesh import check_mesh_arrays
 from ..errors import ParameterError
+from ..mesh import check_mesh_arrays
 
 __all__ = ["visible_vertices", "cluster_xy", "attenuation_points", "migration_factors",
            "migrate", "Attenuation"]

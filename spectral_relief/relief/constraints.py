@@ -1,5 +1,7 @@
-"""Stages 4, 5 and 7 of the high relief: attenuation points, their migration,
-one constraint per part, and the pseudo-edges between parts.
+"""Stages 4, 5 and 7 of the high relief: attenuation points and pseudo-edges.
+
+The attenuation points, their migration, one constraint per part, and the
+pseudo-edges between parts.
 
 Every function takes the arrays and the few numbers it uses.
 """
@@ -73,7 +75,9 @@ class PseudoEdges:
 def attenuation_constraints(Vs: np.ndarray, vis: np.ndarray, part: np.ndarray, nparts: int, *,
                             k: int, beta, seed: int = 0, labels: np.ndarray | None = None
                             ) -> tuple[Constraints, np.ndarray]:
-    """k-means clusters (unless ``labels`` is given), attenuation points,
+    """Build the constraints: attenuation points, their migration, one per part.
+
+    k-means clusters (unless ``labels`` is given), attenuation points,
     migration, and a constraint for every part that got none.
 
     Parameters
@@ -126,7 +130,20 @@ def no_constraints() -> Constraints:
 
 
 def depth_ratio(Vs: np.ndarray, cons: Constraints, diag: float) -> float:
-    """The migration's typical depth scale: median target over original depth, in [0, 1]."""
+    """Return the migration's typical depth scale: median target over original depth.
+
+    Parameters
+    ----------
+    cons : Constraints
+        The migrated constraints (their ``depth`` targets).
+    zs : (s,) float array
+        The scene's depths before the solve.
+
+    Returns
+    -------
+    float
+        In [0, 1].
+    """
     zs = Vs[cons.vertices, 2]
     r = float(np.median(cons.depth / np.maximum(zs, 1e-12 * diag)))
     return min(max(r, 0.0), 1.0)
@@ -134,8 +151,11 @@ def depth_ratio(Vs: np.ndarray, cons: Constraints, diag: float) -> float:
 
 def nearest_pseudo_edges(Vs: np.ndarray, part: np.ndarray, cons: Constraints, *, diag: float,
                          weight: float, pairs: np.ndarray | None = None) -> PseudoEdges:
-    """Springs tying each part to its nearest parts, keeping their offsets with
-    the depth scaled as the migration scales it (``pairs``: reuse earlier ones)."""
+    """Build springs tying each part to its nearest parts.
+
+    The springs keep the parts' offsets with the depth scaled as the migration
+    scales it (``pairs``: reuse earlier ones).
+    """
     if pairs is None:
         pairs = nearest_component_pairs(Vs, part)
     offsets = Vs[pairs[:, 0]] - Vs[pairs[:, 1]]
@@ -224,9 +244,12 @@ def order_pseudo_edges(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np
 def anchor_lost_parts(X: np.ndarray, Vs: np.ndarray, vis: np.ndarray, part: np.ndarray,
                       nparts: int, cons: Constraints, labels: np.ndarray, *, k: int, beta
                       ) -> Constraints | None:
-    """A visible part that the solve left wholly behind the plane would vanish:
-    the constraints with it anchored by its visible vertex nearest the viewer
-    at beta times its depth, or None when no part is lost."""
+    """Anchor the visible parts that the solve left wholly behind the plane.
+
+    Such a part would vanish.  The constraints come back with each such part
+    anchored by its visible vertex nearest the viewer at beta times its
+    depth, or None when no part is lost.
+    """
     C = cons.vertices
     zs = Vs[:, 2]
     part_front = np.full(nparts, -np.inf)
@@ -242,7 +265,8 @@ def anchor_lost_parts(X: np.ndarray, Vs: np.ndarray, vis: np.ndarray, part: np.n
         return None
     beta_k = np.broadcast_to(np.asarray(beta, float), (k,))
     return replace(cons, vertices=np.concatenate([C, anchors]),
-                   depth=np.concatenate([cons.depth, beta_k[labels[anchors]] * np.maximum(zs[anchors], 0)]))
+                   depth=np.concatenate([cons.depth,
+                                         beta_k[labels[anchors]] * np.maximum(zs[anchors], 0)]))
 
 
 def push_parts_forward(X: np.ndarray, overlap: np.ndarray, part: np.ndarray, nparts: int, *,

@@ -77,8 +77,8 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     ``(P^T (M + t L) P) b_c = P^T M z`` (Galerkin: the best base in that span
     for the heat energy).  The proxy's edges are about a quarter of the
     smoothing length, so the base it can hold is the one the rule asks for,
-    and no factorisation of the full mesh is needed (at 2.15M vertices that
-    factorisation took 20.8 s).
+    and no factorisation of the full mesh is needed (a slow one on large
+    meshes: docs/benchmarks/docstring_timings.md).
 
     ``couple`` (p, 2) vertex pairs of different parts that overlap in the
     view (:func:`~spectral_relief.relief.constraints.overlap_pairs`) join the
@@ -133,17 +133,16 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float | None, *,
     """Bring the part in front of the plane within ``depth``, keeping its detail.
 
     The depth ``z`` (clamped at 0) splits into a smooth base ``b``
-    (:func:`heat_base`, its parts joined by the ``couple`` pairs, or
-    ``split(z)`` returning ``(base, detail)``) and the detail ``z - b``.  The base is scaled (``z' = max(s b + g detail, s z)``,
-    with the largest ``s`` in [0, ``s_max``] for which ``max(z') <= depth``,
-    ``g = detail``); the second term is the plain linear scaling: it takes
-    over in hollows near the plane, where subtracting the detail from a
-    flattened base would push the surface behind the plane and cut holes; so
-    every vertex in front of the plane stays in front.  When even ``s = 0``
-    leaves the detail deeper than the budget, the detail is scaled too.
-    Vertices behind the plane are left as they are (they are clipped).
-    Nothing is done when ``depth`` is None (or met), ``s_max`` is 1 and the
-    detail gain is 1.
+    (:func:`heat_base`, its parts joined by the ``couple`` pairs, or ``split(z)``
+    returning ``(base, detail)``) and the detail ``z - b``. The base is scaled
+    (``z' = max(s b + g detail, s z)``, with the largest ``s`` in [0, ``s_max``]
+    for which ``max(z') <= depth``, ``g = detail``); the second term is the plain
+    linear scaling: it takes over in hollows near the plane, where subtracting the
+    detail from a flattened base would push the surface behind the plane and cut
+    holes; so every vertex in front of the plane stays in front. When even
+    ``s = 0`` leaves the detail deeper than the budget, the detail is scaled too.
+    Vertices behind the plane are left as they are (they are clipped). Nothing is
+    done when ``depth`` is None (or met), ``s_max`` is 1 and the detail gain is 1.
 
     Returns
     -------
@@ -153,7 +152,7 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float | None, *,
     """
     z = V[:, 2]
     front = z >= 0
-    info = {"applied": False, "base_scale": 1.0, "detail_scale_factor": 1.0,
+    info: dict = {"applied": False, "base_scale": 1.0, "detail_scale_factor": 1.0,
             "detail_gain": float(detail)}
     zmax = float(z[front].max()) if front.any() else 0.0
     if not front.any() or ((depth is None or zmax <= depth) and s_max == 1.0 and detail == 1.0):

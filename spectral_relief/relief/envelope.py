@@ -25,6 +25,8 @@ Only z changes: the forced perspective's image (x, y) is kept exactly.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -47,7 +49,7 @@ _SIDE_PIXELS = 2.0
 
 def compress_envelope(h: np.ndarray, mask: np.ndarray, pixel: float, *, alpha: float,
                       silhouette: float, gap: float, target: float) -> tuple[np.ndarray, dict]:
-    """The bas relief's compression of a height map, with a step kept at its cuts.
+    """Compress a height map as the bas relief does, with a step kept at its cuts.
 
     Parameters
     ----------
@@ -149,25 +151,37 @@ class EnvelopeScene:
         self.L = sp.csr_matrix(L)
         self.backend = backend
         self._maps: dict[int, FrontMap] = {}
-        self._caster = None
+        self._caster: object | None = None
         self.diag = float(np.linalg.norm(self.V.max(0) - self.V.min(0)))
         fm = self.front(64)
         self.visible = top_visible(self.V, self.F, self._caster, fm.top, vis_tol * self.diag)
         self.hidden = np.flatnonzero(~self.visible)
         self.fixed = np.flatnonzero(self.visible)
-        self._factor = None
-        self._Lhv = None
+        self._factor: Any = None  # the backend's factor of L_hh, built on first use
+        self._Lhv: Any = None
 
     def front(self, resolution: int) -> FrontMap:
-        """The front map at this resolution (cached)."""
+        """Return the front map at this resolution (cached).
+
+        Parameters
+        ----------
+        resolution : int
+            Grid points on the long side.
+
+        Returns
+        -------
+        FrontMap
+        """
         if resolution not in self._maps:
             self._maps[resolution], self._caster = front_map(self.V, self.F, resolution,
                                                              caster=self._caster)
         return self._maps[resolution]
 
     def rebuild_hidden(self, z: np.ndarray, z_fixed: np.ndarray, scale: float) -> np.ndarray:
-        """Depths of every vertex: the fixed ones at ``z_fixed``, the hidden ones
-        from ``L_hh z_h = scale delta_h - L_hv z_fixed`` with ``delta = L z``.
+        """Solve the depths of every vertex from the fixed ones.
+
+        The fixed ones are set to ``z_fixed``, the hidden ones come from
+        ``L_hh z_h = scale delta_h - L_hv z_fixed`` with ``delta = L z``.
 
         Parameters
         ----------
@@ -269,7 +283,8 @@ def envelope_relief(V: np.ndarray, F: np.ndarray, *, depth: float | None, alpha:
     tol_z = _SIDE_PIXELS * fm.pixel * silhouette
     Hs, hs = sample_map(fm, V[vis], h_f, H_f, tol_z)
     z_vis = Hs + ratio * np.clip(zv - hs, -tol_z, tol_z)
-    z_vis = np.where(zv >= 0, np.clip(z_vis, 0.0, target), ratio * zv)  # behind the plane: cut later
+    # behind the plane: cut later
+    z_vis = np.where(zv >= 0, np.clip(z_vis, 0.0, target), ratio * zv)
     # The map's peak is a grid point; the vertices read it between grid points,
     # a little lower (2e-4 of the depth measured): the relief uses all of it.
     top = float(z_vis.max()) if z_vis.size else 0.0

@@ -1,5 +1,6 @@
-"""The front map of the envelope relief: the scene seen from +z on a grid, and
-the way its vertices read it.
+"""The front map of the envelope relief.
+
+The scene seen from +z on a grid, and the way its vertices read it.
 
 The envelope method (:mod:`spectral_relief.relief.envelope`) compresses this
 map as the bas relief compresses its depth image, then gives each vertex that
@@ -46,8 +47,11 @@ class FrontMap:
     top: float
 
     def cells(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Grid cell of each point: the row and column of its upper-left corner
-        and its bilinear weights ``(i0, j0, ax, ay)``, clamped to the grid."""
+        """Locate the grid cell of each point.
+
+        Returns the row and column of its upper-left corner and its bilinear
+        weights ``(i0, j0, ax, ay)``, clamped to the grid.
+        """
         H, W = self.height.shape
         fx = (P[:, 0] - self.x0) / self.pixel
         fy = (self.y1 - P[:, 1]) / self.pixel
@@ -102,8 +106,9 @@ def front_map(V: np.ndarray, F: np.ndarray, resolution: int, *, caster=None,
 
 
 def top_visible(V: np.ndarray, F: np.ndarray, caster, top: float, tol: float) -> np.ndarray:
-    """Vertices that are the first hit of the vertical ray through them (within
-    ``tol`` in z), among those used by a face.
+    """Find the vertices that are the first hit of the vertical ray through them.
+
+    Within ``tol`` in z, among those used by a face.
 
     Returns
     -------
@@ -124,8 +129,10 @@ def _corners(fm: FrontMap, P: np.ndarray):
 
 def sample_map(fm: FrontMap, P: np.ndarray, h: np.ndarray, Hc: np.ndarray, tol_z: float
                ) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear samples of the maps ``h`` and ``Hc`` at each point's (x, y), over
-    the cell corners whose ``h`` is within ``tol_z`` of the point's z.
+    """Sample the maps ``h`` and ``Hc`` bilinearly at each point's (x, y).
+
+    Only the cell corners whose ``h`` is within ``tol_z`` of the point's z
+    take part.
 
     A vertex next to a depth discontinuity reads only the corners on its own
     side of it (with none, the corner nearest in z), so the far side's height
@@ -162,7 +169,7 @@ def sample_map(fm: FrontMap, P: np.ndarray, h: np.ndarray, Hc: np.ndarray, tol_z
 
 
 def map_max(fm: FrontMap, P: np.ndarray, Hc: np.ndarray) -> np.ndarray:
-    """The highest value of ``Hc`` among the four cell corners around each point."""
+    """Return the highest value of ``Hc`` among the four cell corners around each point."""
     out = np.full(P.shape[0], -np.inf)
     for ii, jj, _ in _corners(fm, P):
         out = np.maximum(out, Hc[ii, jj])

@@ -1,10 +1,13 @@
-"""Stages 8-10 of the high relief and its result: re-seat, physical size, depth
-budget, the cut at the plane, the printable solid."""
+"""Stages 8-10 of the high relief and its result.
+
+Re-seat, physical size, depth budget, the cut at the plane, the printable solid.
+"""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -14,7 +17,8 @@ from .attenuation import Attenuation
 from .depth_budget import compress_depth
 from .occlusion import keep_hidden_behind
 
-__all__ = ["ReliefResult", "reseat", "physical_scale", "cut_and_close", "snap_to_plane", "PLANE_SNAP"]
+__all__ = ["ReliefResult", "reseat", "physical_scale", "cut_and_close", "snap_to_plane",
+           "PLANE_SNAP"]
 
 
 @dataclass(frozen=True)
@@ -61,8 +65,10 @@ class ReliefResult:
 
 
 def reseat(X: np.ndarray, vis: np.ndarray) -> tuple[np.ndarray, float]:
-    """Move the relief forward so that its deepest visible vertex is on the plane
-    again (only when the reconstruction sank it behind); returns ``(X, lift)``."""
+    """Move the relief forward so that its deepest visible vertex is on the plane again.
+
+    Only when the reconstruction sank it behind; returns ``(X, lift)``.
+    """
     zmin = float(X[vis, 2].min()) if vis.any() else 0.0
     if zmin >= 0:
         return X, 0.0
@@ -72,8 +78,11 @@ def reseat(X: np.ndarray, vis: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def physical_scale(X: np.ndarray, width: float | None) -> float:
-    """Model to output units: the longer side of the outline in front of the
-    plane, as the viewer sees it (x-y extent), becomes ``width``."""
+    """Return the scale from model to output units.
+
+    The longer side of the outline in front of the plane, as the viewer sees
+    it (x-y extent), becomes ``width``.
+    """
     if width is None:
         return 1.0
     front = X[:, 2] >= 0
@@ -123,7 +132,8 @@ def snap_to_plane(X: np.ndarray, movable: np.ndarray, tol: float) -> np.ndarray:
 
 def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float | None,
                   detail_scale: float, detail: float, base: float | None, solid_resolution: int,
-                  solid: str = "heightfield", split=None, s_max: float = 1.0, couple=None, timings: dict, say,
+                  solid: str = "heightfield", split=None, s_max: float = 1.0, couple=None,
+                  timings: dict, say,
                   visible: np.ndarray | None = None, hidden=None) -> tuple:
     """Depth budget, clip at the plane, optional solid.
 
@@ -162,7 +172,8 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
         eye, clearance, z_ref, L_uniform = hidden
         zvis = Xc[visible, 2]
         gap = max(clearance, 1e-3) * float(zvis.max() - zvis.min())
-        Xc, moved = keep_hidden_behind(Xc, Fs, visible, eye, gap=gap, z_ref=z_ref,
+        # ``hidden`` comes with ``visible``
+        Xc, moved = keep_hidden_behind(Xc, Fs, cast(np.ndarray, visible), eye, gap=gap, z_ref=z_ref,
                                        L_uniform=L_uniform)
         info = {**info, "hidden_moved": moved}
         timings["occlusion"] = clock() - t0
@@ -178,13 +189,13 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
         raise MeshError("nothing of the relief is left in front of the plane")
     surface = Mesh(clip.vertices * scale, clip.faces)
     timings["clip"] = clock() - t0
-    kind, solid, grid = solid, None, None
+    kind, solid_mesh, grid = solid, None, None
     if base is not None:
         t0 = clock()
         say("solid")
         grid = front_height_grid(surface.vertices, surface.faces, solid_resolution)
         Vsol, Fsol = relief_solid(surface.vertices, surface.faces, base=base, kind=kind,
                                   resolution=solid_resolution, grid=grid)
-        solid = Mesh(Vsol, Fsol)
+        solid_mesh = Mesh(Vsol, Fsol)
         timings["solid"] = clock() - t0
-    return Xc, clip, surface, solid, grid, info
+    return Xc, clip, surface, solid_mesh, grid, info

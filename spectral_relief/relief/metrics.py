@@ -67,6 +67,7 @@ class PeakMemory:
 
     @staticmethod
     def read() -> float:
+        """Return the process's peak resident memory so far, in MiB."""
         import resource
         import sys
 

@@ -1,5 +1,6 @@
-"""Hidden stays hidden: the surface the viewer did not see must not come through
-the surface it saw.
+"""Hidden stays hidden.
+
+The surface the viewer did not see must not come through the surface it saw.
 
 The reconstruction keeps every vertex's differential coordinates, seen or not.
 Where the scene is squeezed in depth, a hidden sheet (the back of a teapot's
@@ -74,8 +75,8 @@ def keep_hidden_behind(X: np.ndarray, F: np.ndarray, vis: np.ndarray, eye: np.nd
     moved : int
         Number of hidden vertices moved.
     """
-    from ..spectral.prolongation import barycentric_coordinates
     from ..geometry.raycast import RayCaster
+    from ..spectral.prolongation import barycentric_coordinates
 
     n = X.shape[0]
     seen_face = vis[F]

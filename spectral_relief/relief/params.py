@@ -304,20 +304,23 @@ class ReliefParams:
             if not (_is_number(v) and v >= 0):
                 raise ParameterError(f"{name} must be >= 0, got {v!r}")
         if not (_is_number(self.perspective_strength) and 0.0 < self.perspective_strength < 1.0):
-            raise ParameterError(f"perspective_strength must be in (0, 1), got {self.perspective_strength!r}")
+            raise ParameterError("perspective_strength must be in (0, 1), "
+                                 f"got {self.perspective_strength!r}")
         if not (_is_number(self.plane_offset) and 0.0 <= self.plane_offset < 1.0):
             raise ParameterError(f"plane_offset must be in [0, 1), got {self.plane_offset!r}")
         if self.solver in _RENAMED:
             raise ParameterError(f"solver {self.solver!r} is now called {_RENAMED[self.solver]!r}")
         for name, allowed in _CHOICES.items():
             if getattr(self, name) not in allowed:
-                raise ParameterError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+                raise ParameterError(f"{name} must be one of {allowed}, "
+                                     f"got {getattr(self, name)!r}")
         if not _is_int(self.basis_size) or self.basis_size < 1:
             raise ParameterError(f"basis_size must be an integer >= 1, got {self.basis_size!r}")
         if self.refine is not None and (not _is_int(self.refine) or self.refine < 0):
             raise ParameterError(f"refine must be an integer >= 0, got {self.refine!r}")
         if not _is_int(self.proxy_vertices) or self.proxy_vertices < 100:
-            raise ParameterError(f"proxy_vertices must be an integer >= 100, got {self.proxy_vertices!r}")
+            raise ParameterError("proxy_vertices must be an integer >= 100, "
+                                 f"got {self.proxy_vertices!r}")
         if not _is_int(self.seed):
             raise ParameterError(f"seed must be an integer, got {self.seed!r}")
         s = self.spectral_compression
@@ -335,13 +338,16 @@ class ReliefParams:
             raise ParameterError("envelope_resolution must be an integer >= 16, got "
                                  f"{self.envelope_resolution!r}")
         if not _is_int(self.solid_resolution) or self.solid_resolution < 8:
-            raise ParameterError(f"solid_resolution must be an integer >= 8, got {self.solid_resolution!r}")
+            raise ParameterError("solid_resolution must be an integer >= 8, "
+                                 f"got {self.solid_resolution!r}")
 
     @property
     def wants_spectral(self) -> bool:
         """Whether a spectral-only option asks for the spectral solver under ``auto``."""
-        return self.solver == "spectral" or (self.solver == "auto" and self.spectral_compression > 0)
+        return self.solver == "spectral" or (self.solver == "auto"
+                                             and self.spectral_compression > 0)
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
+        """Return the names of the parameters, in declaration order."""
         return tuple(f.name for f in fields(cls))

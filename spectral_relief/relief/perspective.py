@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..mesh import as_vertices
 from ..errors import ParameterError
+from ..mesh import as_vertices
 
 __all__ = ["forced_perspective", "vanishing_point_for_strength"]
 
@@ -75,8 +75,9 @@ def forced_perspective(V, *, viewpoint, vanishing=None) -> np.ndarray:
 
 
 def vanishing_point_for_strength(center_xy, viewpoint_z: float, strength: float) -> np.ndarray:
-    """The vanishing point on the view axis that moves points on the relief
-    plane ``strength`` of the way toward it.
+    """Place the vanishing point on the view axis for a given strength.
+
+    Points on the relief plane move ``strength`` of the way toward it.
 
     At ``z = 0`` the formula gives ``t = u_z / (u_z - a_z)``; solving for
     ``a_z`` gives ``a_z = u_z (1 - 1 / strength)``.

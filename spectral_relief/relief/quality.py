@@ -87,10 +87,33 @@ def dimple_depths(z: np.ndarray, F: np.ndarray, points: np.ndarray, edge_length:
 
 def height_grid_figures(surface_V: np.ndarray, surface_F: np.ndarray, input_V: np.ndarray,
                         input_F: np.ndarray, *, resolution: int = 512, relief_grid=None) -> dict:
-    """Roughness of the relief's front envelope against the input's depth map
-    from the same view (both ray cast along -z on a grid of ``resolution``
-    points on the long side, :func:`~spectral_relief.geometry.solid.front_height_grid`),
-    and the relief's needle count (``relief_grid``: the solid's grid, when made)."""
+    """Compare the roughness of the relief's front envelope with the input's.
+
+    The input's depth map is taken from the same view (both ray cast along -z
+    on a grid of ``resolution`` points on the long side,
+    :func:`~spectral_relief.geometry.solid.front_height_grid`), and the
+    relief's needle count is added (``relief_grid``: the solid's grid, when
+    made).
+
+    Parameters
+    ----------
+    surface_V : (n, 3) float array
+    surface_F : (m, 3) int array
+        The relief's surface.
+    input_V : (n0, 3) float array
+    input_F : (m0, 3) int array
+        The input scene in the relief frame.
+    resolution : int
+        Grid points on the long side.
+    relief_grid : optional
+        The solid's height grid, when the solid was made.
+
+    Returns
+    -------
+    dict
+        The roughness of input and output, their ratio ``roughness_gain``
+        and the needle count.
+    """
     from ..geometry.solid import front_height_grid
 
     hr, mr, _, _ = front_height_grid(surface_V, surface_F, resolution) if relief_grid is None \
@@ -98,5 +121,6 @@ def height_grid_figures(surface_V: np.ndarray, surface_F: np.ndarray, input_V: n
     hi, mi, _, _ = front_height_grid(input_V, input_F, resolution)
     r_out, r_in = roughness(hr, mr), roughness(hi, mi)
     return {"roughness_in": r_in, "roughness_out": r_out,
-            "roughness_gain": r_out / r_in if r_in and np.isfinite(r_in) and r_in > 0 else float("nan"),
+            "roughness_gain": (r_out / r_in if r_in and np.isfinite(r_in) and r_in > 0
+                               else float("nan")),
             "needles": needle_count(hr, mr)}

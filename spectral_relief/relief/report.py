@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..meshops.normals import face_cross, vertex_normals
+from ..meshops.topology import adjacency
 from . import metrics as _m
 from .attenuation import visible_vertices
-from ..meshops.topology import adjacency
 from .quality import dimple_depths, height_grid_figures
 
 __all__ = ["relief_metrics", "contour_vertices"]
@@ -37,8 +37,8 @@ def contour_vertices(V: np.ndarray, F: np.ndarray, eye: np.ndarray) -> np.ndarra
     return pos & neg
 
 
-def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, grid, L, delta, cons, pseudo,
-                   budget, lift, anchored, solve_info, solver_choice, recon_residual,
+def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, grid, L, delta,
+                   cons, pseudo, budget, lift, anchored, solve_info, solver_choice, recon_residual,
                    light: bool, cache: dict) -> dict:
     """Gather the figures of one solve.
 

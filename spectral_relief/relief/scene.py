@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mesh import check_mesh_arrays
+from ..errors import MeshError, ParameterError
 from ..geometry.autoview import auto_view
 from ..geometry.camera import view_basis
-from ..errors import MeshError, ParameterError
+from ..mesh import check_mesh_arrays
 from .attenuation import visible_vertices
 from .perspective import _point, forced_perspective, vanishing_point_for_strength
 
@@ -25,8 +25,11 @@ FLAT_TOL = 1e-6
 
 
 def relief_frame(view) -> np.ndarray:
-    """Rotation into the relief frame: rows are the frame's x, y, z axes in the
-    input's coordinates; z points from the object toward the eye."""
+    """Return the rotation into the relief frame.
+
+    Its rows are the frame's x, y, z axes in the input's coordinates; z
+    points from the object toward the eye.
+    """
     forward, right, up = view_basis(view)
     return np.stack([right, up, -forward])
 
@@ -97,6 +100,7 @@ class Scene:
 
     @property
     def nvis(self) -> int:
+        """Number of visible vertices."""
         return int(self.visible.sum())
 
 
@@ -253,7 +257,7 @@ def denoise_depth(z: np.ndarray, L_uniform, length: float) -> np.ndarray:
 
 def place_plane(scene: Scene, plane_offset: float, deformed: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The relief plane: behind the deepest visible point, moved by the offset.
+    """Place the relief plane behind the deepest visible point, moved by the offset.
 
     Parameters
     ----------

@@ -1,5 +1,6 @@
-"""The seed's reconstruction (DESIGN.md 4, steps 4-7), and what every method hands
-to the shared finishing stages.
+"""The seed's reconstruction (DESIGN.md 4, steps 4-7).
+
+Also what every method hands to the shared finishing stages.
 
 ``method="seed"``: k-means attenuation points pulled toward the plane, the
 reconstruction from differential coordinates with them as constraints, one
@@ -18,8 +19,13 @@ from typing import Callable
 import numpy as np
 
 from ..errors import ParameterError
-from .constraints import (Constraints, anchor_lost_parts, attenuation_constraints, depth_ratio,
-                          push_parts_forward)
+from .constraints import (
+    Constraints,
+    anchor_lost_parts,
+    attenuation_constraints,
+    depth_ratio,
+    push_parts_forward,
+)
 from .finish import physical_scale, reseat
 from .scene import place_plane
 from .solvers import ExactSolver
@@ -29,8 +35,9 @@ __all__ = ["Reconstruction", "seed_reconstruction"]
 
 @dataclass(frozen=True, eq=False)
 class Reconstruction:
-    """A method's relief before the shared finishing stages
-    (:func:`~spectral_relief.relief.finish.cut_and_close`).
+    """A method's relief before the shared finishing stages.
+
+    The stages are :func:`~spectral_relief.relief.finish.cut_and_close`.
 
     Attributes
     ----------
@@ -83,10 +90,11 @@ class Reconstruction:
     envelope: dict | None = None
 
 
-def seed_reconstruction(sc, solver, p, timings: dict, *, say: Callable[[str], None], deformed: np.ndarray, labels: dict,
+def seed_reconstruction(sc, solver, p, timings: dict, *, say: Callable[[str], None],
+                        deformed: np.ndarray, labels: dict,
                         pseudo_edges: Callable, overlap: Callable[[], np.ndarray],
                         release: bool) -> Reconstruction:
-    """The seed's stages 4-7 and re-seating, for one set of parameters.
+    """Run the seed's stages 4-7 and re-seating, for one set of parameters.
 
     Parameters
     ----------

@@ -11,19 +11,22 @@ from __future__ import annotations
 
 import time
 from dataclasses import replace
-from typing import Callable
+from typing import TYPE_CHECKING, Any, Callable, cast
 
 import numpy as np
 
-from . import metrics as _m
 from ..errors import ParameterError
-from .constraints import (nearest_pseudo_edges, no_constraints, order_pseudo_edges,
-                          overlap_pairs)
+from . import metrics as _m
+from .constraints import nearest_pseudo_edges, no_constraints, order_pseudo_edges, overlap_pairs
 from .finish import PLANE_SNAP, ReliefResult, cut_and_close, physical_scale
 from .params import SESSION_FIELDS, ReliefParams
 from .scene import denoise_depth, place_plane, prepare_scene
 from .seed import Reconstruction, seed_reconstruction
 from .solvers import DirectSolver, ExactSolver, relief_solver_for
+
+if TYPE_CHECKING:
+    from .envelope import EnvelopeScene
+    from .spectral_solver import SpectralSolver
 
 __all__ = ["ReliefSession", "high_relief", "relief_laplacian"]
 
@@ -31,8 +34,10 @@ _FIXED = tuple(f for f in ReliefParams.field_names() if f not in SESSION_FIELDS)
 
 
 def relief_laplacian(Vs: np.ndarray, Fs: np.ndarray, kind: str, edges=None):
-    """The operator of the differential coordinates (``ReliefParams.laplacian``);
-    ``edges``: the unique edges of ``Fs``, when known (the uniform one uses them)."""
+    """Build the operator of the differential coordinates (``ReliefParams.laplacian``).
+
+    ``edges``: the unique edges of ``Fs``, when known (the uniform one uses them).
+    """
     from ..operators.laplacian import cotangent_laplacian, uniform_laplacian
 
     if kind == "uniform":
@@ -100,16 +105,16 @@ class ReliefSession:
         kind = p.laplacian if p.method == "seed" else "uniform"
         self.L = relief_laplacian(sc.deformed, sc.faces, kind, edges=sc.edges)
         self.timings["operator"] = clock() - t0
-        self.solver = None
+        self.solver: ExactSolver | DirectSolver | SpectralSolver | None = None
         self.solver_choice = "envelope"
-        self._envelope = None
+        self._envelope: EnvelopeScene | None = None
         if p.method == "seed":
             self._setup_seed_solver(V, F, p, cache, space, resolve)
         self._labels: dict = {}
         self._denoised: dict = {}
-        self._Lu = None
-        self._nearest = None
-        self._overlap = None
+        self._Lu: Any = None
+        self._nearest: np.ndarray | None = None
+        self._overlap: np.ndarray | None = None
         self._metric_cache: dict = {}
 
     def _setup_seed_solver(self, V, F, p: ReliefParams, cache, space, resolve: bool) -> None:
@@ -135,7 +140,7 @@ class ReliefSession:
 
     # -- cached pieces -------------------------------------------------------
     def _deformed(self, length: float) -> np.ndarray:
-        """The deformed scene with its depth denoised over ``length`` edges (cached)."""
+        """Return the deformed scene with its depth denoised over ``length`` edges (cached)."""
         if length <= 0:
             return self.scene.deformed
         if length not in self._denoised:
@@ -147,8 +152,11 @@ class ReliefSession:
         return self._denoised[length]
 
     def _uniform_laplacian(self):
-        """The scene's graph Laplacian: the operator itself when it is the uniform one,
-        else built once (denoising and the hidden-surface spread use it)."""
+        """Return the scene's graph Laplacian.
+
+        The operator itself when it is the uniform one, else built once
+        (denoising and the hidden-surface spread use it).
+        """
         if self.params.laplacian == "uniform":
             return self.L
         if self._Lu is None:
@@ -175,8 +183,10 @@ class ReliefSession:
 
     @property
     def overlap(self) -> np.ndarray:
-        """Vertex pairs of different parts that overlap in the view (found once:
-        they do not depend on the plane or the depth)."""
+        """Return the vertex pairs of different parts that overlap in the view.
+
+        Found once: they do not depend on the plane or the depth.
+        """
         if self._overlap is None:
             sc = self.scene
             self._overlap = np.zeros((0, 2), np.int64) if sc.nparts <= 1 else overlap_pairs(
@@ -186,7 +196,7 @@ class ReliefSession:
     # -- solve ---------------------------------------------------------------
     def solve(self, params: ReliefParams | None = None, *, metrics: bool = True, **changes
               ) -> ReliefResult:
-        """A relief for new parameters.
+        """Make a relief for new parameters.
 
         Parameters
         ----------
@@ -250,7 +260,8 @@ class ReliefSession:
             couple=st.couple, timings=timings, say=say, visible=st.visible,
             hidden=(st.eye, p.clearance, Vs[:, 2], self._uniform_laplacian())
             if p.keep_hidden else None)
-        if p.method == "seed" and self.solver.name == "spectral":
+        # the seed method always has a solver
+        if p.method == "seed" and cast(Any, self.solver).name == "spectral":
             budget["spectral_compression"] = float(p.spectral_compression)
 
         t0 = clock()
@@ -281,7 +292,7 @@ class ReliefSession:
             metrics=met, params=p)
 
     def _envelope_stage(self, p: ReliefParams, timings: dict) -> Reconstruction:
-        """The envelope method (:func:`~spectral_relief.relief.envelope.envelope_relief`)."""
+        """Run the envelope method (:func:`~spectral_relief.relief.envelope.envelope_relief`)."""
         from .envelope import EnvelopeScene, envelope_relief
 
         sc = self.scene
@@ -327,11 +338,13 @@ class ReliefSession:
 
 def _clipped_scale(X: np.ndarray, E: np.ndarray, vis: np.ndarray, width: float | None,
                    snap: float) -> float:
-    """:func:`physical_scale` of the surface that the clip will leave: the
-    vertices in front of the plane (hidden ones less than ``snap`` behind it go
+    """Return the :func:`physical_scale` of the surface that the clip will leave.
+
+    That surface is the vertices in front of the plane (hidden ones less than ``snap`` behind it go
     onto it, :func:`~spectral_relief.relief.finish.snap_to_plane`) and the points
     where edges cross the plane.  Every one of these is invariant under a scale
-    of z, so the outline is known before the finishing stages."""
+    of z, so the outline is known before the finishing stages.
+    """
     if width is None:
         return 1.0
     z = np.where(~vis & (X[:, 2] < 0) & (X[:, 2] > -snap), 0.0, X[:, 2])

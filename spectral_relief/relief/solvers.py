@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
+from typing import Literal, cast
 
 import numpy as np
 import scipy.linalg
@@ -58,7 +59,19 @@ __all__ = ["DirectSolver", "ExactSolver", "exact_fits_in_memory", "relief_solver
 
 
 def operator_components(L: sp.csr_matrix) -> tuple[int, np.ndarray]:
-    """Connected components of the pattern of ``L``'s non-zero off-diagonal entries."""
+    """Label the connected components of the pattern of ``L``'s off-diagonal entries.
+
+    Parameters
+    ----------
+    L : (n, n) sparse matrix
+
+    Returns
+    -------
+    ncomp : int
+        Number of components.
+    labels : (n,) int array
+        Component of each vertex.
+    """
     L = sp.csr_matrix(L)
     G = sp.csr_matrix(((L.data != 0).astype(np.int8), L.indices, L.indptr), shape=L.shape)
     G.eliminate_zeros()
@@ -81,7 +94,7 @@ def exact_fits_in_memory(n: int) -> tuple[bool, int]:
 
 
 def relief_solver_for(n: int, params: ReliefParams) -> tuple[str, str]:
-    """The solver a relief of ``n`` vertices runs with ``params``, and why.
+    """Choose the solver a relief of ``n`` vertices runs with ``params``, and say why.
 
     ``auto`` resolves to ``spectral`` when a spectral option was given or
     the exact solver does not fit (:func:`exact_fits_in_memory`), else
@@ -112,21 +125,45 @@ class DirectSolver:
     def __init__(self, L, *, backend: str = "auto"):
         self.L = sp.csr_matrix(L)
         self.backend = backend
-        self._last = None  # (key, ConstrainedSolver)
+        self._last: tuple | None = None  # (key, ConstrainedSolver)
 
     def solve(self, Vs: np.ndarray, cons: Constraints, pseudo: PseudoEdges | None, *,
               mode: str, weight: float) -> tuple[np.ndarray, dict]:
+        """Solve the relief's depths for one set of constraints.
+
+        Parameters
+        ----------
+        Vs : (s, 3) float array
+            The deformed scene (its differential coordinates are kept).
+        cons : Constraints
+            The constrained vertices and their target depths.
+        pseudo : PseudoEdges or None
+            Springs between parts, or None.
+        mode : {"hard", "soft"}
+            Constraints met exactly, or as weighted rows.
+        weight : float
+            The weight of the soft constraint rows.
+
+        Returns
+        -------
+        X : (s, 3) float array
+            The relief.
+        info : dict
+            The solver's name and its backend or counts.
+        """
         pairs = None if pseudo is None or not len(pseudo) else pseudo.pairs
+        ps = cast(PseudoEdges, pseudo)  # read only where pairs is not None
         key = (cons.vertices.tobytes(), mode, float(weight),
-               None if pairs is None else (pairs.tobytes(), pseudo.weight))
+               None if pairs is None else (pairs.tobytes(), ps.weight))
         if self._last is None or self._last[0] != key:
-            solver = ConstrainedSolver(self.L, cons.vertices, mode=mode, weight=weight,
+            solver = ConstrainedSolver(self.L, cons.vertices,
+                                       mode=cast(Literal["hard", "soft"], mode), weight=weight,
                                        backend=self.backend, pseudo_edges=pairs,
-                                       pseudo_weight=1.0 if pairs is None else pseudo.weight)
+                                       pseudo_weight=1.0 if pairs is None else ps.weight)
             self._last = (key, solver)
         solver = self._last[1]
         X = solver.solve(self.L @ Vs, cons.targets(Vs),
-                         pseudo_offsets=None if pairs is None else pseudo.offsets)
+                         pseudo_offsets=None if pairs is None else ps.offsets)
         return X, {"solver": self.name, "backend": solver.backend}
 
 
@@ -202,11 +239,13 @@ class ExactSolver:
         return B
 
     def _solve_blocks(self, c: int, block) -> np.ndarray:
-        """``L^+`` of ``c`` columns, ``block(s, e)`` giving columns ``s:e`` as from
-        :meth:`_rhs`.  CHOLMOD's dense solve holds its workspace and result
+        """Apply ``L^+`` to ``c`` columns, ``block(s, e)`` giving columns ``s:e``.
+
+        The blocks come as from :meth:`_rhs`.  CHOLMOD's dense solve holds its workspace and result
         beside the right-hand side: at 2.2M vertices and 64 columns, 2.3 GB on
         top of the factor; column blocks of at most ``BLOCK_BYTES`` keep that
-        to ~1.1 GB there (three blocks) for a few per cent more time."""
+        to ~1.1 GB there (three blocks) for a few per cent more time.
+        """
         nb = max(1, -(-c * 8 * self.n // self.BLOCK_BYTES))
         if nb == 1:
             X = np.asfortranarray(self.factor.solve(block(0, c)))
@@ -259,6 +298,28 @@ class ExactSolver:
     # -- solve ---------------------------------------------------------------
     def solve(self, Vs: np.ndarray, cons: Constraints, pseudo: PseudoEdges | None, *,
               mode: str, weight: float) -> tuple[np.ndarray, dict]:
+        """Solve the relief's depths for one set of constraints.
+
+        Parameters
+        ----------
+        Vs : (s, 3) float array
+            The deformed scene (its differential coordinates are kept).
+        cons : Constraints
+            The constrained vertices and their target depths.
+        pseudo : PseudoEdges or None
+            Springs between parts, or None.
+        mode : {"hard", "soft"}
+            Constraints met exactly, or as weighted rows.
+        weight : float
+            The weight of the soft constraint rows.
+
+        Returns
+        -------
+        X : (s, 3) float array
+            The relief.
+        info : dict
+            The solver's name and its backend or counts.
+        """
         t0 = time.perf_counter()
         solves0 = self.solves
         z = Vs[:, 2]
@@ -272,7 +333,8 @@ class ExactSolver:
             t_parts.append(pseudo.offsets[:, 2] - (z[i] - z[j]))
             winv2.append(np.full(i.size, 1.0 / float(pseudo.weight) ** 2))
         U, inv = np.unique(np.concatenate(rows_v), return_inverse=True)
-        r, p = C.size, 0 if len(rows_v) == 1 else pseudo.pairs.shape[0]
+        # more than one row set only when pseudo is not None
+        r, p = C.size, 0 if len(rows_v) == 1 else cast(PseudoEdges, pseudo).pairs.shape[0]
         # A_U: rows x u, a +1 per constrained row, +1/-1 per pseudo-edge.
         ri = np.r_[np.arange(r), np.repeat(r + np.arange(p), 2)]
         vals = np.r_[np.ones(r), np.tile([1.0, -1.0], p)]
@@ -296,7 +358,8 @@ class ExactSolver:
             sizes = np.sort(self.count[np.setdiff1d(np.arange(self.ncomp), present)])[::-1]
             raise ParameterError(
                 f"{self.ncomp - present.size} of {self.ncomp} connected components have no "
-                f"constrained vertex (sizes in vertices: {', '.join(str(int(s)) for s in sizes[:10])}); "
+                "constrained vertex (sizes in vertices: "
+                f"{', '.join(str(int(s)) for s in sizes[:10])}); "
                 "constrain at least one vertex in each, or join them with pseudo-edges")
         K = A @ np.asarray(A @ M).T  # A M A^T (M symmetric)
         K = 0.5 * (K + K.T) + np.diag(np.concatenate(winv2))

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -169,7 +170,8 @@ class SpectralSolver:
         m = int(basis_size)
         if space is not None:
             if space.n != V.shape[0]:
-                raise ParameterError(f"the basis has {space.n} rows, the mesh {V.shape[0]} vertices")
+                raise ParameterError(f"the basis has {space.n} rows, "
+                                     f"the mesh {V.shape[0]} vertices")
             space = space.restrict(sub)
         elif kind == "exact":
             from ..spectral.compute import compute_basis
@@ -192,7 +194,9 @@ class SpectralSolver:
         self.space = ritz(space, Lc, Mm)
         self.system = ReducedSystem(L, self.space)
         self.galerkin_seconds = time.perf_counter() - t0
-        self._tree = self._L_csc = None  # the refinement's patch search, built on first use
+        # the refinement's patch search, built on first use
+        self._tree: Any = None
+        self._L_csc: Any = None
         self._patches: dict = {}  # patch factors per constraint set (the last 4)
 
     @property
@@ -212,7 +216,7 @@ class SpectralSolver:
     def solve(self, Vs: np.ndarray, cons: Constraints, pseudo: PseudoEdges | None, *,
               mode: str, weight: float, basis_size: int | None = None, refine: int | None = None,
               refine_patch: float = 2.0) -> tuple[np.ndarray, dict]:
-        """The relief in the basis (soft constraints only; see the class notes)."""
+        """Solve the relief in the basis (soft constraints only; see the class notes)."""
         if mode != "soft":
             raise ParameterError("the spectral solver solves soft constraints only "
                                  "(use --constraints soft, or --solver exact for hard ones)")
@@ -282,8 +286,8 @@ class SpectralSolver:
         if pairs is not None and len(pairs):
             E = np.asarray(pairs)
             k = E.shape[0]
-            Bop = sp.csr_matrix((np.tile([1.0, -1.0], k), (np.repeat(np.arange(k), 2), E.reshape(-1))),
-                                shape=(k, n))
+            Bop = sp.csr_matrix((np.tile([1.0, -1.0], k),
+                                 (np.repeat(np.arange(k), 2), E.reshape(-1))), shape=(k, n))
             b += o2 * (Bop.T @ (offsets - (Vs[E[:, 0], 2] - Vs[E[:, 1], 2])))
             BtB = sp.csr_matrix(Bop.T @ Bop)
 
