@@ -41,7 +41,7 @@ def _native(what: str, call, *args):
 
 
 def fill_positive(paths) -> list[np.ndarray]:
-    """The region that closed 2D paths wind around, by the positive winding rule.
+    """Fill the region that closed 2D paths wind around, by the positive winding rule.
 
     Parameters
     ----------
@@ -85,7 +85,16 @@ def triangulate(polygons) -> np.ndarray:
 
 
 def to_solid(V, F):
-    """A Manifold from a closed, oriented, edge-manifold triangle mesh.
+    """Make a Manifold from a closed, oriented, edge-manifold triangle mesh.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    manifold3d.Manifold
 
     Raises
     ------
@@ -114,7 +123,19 @@ def solid_arrays(solid) -> tuple[np.ndarray, np.ndarray]:
 
 
 def prism(polygons, z0: float, z1: float):
-    """The polygons (non-overlapping, as :func:`fill_positive` gives) extruded from z0 to z1."""
+    """Extrude polygons from ``z0`` to ``z1``.
+
+    Parameters
+    ----------
+    polygons : sequence of (k, 2) float arrays
+        Non-overlapping, as :func:`fill_positive` gives them.
+    z0, z1 : float
+        Bottom and top of the prism, ``z0 < z1``.
+
+    Returns
+    -------
+    manifold3d.Manifold
+    """
     m3 = manifold_module()
     cs = m3.CrossSection([np.ascontiguousarray(p, dtype=np.float64) for p in polygons])
     solid = _native("extrude the outline", m3.Manifold.extrude, cs, float(z1 - z0))
@@ -122,18 +143,46 @@ def prism(polygons, z0: float, z1: float):
 
 
 def box(lo, hi):
-    """The axis-aligned box from ``lo`` (3,) to ``hi`` (3,)."""
+    """Make the axis-aligned box from ``lo`` to ``hi``.
+
+    Parameters
+    ----------
+    lo, hi : (3,) float arrays
+        Opposite corners, ``lo < hi``.
+
+    Returns
+    -------
+    manifold3d.Manifold
+    """
     m3 = manifold_module()
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     return _native("make a box", m3.Manifold.cube, tuple(hi - lo)).translate(tuple(lo))
 
 
 def union(solids):
-    """The union of Manifolds."""
+    """Unite Manifolds.
+
+    Parameters
+    ----------
+    solids : iterable of manifold3d.Manifold
+
+    Returns
+    -------
+    manifold3d.Manifold
+    """
     m3 = manifold_module()
     return _native("unite the solids", m3.Manifold.batch_boolean, list(solids), m3.OpType.Add)
 
 
 def intersection(a, b):
-    """The intersection of two Manifolds."""
+    """Intersect two Manifolds.
+
+    Parameters
+    ----------
+    a, b : manifold3d.Manifold
+
+    Returns
+    -------
+    manifold3d.Manifold
+    """
     return _native("intersect the solids", lambda x, y: x ^ y, a, b)

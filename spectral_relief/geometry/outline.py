@@ -23,7 +23,7 @@ __all__ = ["contour_edges", "edge_loops", "outline_polygons"]
 
 
 def contour_edges(V, F) -> np.ndarray:
-    """The directed edges that bound the mesh's projection onto the x-y plane.
+    """Find the directed edges that bound the mesh's projection onto the x-y plane.
 
     Parameters
     ----------
@@ -84,7 +84,7 @@ def contour_edges(V, F) -> np.ndarray:
 
 
 def edge_loops(E) -> list[np.ndarray]:
-    """Closed loops of a directed edge set in which every vertex has in-degree = out-degree.
+    """Split a directed edge set with in-degree = out-degree everywhere into closed loops.
 
     Parameters
     ----------
@@ -113,7 +113,8 @@ def edge_loops(E) -> list[np.ndarray]:
     # same sequence of vertices: the k-th edge into v is followed by the k-th
     # edge out of v.
     if not np.array_equal(E[by_dst, 1], E[by_src, 0]):
-        raise MeshError("the edges do not form closed loops: some vertex has more edges in than out")
+        raise MeshError("the edges do not form closed loops: "
+                        "some vertex has more edges in than out")
     nxt = np.empty(c, np.int64)
     nxt[by_dst] = by_src
     from scipy.sparse import coo_matrix
@@ -141,7 +142,7 @@ def edge_loops(E) -> list[np.ndarray]:
 
 
 def outline_polygons(V, F, *, edges=None) -> list[np.ndarray]:
-    """The exact outline of a mesh's projection onto the x-y plane.
+    """Trace the exact outline of a mesh's projection onto the x-y plane.
 
     Parameters
     ----------

@@ -43,7 +43,7 @@ def _check(V, F, base):
 
 
 def _plate(V, base, below=0.0):
-    """The plate's box under the relief's x-y bounding box, ``below`` deeper than -base."""
+    """Make the plate's box under the relief's x-y bounding box, ``below`` deeper than -base."""
     lo, hi = V.min(axis=0), V.max(axis=0)
     return booleans.box((lo[0], lo[1], -base - below), (hi[0], hi[1], 0.0))
 
@@ -87,7 +87,8 @@ def _outline_heights(V, E, pixel):
     """Points along the outline's edges every half pixel, with the surface's height there."""
     E = np.unique(E, axis=0)
     a, b = V[E[:, 0]], V[E[:, 1]]
-    seg = np.maximum(np.ceil(np.linalg.norm(b[:, :2] - a[:, :2], axis=1) / (0.5 * pixel)), 1).astype(np.int64)
+    seg = np.maximum(np.ceil(np.linalg.norm(b[:, :2] - a[:, :2], axis=1) / (0.5 * pixel)),
+                     1).astype(np.int64)
     owner = np.repeat(np.arange(E.shape[0]), seg)
     start = np.cumsum(seg) - seg
     t = (np.arange(owner.size) - start[owner]) / seg[owner]
@@ -96,7 +97,7 @@ def _outline_heights(V, E, pixel):
 
 def heightfield_solid(V, F, *, base: float, resolution: int = 512,
                       grid=None) -> tuple[np.ndarray, np.ndarray]:
-    """The relief's front envelope on a plate, with walls on the relief's own outline.
+    """Build the relief's front envelope on a plate, with walls on the relief's own outline.
 
     Parameters
     ----------
@@ -185,8 +186,9 @@ def _part_groups(V, F) -> np.ndarray:
 
 
 def _column_grid(V, Fg, E, height, mask, pixel, lo, base, *, alone: bool):
-    """The height field of one part over its bounding box (a cell of margin),
-    closed down to -base / 2.
+    """Build the height field of one part over its bounding box, closed down to -base / 2.
+
+    The box has a cell of margin.
 
     Where the part is hit, its own front envelope: the grid's 3 x 3 medians
     (``height``, ``mask``) where they are the part's, else a ray cast at the
@@ -244,7 +246,7 @@ def _column_grid(V, Fg, E, height, mask, pixel, lo, base, *, alone: bool):
 
 
 def undercut_solid(V, F, *, base: float) -> tuple[np.ndarray, np.ndarray]:
-    """The relief surface itself, undercuts kept, closed and joined to a plate.
+    """Close the relief surface itself, undercuts kept, closed and joined to a plate.
 
     Parameters
     ----------
@@ -288,7 +290,8 @@ def undercut_solid(V, F, *, base: float) -> tuple[np.ndarray, np.ndarray]:
     per_edge = counts[inv.reshape(-1)]
     if (counts > 2).any():
         raise MeshError(f"the relief surface has {int((counts > 2).sum())} edges with more than "
-                        "two faces: the undercut solid needs a manifold surface; use --solid heightfield")
+                        "two faces: the undercut solid needs a manifold surface; "
+                        "use --solid heightfield")
     # A front-facing surface has a positive projected area; flip one that faces away.
     a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
     if np.cross(b - a, c - a)[:, 2].sum() < 0:

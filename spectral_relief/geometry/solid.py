@@ -144,8 +144,9 @@ def clip_at_plane(V, F, *, check: bool = True) -> ClipResult:
                       vertex_map=remap[:n], cut_vertices=int(used[n:].sum()))
 
 
-def front_height_grid(V, F, resolution: int = 512) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-    """The front envelope of a mesh seen along -z, on a regular x-y grid.
+def front_height_grid(V, F, resolution: int = 512
+                      ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Ray cast the front envelope of a mesh seen along -z, on a regular x-y grid.
 
     Parameters
     ----------
@@ -203,7 +204,18 @@ def front_height_grid(V, F, resolution: int = 512) -> tuple[np.ndarray, np.ndarr
 
 
 def is_watertight(V, F) -> bool:
-    """True when every edge has exactly two faces and every vertex one fan."""
+    """Tell whether every edge has exactly two faces and every vertex one fan.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    bool
+        True for a closed, edge- and vertex-manifold mesh.
+    """
     from ..meshops import topology
 
     _, counts = topology.edge_face_counts(F)
