@@ -1,5 +1,7 @@
-"""What a mesh file declares, checked against what the reader returned, and the
-cheap pre-checks that keep unsafe pymeshlab readers away from bad files.
+"""What a mesh file declares, checked against what the reader returned.
+
+Also the cheap pre-checks that keep unsafe pymeshlab readers away from bad
+files.
 
 pymeshlab's readers silently drop vertices with NaN coordinates, faces that
 reference missing vertices (OBJ) and faces with a repeated vertex;
@@ -78,6 +80,26 @@ def _declared_counts(path: Path, fmt: str) -> tuple[int | None, int | None]:
 
 
 def check_against_file(path: Path, fmt: str, nv: int, nf: int) -> None:
+    """Compare the counts a mesh file declares with the counts that were read.
+
+    Parameters
+    ----------
+    path : Path
+        The mesh file.
+    fmt : str
+        Its format (``"obj"``, ``"off"``, ``"ply"``, ``"stl"``, ...).
+    nv, nf : int
+        Vertices and faces the reader returned.
+
+    Raises
+    ------
+    MeshFileError
+        When fewer vertices were read than declared (NaN, infinite or
+        malformed coordinates, with the first bad line where it can be found),
+        or an STL file has facets with non-finite coordinates.
+    MeshError
+        When an OBJ face references a vertex the file does not have.
+    """
     want_v, want_f = _declared_counts(path, fmt)
     if want_v is not None and nv < want_v:
         where = _first_bad_vertex_line(path) if fmt in ("obj", "off", "ply") else None

@@ -76,10 +76,11 @@ def precheck_ply(path: Path) -> PlyHeader:
     odd = re.search(rb"[^\x20-\x7e\t\r\n]", header)
     if odd:
         # pymeshlab crashed on an element whose name held binary bytes (fuzzer)
-        line = header[:odd.start()].count(b"\n") + 1
-        _fail(path, line, f"a byte that is not printable text (0x{header[odd.start()]:02x})")
+        bad_line = header[:odd.start()].count(b"\n") + 1
+        _fail(path, bad_line, f"a byte that is not printable text (0x{header[odd.start()]:02x})")
     lines = header.decode("ascii").split("\n")
-    fmt, elements = None, []  # elements: (name, count, property word lists)
+    fmt: str | None = None
+    elements: list[tuple[str, int, list]] = []  # (name, count, property word lists)
     for lineno, line in enumerate(lines[1:], start=2):
         words = line.split()
         if not words or words[0] in ("comment", "obj_info"):
@@ -152,7 +153,8 @@ def _where(elements: list, sizes: list, have: int) -> str:
         per = sum(sz)
         if per * count > have:
             at = have // per + 1 if per else 1
-            return f"in {name} {at:,} of {count:,}" + ("" if name != "face" or per == 1 else " (if all are triangles)")
+            return f"in {name} {at:,} of {count:,}" + (
+                "" if name != "face" or per == 1 else " (if all are triangles)")
         have -= per * count
     return "at its end"
 

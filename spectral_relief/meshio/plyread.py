@@ -15,9 +15,10 @@ that case and what pymeshlab would return is certain:
   finite; every index is in range and no face repeats a vertex.
 
 Big-endian doubles are read as written (pymeshlab 2025.7 mangles them: a
-test checks both byte orders).  Anything else returns None, and :func:`spectral_relief.meshio.io.load` goes through
-pymeshlab (which splits polygons, and drops NaN vertices and faces with a
-repeated vertex: io.load reports those).
+test checks both byte orders).  Anything else returns None, and
+:func:`spectral_relief.meshio.io.load` goes through pymeshlab (which splits
+polygons, and drops NaN vertices and faces with a repeated vertex: io.load
+reports those).
 """
 
 from __future__ import annotations
@@ -28,13 +29,14 @@ import numpy as np
 
 from ..errors import MeshFileError
 from ..mesh import Mesh
-from .plycheck import PLY_TYPES as _TYPES, PlyHeader, precheck_ply
+from .plycheck import PLY_TYPES as _TYPES
+from .plycheck import PlyHeader, precheck_ply
 
 __all__ = ["read_simple_ply"]
 
 
 def read_simple_ply(path, header: PlyHeader | None = None, *, name: str | None = None):
-    """The :class:`~spectral_relief.mesh.Mesh` of a plain binary triangle PLY, or None.
+    """Read a plain binary triangle PLY into a :class:`~spectral_relief.mesh.Mesh`, or None.
 
     ``header``: the file's header as :func:`~spectral_relief.meshio.plycheck.precheck_ply`
     parsed it (parsed here when not given).  None means the file is not the
@@ -52,7 +54,7 @@ def read_simple_ply(path, header: PlyHeader | None = None, *, name: str | None =
     if order is None or [e[0] for e in elements] != ["vertex", "face"]:
         return None
     (_, nv, vprops), (_, nf, fprops) = elements
-    vfields = []
+    vfields: list[tuple[str, str]] = []  # (name, numpy type code)
     for p in vprops:
         if len(p) != 2 or p[0] not in _TYPES or p[1] in (f[0] for f in vfields):
             return None
