@@ -205,8 +205,10 @@ def normals(h: np.ndarray, mask: np.ndarray, pixel_size: float) -> tuple[np.ndar
 def compressed_gradients(h: np.ndarray, mask: np.ndarray, *, pixel_size: float, alpha: float,
                          silhouette: float, detail_strength: float = 0.0,
                          detail_radius: float = 4.0):
-    """Weyrich et al.'s gradient field of a height map: silhouettes cut, magnitudes
-    compressed, detail sharpened (the bas relief's field, before reintegration).
+    """Compute Weyrich et al.'s gradient field of a height map.
+
+    Silhouettes cut, magnitudes compressed, detail sharpened (the bas
+    relief's field, before reintegration).
 
     Parameters
     ----------

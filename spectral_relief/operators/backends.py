@@ -264,7 +264,7 @@ def factorize(A, *, backend: str = "auto", threads: int | None = None) -> Factor
 
 
 def inertia(A, *, backend: str = "auto") -> int:
-    """Number of negative eigenvalues of a sparse symmetric matrix (Sylvester's law).
+    """Count the negative eigenvalues of a sparse symmetric matrix (Sylvester's law).
 
     ``A = P^T L D L^T P`` has as many negative eigenvalues as ``D`` has
     negative entries.  For a pencil, ``inertia(L - s M)`` with ``M`` positive
@@ -299,7 +299,8 @@ def inertia(A, *, backend: str = "auto") -> int:
     2
     """
     if backend not in ("auto",) + _BACKENDS:
-        raise ParameterError(f"inertia: backend must be one of 'auto', 'cholmod', 'superlu', got {backend!r}")
+        raise ParameterError("inertia: backend must be one of 'auto', 'cholmod', 'superlu', "
+                             f"got {backend!r}")
     A = _as_csc(A)
     n = A.shape[0]
     if backend == "auto":
@@ -307,7 +308,8 @@ def inertia(A, *, backend: str = "auto") -> int:
     if backend == "cholmod":
         cholmod = _cholmod()
         if cholmod is None:
-            raise DependencyError("backend 'cholmod' needs scikit-sparse (pip install 'scikit-sparse<0.5')")
+            raise DependencyError("backend 'cholmod' needs scikit-sparse "
+                                  "(pip install 'scikit-sparse<0.5')")
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", cholmod.CholmodTypeConversionWarning)
             try:
