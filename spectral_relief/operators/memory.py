@@ -100,7 +100,7 @@ def estimate_relief(n_vertices: int, *, solver: str = "exact", basis_size: int =
         Vertices of the scene (an upper bound on the vertices the solver keeps).
     solver : {"exact", "direct", "spectral"}
         The solver that runs (``auto`` resolved, see
-        :func:`~spectral_relief.relief.solvers.relief_solver_for`).
+        :func:`~spectral_relief.relief.solver_choice.relief_solver_for`).
     basis_size, proxy_vertices : int
         The spectral solver's basis size and proxy size.
     own_basis : bool, optional

@@ -149,7 +149,18 @@ def attenuation_points(depth, labels, visible, k: int) -> tuple[np.ndarray, np.n
 
 
 def migration_factors(g) -> np.ndarray:
-    """``f_i = log(1 + g_i - min g) / log(1 + max g - min g)``; 0 when all g are equal."""
+    """Compute the migration factors ``f_i = log(1 + g_i - min g) / log(1 + max g - min g)``.
+
+    Parameters
+    ----------
+    g : (p,) float array
+        ``g_i = |mu_i - d_i|`` of each attenuation point.
+
+    Returns
+    -------
+    (p,) float array
+        In [0, 1]; all 0 when every ``g`` is equal.
+    """
     g = np.asarray(g, dtype=np.float64)
     if g.size == 0:
         return g.copy()

@@ -43,7 +43,18 @@ class Constraints:
     extra: np.ndarray
 
     def targets(self, Vs: np.ndarray) -> np.ndarray:
-        """(c, 3) target positions: x and y stay, depth migrated."""
+        """Return the target positions: x and y stay, depth migrated.
+
+        Parameters
+        ----------
+        Vs : (s, 3) float array
+            The deformed scene.
+
+        Returns
+        -------
+        (c, 3) float array
+            One row per constrained vertex.
+        """
         return np.column_stack([Vs[self.vertices, 0], Vs[self.vertices, 1], self.depth])
 
 
@@ -122,7 +133,13 @@ def attenuation_constraints(Vs: np.ndarray, vis: np.ndarray, part: np.ndarray, n
 
 
 def no_constraints() -> Constraints:
-    """No constraint at all (a method without attenuation points: the envelope)."""
+    """Return an empty constraint set (a method without attenuation points: the envelope).
+
+    Returns
+    -------
+    Constraints
+        With no vertex.
+    """
     e_i, e_f = np.zeros(0, np.int64), np.zeros(0)
     att = Attenuation(clusters=e_i, vertices=e_i, depth=e_f, mean_visible_depth=e_f, g=e_f,
                       f=e_f, beta=e_f, new_depth=e_f)
@@ -154,7 +171,27 @@ def nearest_pseudo_edges(Vs: np.ndarray, part: np.ndarray, cons: Constraints, *,
     """Build springs tying each part to its nearest parts.
 
     The springs keep the parts' offsets with the depth scaled as the migration
-    scales it (``pairs``: reuse earlier ones).
+    scales it.
+
+    Parameters
+    ----------
+    Vs : (s, 3) float array
+        The deformed scene.
+    part : (s,) int array
+        Part label of each vertex.
+    cons : Constraints
+        The migrated constraints (they give the depth scale).
+    diag : float
+        The scene's diagonal.
+    weight : float
+        The springs' weight.
+    pairs : (p, 2) int array, optional
+        Earlier nearest-part pairs to reuse.
+
+    Returns
+    -------
+    PseudoEdges
+        Of kind ``"nearest"``.
     """
     if pairs is None:
         pairs = nearest_component_pairs(Vs, part)
@@ -173,6 +210,31 @@ def overlap_pairs(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np.ndar
     the nearest corner of the triangle hit form a pair.  Visible vertices are
     sampled (at most ``samples``), and each ordered part pair keeps at most
     ``per_pair`` of its pairs, spread over the overlap (the closest gaps first).
+
+    Parameters
+    ----------
+    Vs : (s, 3) float array
+    Fs : (f, 3) int array
+        The deformed scene.
+    vis : (s,) bool array
+        Visible vertices.
+    part : (s,) int array
+        Part label of each vertex.
+    viewpoint : (3,) float array
+        The eye.
+    diag : float
+        The scene's diagonal.
+    per_pair : int
+        Pairs kept per ordered part pair.
+    samples : int
+        Visible vertices cast at most.
+    seed : int
+        Seed of the sampling.
+
+    Returns
+    -------
+    (p, 2) int64 array
+        ``(front, behind)`` vertex pairs; none when no part covers another.
     """
     from ..geometry.raycast import RayCaster
 
@@ -225,6 +287,21 @@ def order_pseudo_edges(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np
     part in front stays in front with a visible gap.  The nearest-part
     springs (:func:`nearest_pseudo_edges`) are included, so every part stays
     tied to the scene.
+
+    Parameters
+    ----------
+    Vs, Fs, vis, part, viewpoint, cons, diag, weight
+        As for :func:`overlap_pairs` and :func:`nearest_pseudo_edges`.
+    clearance : float
+        Least gap kept, as a share of the visible depth range.
+    nearest : (p, 2) int array, optional
+        Earlier nearest-part pairs to reuse.
+    overlap : (q, 2) int array, optional
+        Earlier :func:`overlap_pairs` to reuse.
+
+    Returns
+    -------
+    PseudoEdges
     """
     near = nearest_pseudo_edges(Vs, part, cons, diag=diag, weight=weight, pairs=nearest)
     if overlap is None:

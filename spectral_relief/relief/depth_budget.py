@@ -30,6 +30,17 @@ def fit_base_to_budget(z, base, detail, depth: float | None, *, s_max: float = 1
     with ``s``).  When even ``s = 0`` leaves the detail deeper than the
     budget, the detail is scaled too (``f < 1``).
 
+    Parameters
+    ----------
+    z, base, detail : float arrays of one shape
+        The depths, their smooth base and the detail ``z - base``.
+    depth : float or None
+        The budget: the largest depth allowed; None for none.
+    s_max : float
+        The largest base scale.
+    detail_gain : float
+        ``g``, the gain of the detail layer.
+
     Returns
     -------
     z_new : array, the shape of ``z``
@@ -87,6 +98,21 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     together and the detail, which holds the gap between them, keeps the one
     in front in front.
 
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    z : (n,) float array
+        The field to smooth.
+    detail_scale : float
+        Smoothing length as a share of the bounding-box diagonal.
+    couple : (p, 2) int array, optional
+        Vertex pairs joined by springs.
+    proxy_vertices : int
+        Size of the proxy above ``DIRECT_MAX_N`` vertices.
+    backend : str
+        Sparse factorisation backend.
+
     Returns
     -------
     base : (n,) float array
@@ -143,6 +169,24 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float | None, *,
     ``s = 0`` leaves the detail deeper than the budget, the detail is scaled too.
     Vertices behind the plane are left as they are (they are clipped). Nothing is
     done when ``depth`` is None (or met), ``s_max`` is 1 and the detail gain is 1.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+        The relief, the plane at z = 0.
+    depth : float or None
+        The budget (model units); None for none.
+    detail_scale : float
+        Smoothing length of the base (:func:`heat_base`), as a share of the diagonal.
+    detail : float
+        The detail gain ``g``.
+    s_max : float
+        The largest base scale.
+    split : callable, optional
+        ``split(z) -> (base, detail)`` instead of :func:`heat_base`.
+    couple : (p, 2) int array, optional
+        Vertex pairs whose parts share their base.
 
     Returns
     -------

@@ -49,8 +49,17 @@ class FrontMap:
     def cells(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Locate the grid cell of each point.
 
-        Returns the row and column of its upper-left corner and its bilinear
-        weights ``(i0, j0, ax, ay)``, clamped to the grid.
+        Parameters
+        ----------
+        P : (p, 2) or (p, 3) float array
+            Points; only x and y are read.
+
+        Returns
+        -------
+        i0, j0 : (p,) int64 arrays
+            Row and column of the cell's upper-left corner, clamped to the grid.
+        ax, ay : (p,) float arrays
+            Bilinear weights along x and y, in [0, 1].
         """
         H, W = self.height.shape
         fx = (P[:, 0] - self.x0) / self.pixel
@@ -110,6 +119,17 @@ def top_visible(V: np.ndarray, F: np.ndarray, caster, top: float, tol: float) ->
 
     Within ``tol`` in z, among those used by a face.
 
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    caster : RayCaster
+        A caster of ``(V, F)``.
+    top : float
+        The height the vertical rays start from (above the mesh).
+    tol : float
+        Tolerance in z.
+
     Returns
     -------
     (n,) bool array
@@ -138,6 +158,17 @@ def sample_map(fm: FrontMap, P: np.ndarray, h: np.ndarray, Hc: np.ndarray, tol_z
     side of it (with none, the corner nearest in z), so the far side's height
     does not bleed into it.  The maps are read everywhere (fill the
     background first).
+
+    Parameters
+    ----------
+    fm : FrontMap
+        The grid.
+    P : (p, 3) float array
+        The points.
+    h, Hc : (H, W) float arrays
+        The front map's heights and the compressed heights.
+    tol_z : float
+        The corners within this distance in z of the point are read.
 
     Returns
     -------
@@ -169,7 +200,18 @@ def sample_map(fm: FrontMap, P: np.ndarray, h: np.ndarray, Hc: np.ndarray, tol_z
 
 
 def map_max(fm: FrontMap, P: np.ndarray, Hc: np.ndarray) -> np.ndarray:
-    """Return the highest value of ``Hc`` among the four cell corners around each point."""
+    """Return the highest value of ``Hc`` among the four cell corners around each point.
+
+    Parameters
+    ----------
+    fm : FrontMap
+    P : (p, 2) or (p, 3) float array
+    Hc : (H, W) float array
+
+    Returns
+    -------
+    (p,) float array
+    """
     out = np.full(P.shape[0], -np.inf)
     for ii, jj, _ in _corners(fm, P):
         out = np.maximum(out, Hc[ii, jj])

@@ -67,7 +67,21 @@ class ReliefResult:
 def reseat(X: np.ndarray, vis: np.ndarray) -> tuple[np.ndarray, float]:
     """Move the relief forward so that its deepest visible vertex is on the plane again.
 
-    Only when the reconstruction sank it behind; returns ``(X, lift)``.
+    Only when the reconstruction sank it behind.
+
+    Parameters
+    ----------
+    X : (s, 3) float array
+        The relief, the plane at z = 0.
+    vis : (s,) bool array
+        The visible vertices.
+
+    Returns
+    -------
+    X : (s, 3) float array
+        ``X`` itself when nothing moved, else a moved copy.
+    lift : float
+        How far it moved (>= 0).
     """
     zmin = float(X[vis, 2].min()) if vis.any() else 0.0
     if zmin >= 0:
@@ -82,6 +96,23 @@ def physical_scale(X: np.ndarray, width: float | None) -> float:
 
     The longer side of the outline in front of the plane, as the viewer sees
     it (x-y extent), becomes ``width``.
+
+    Parameters
+    ----------
+    X : (s, 3) float array
+        The relief, the plane at z = 0.
+    width : float or None
+        The wanted size; None keeps model units.
+
+    Returns
+    -------
+    float
+        1.0 when ``width`` is None.
+
+    Raises
+    ------
+    MeshError
+        When the relief has no extent in x and y.
     """
     if width is None:
         return 1.0
@@ -135,7 +166,7 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
                   solid: str = "heightfield", split=None, s_max: float = 1.0, couple=None,
                   timings: dict, say,
                   visible: np.ndarray | None = None, hidden=None) -> tuple:
-    """Depth budget, clip at the plane, optional solid.
+    """Run the finishing stages: depth budget, clip at the plane, optional solid.
 
     ``visible`` (the input's visibility per vertex) puts the hidden vertices
     that lie less than :data:`PLANE_SNAP` of the depth behind the plane onto
@@ -150,11 +181,52 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     ``solid`` is the kind of printable solid made when ``base`` is given
     (:func:`~spectral_relief.geometry.printable.relief_solid`).
 
-    Returns ``(Xc, clip, surface, solid, grid, budget_info)``: the
-    compressed relief on the scene's vertices, the clip, the surface and
-    solid in output units, the solid's height grid
-    (:func:`~spectral_relief.geometry.solid.front_height_grid`, None without a solid)
-    and what the budget did.
+    Parameters
+    ----------
+    X : (s, 3) float array
+        The relief on the scene's vertices, model units, the plane at z = 0.
+    Fs : (f, 3) int array
+        The scene's faces.
+    scale : float
+        Model to output units (:func:`physical_scale`).
+    depth : float or None
+        The depth budget in output units; None for none.
+    detail_scale, detail, s_max, split, couple
+        As for :func:`~spectral_relief.relief.depth_budget.compress_depth`.
+    base : float or None
+        Plate thickness of the solid (output units); None for no solid.
+    solid_resolution : int
+        Grid points on the long side of the solid's top.
+    solid : {"heightfield", "undercut"}
+        The kind of solid.
+    timings : dict
+        Stage times are added here.
+    say : callable
+        Progress messages.
+    visible : (s,) bool array, optional
+    hidden : tuple, optional
+        See above.
+
+    Returns
+    -------
+    Xc : (s, 3) float array
+        The compressed relief on the scene's vertices (model units).
+    clip : ClipResult
+        The relief cut at the plane.
+    surface : Mesh
+        The clipped surface in output units.
+    solid : Mesh or None
+        The printable solid in output units, with ``base``.
+    grid : tuple or None
+        The solid's height grid
+        (:func:`~spectral_relief.geometry.solid.front_height_grid`), None without a solid.
+    budget_info : dict
+        What the budget did.
+
+    Raises
+    ------
+    MeshError
+        When nothing of the relief is left in front of the plane.
     """
     from ..geometry.printable import relief_solid
     from ..geometry.solid import clip_at_plane, front_height_grid

@@ -13,7 +13,21 @@ __all__ = ["normal_deviation", "depth_order_preserved",
 
 
 def normal_deviation(N_ref: np.ndarray, N: np.ndarray, mask=None) -> dict:
-    """Angle between two sets of unit normals, in degrees: mean and 95th percentile."""
+    """Measure the angle between two sets of unit normals, in degrees.
+
+    Parameters
+    ----------
+    N_ref, N : (n, 3) float arrays
+        Unit normals; zero rows (degenerate vertices) are left out.
+    mask : (n,) bool array, optional
+        The rows compared (all by default).
+
+    Returns
+    -------
+    dict
+        ``mean_deg`` and ``p95_deg`` (the 95th percentile); NaN when no row
+        is compared.
+    """
     ok = (np.linalg.norm(N_ref, axis=1) > 0) & (np.linalg.norm(N, axis=1) > 0)
     if mask is not None:
         ok &= np.asarray(mask, bool)
@@ -26,9 +40,24 @@ def normal_deviation(N_ref: np.ndarray, N: np.ndarray, mask=None) -> dict:
 
 def depth_order_preserved(edges: np.ndarray, z_ref: np.ndarray, z: np.ndarray, mask=None,
                           *, tol: float = 0.0) -> float:
-    """Share of edges ``(i, j)`` whose depth order (sign of ``z_i - z_j``) is unchanged.
+    """Measure the share of edges ``(i, j)`` whose depth order (sign of ``z_i - z_j``) is kept.
 
     Edges whose reference depths differ by at most ``tol`` (ties) are left out.
+
+    Parameters
+    ----------
+    edges : (e, 2) int array
+    z_ref, z : (n,) float arrays
+        Depths before and after.
+    mask : (n,) bool array, optional
+        Only edges with both ends in the mask count.
+    tol : float
+        Tie tolerance on ``z_ref``.
+
+    Returns
+    -------
+    float
+        In [0, 1]; NaN when no edge counts.
     """
     i, j = edges[:, 0], edges[:, 1]
     ok = np.abs(z_ref[i] - z_ref[j]) > tol
@@ -41,7 +70,21 @@ def depth_order_preserved(edges: np.ndarray, z_ref: np.ndarray, z: np.ndarray, m
 
 
 def differential_residual(L, X: np.ndarray, delta: np.ndarray, mask=None) -> float:
-    """Relative RMS residual ``|L X - delta| / |delta|`` over the rows in ``mask``."""
+    """Compute the relative RMS residual ``|L X - delta| / |delta|`` over the rows in ``mask``.
+
+    Parameters
+    ----------
+    L : (n, n) sparse matrix
+    X : (n, d) float array
+    delta : (n, d) float array
+        The differential coordinates to keep.
+    mask : (n,) bool array, optional
+
+    Returns
+    -------
+    float
+        The absolute RMS residual when ``delta`` is zero.
+    """
     R = L @ X - delta
     if mask is not None:
         m = np.asarray(mask, bool)
@@ -52,7 +95,18 @@ def differential_residual(L, X: np.ndarray, delta: np.ndarray, mask=None) -> flo
 
 
 def depth_range(z: np.ndarray, mask=None) -> float:
-    """``max(z) - min(z)`` over ``mask``."""
+    """Return ``max(z) - min(z)`` over ``mask``.
+
+    Parameters
+    ----------
+    z : (n,) float array
+    mask : (n,) bool array, optional
+
+    Returns
+    -------
+    float
+        0 when no value is selected.
+    """
     if mask is not None:
         z = z[np.asarray(mask, bool)]
     return float(z.max() - z.min()) if z.size else 0.0
@@ -67,7 +121,13 @@ class PeakMemory:
 
     @staticmethod
     def read() -> float:
-        """Return the process's peak resident memory so far, in MiB."""
+        """Return the process's peak resident memory so far.
+
+        Returns
+        -------
+        float
+            In MiB.
+        """
         import resource
         import sys
 

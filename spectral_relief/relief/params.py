@@ -349,5 +349,10 @@ class ReliefParams:
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
-        """Return the names of the parameters, in declaration order."""
+        """Return the names of the parameters, in declaration order.
+
+        Returns
+        -------
+        tuple of str
+        """
         return tuple(f.name for f in fields(cls))

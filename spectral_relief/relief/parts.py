@@ -22,6 +22,16 @@ def nearest_component_pairs(V: np.ndarray, labels: np.ndarray, *, samples: int =
     are represented by up to ``samples`` of their vertices (evenly by index),
     so the cost is O(parts * samples * log), not O(n^2).
 
+    Parameters
+    ----------
+    V : (n, 3) float array
+    labels : (n,) int array
+        Part label of each vertex.
+    samples : int
+        Vertices per part searched at most.
+    neighbours : int
+        Nearest neighbours queried per sample.
+
     Returns
     -------
     (p, 2) int array

@@ -91,6 +91,16 @@ def vanishing_point_for_strength(center_xy, viewpoint_z: float, strength: float)
     strength : float
         In (0, 1): 0.2 shrinks the scene at the relief plane by 20 % toward
         the centre, and proportionally less closer to the viewer.
+
+    Returns
+    -------
+    (3,) float array
+        The vanishing point ``(cx, cy, a_z)``, behind the plane (``a_z < 0``).
+
+    Raises
+    ------
+    ParameterError
+        When ``strength`` is outside (0, 1) or ``viewpoint_z <= 0``.
     """
     if not 0.0 < strength < 1.0:
         raise ParameterError(f"perspective strength must be in (0, 1), got {strength}")

@@ -19,11 +19,24 @@ __all__ = ["roughness", "needle_count", "dimple_depths", "height_grid_figures"]
 
 
 def roughness(height: np.ndarray, mask: np.ndarray, *, blur: float = 0.01) -> float:
-    """RMS of ``height - blur(height)`` over the mask, over the masked depth range.
+    """Measure the RMS of ``height - blur(height)`` over the mask, over the masked depth range.
 
     The blur is Gaussian with a standard deviation of ``blur`` times the
     map's longer side, normalised by the blurred mask so that the background
     does not pull the edges down.
+
+    Parameters
+    ----------
+    height : (H, W) float array
+    mask : (H, W) bool array
+        The grid points on the object.
+    blur : float
+        Standard deviation of the blur, as a share of the longer side.
+
+    Returns
+    -------
+    float
+        NaN when fewer than 4 points are masked or the depth range is 0.
     """
     from scipy.ndimage import gaussian_filter
 
@@ -43,9 +56,20 @@ def roughness(height: np.ndarray, mask: np.ndarray, *, blur: float = 0.01) -> fl
 
 
 def needle_count(height: np.ndarray, mask: np.ndarray, *, share: float = 0.02) -> int:
-    """Grid points more than ``share`` of the depth range above all 8 neighbours.
+    """Count the grid points more than ``share`` of the depth range above all 8 neighbours.
 
     Neighbours outside the map or the mask count at height 0 (the plate).
+
+    Parameters
+    ----------
+    height : (H, W) float array
+    mask : (H, W) bool array
+    share : float
+        Threshold, as a share of the masked depth range.
+
+    Returns
+    -------
+    int
     """
     h = np.where(mask, height, 0.0)
     rng = float(h[mask].max() - h[mask].min()) if mask.any() else 0.0
@@ -67,9 +91,25 @@ def _adjacency(n: int, F: np.ndarray) -> sp.csr_matrix:
 
 def dimple_depths(z: np.ndarray, F: np.ndarray, points: np.ndarray, edge_length: float,
                   A: sp.csr_matrix | None = None) -> np.ndarray:
-    """``(z_i - mean of z over the 2-ring of i) / edge_length`` for each point ``i``.
+    """Compute ``(z_i - mean of z over the 2-ring of i) / edge_length`` for each point ``i``.
 
     Negative values are dimples (the point below its neighbourhood).
+
+    Parameters
+    ----------
+    z : (n,) float array
+        Depths of the mesh's vertices.
+    F : (m, 3) int array
+    points : (p,) int array
+        The vertices measured.
+    edge_length : float
+        The length the depths are divided by.
+    A : (n, n) sparse matrix, optional
+        The vertex adjacency of ``F``, when already built.
+
+    Returns
+    -------
+    (p,) float array
     """
     n = z.size
     A = _adjacency(n, F) if A is None else A

@@ -23,6 +23,13 @@ def contour_vertices(V: np.ndarray, F: np.ndarray, eye: np.ndarray) -> np.ndarra
     surface a back-facing point is never visible.  Orientation-free: only
     the agreement of neighbouring faces counts.
 
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    eye : (3,) float array
+        The viewpoint.
+
     Returns
     -------
     (n,) bool array

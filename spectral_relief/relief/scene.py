@@ -18,7 +18,8 @@ from ..mesh import check_mesh_arrays
 from .attenuation import visible_vertices
 from .perspective import _point, forced_perspective, vanishing_point_for_strength
 
-__all__ = ["Scene", "prepare_scene", "place_plane", "relief_frame", "denoise_depth"]
+__all__ = ["Scene", "prepare_scene", "place_plane", "relief_frame", "denoise_depth",
+           "relief_laplacian"]
 
 # Below this share of the outline's size the scene has no depth to carve.
 FLAT_TOL = 1e-6
@@ -29,6 +30,17 @@ def relief_frame(view) -> np.ndarray:
 
     Its rows are the frame's x, y, z axes in the input's coordinates; z
     points from the object toward the eye.
+
+    Parameters
+    ----------
+    view : str or (3,) float array
+        A named view (``"front"``, ``"top"``, ...) or the direction from the
+        object toward the eye (:func:`spectral_relief.geometry.camera.view_basis`).
+
+    Returns
+    -------
+    (3, 3) float array
+        Orthonormal; ``R @ v`` takes a point into the relief frame.
     """
     forward, right, up = view_basis(view)
     return np.stack([right, up, -forward])
@@ -107,7 +119,34 @@ class Scene:
 def prepare_scene(V, F, *, view="auto", viewpoint=None, perspective: bool = True, vanishing=None,
                   perspective_strength: float = 0.05, visibility_tol: float = 1e-4,
                   say=None) -> Scene:
-    """Stages 1-3: relief frame, forced perspective, visibility, parts.
+    """Run stages 1-3: relief frame, forced perspective, visibility, parts.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+        The input mesh.
+    view : str or (3,) float array
+        The side the viewer stands on; ``"auto"`` picks it
+        (:func:`~spectral_relief.geometry.autoview.auto_view`).
+    viewpoint : (3,) float array, optional
+        The eye, in the input's coordinates (default: on the view axis through
+        the centre, 2.5 diagonals in front of the scene).
+    perspective : bool
+        Apply the forced perspective.
+    vanishing : (3,) float array, optional
+        The vanishing point (default: from ``perspective_strength``).
+    perspective_strength : float
+        In (0, 1): how far points on the plane move toward the vanishing point.
+    visibility_tol : float
+        Tolerance of the visibility test, as a share of the diagonal
+        (:func:`~spectral_relief.relief.attenuation.visible_vertices`).
+    say : callable, optional
+        Progress messages.
+
+    Returns
+    -------
+    Scene
 
     Raises
     ------
@@ -231,7 +270,7 @@ def _view_name(view) -> str:
 
 
 def denoise_depth(z: np.ndarray, L_uniform, length: float) -> np.ndarray:
-    """Implicit heat smoothing of a depth field over ``length`` edges.
+    """Smooth a depth field over ``length`` edges by implicit heat diffusion.
 
     Solves ``(I + length^2 L) z' = z`` with the uniform Laplacian by
     Jacobi-preconditioned conjugate gradients: the system's condition number
@@ -239,6 +278,19 @@ def denoise_depth(z: np.ndarray, L_uniform, length: float) -> np.ndarray:
     and no factorisation is needed.  The filter ``1 / (1 + t lambda)`` passes
     the low frequencies (the shape) and damps the vertex-scale ones (scan
     noise); constants pass unchanged.
+
+    Parameters
+    ----------
+    z : (s,) float array
+        The depths.
+    L_uniform : (s, s) sparse matrix
+        The uniform (graph) Laplacian of the scene.
+    length : float
+        Smoothing length in edges; 0 or less returns ``z`` itself.
+
+    Returns
+    -------
+    (s,) float array
     """
     if length <= 0:
         return z
@@ -281,3 +333,28 @@ def place_plane(scene: Scene, plane_offset: float, deformed: np.ndarray | None =
     z_plane = float(zvis.min() + plane_offset * (zvis.max() - zvis.min()))
     shift = np.array([scene.center[0], scene.center[1], z_plane])
     return shift, Vd - shift, scene.rotated - shift
+
+
+def relief_laplacian(Vs: np.ndarray, Fs: np.ndarray, kind: str, edges=None):
+    """Build the operator of the differential coordinates (``ReliefParams.laplacian``).
+
+    Parameters
+    ----------
+    Vs : (s, 3) float array
+        The deformed scene.
+    Fs : (f, 3) int array
+    kind : {"uniform", "cotan"}
+        The graph Laplacian, or the cotangent Laplacian of ``Vs``.
+    edges : (e, 2) int array, optional
+        The unique edges of ``Fs``, when known (the uniform one uses them).
+
+    Returns
+    -------
+    (s, s) sparse matrix
+        Positive semi-definite.
+    """
+    from ..operators.laplacian import cotangent_laplacian, uniform_laplacian
+
+    if kind == "uniform":
+        return uniform_laplacian(Vs, Fs, edges=edges)
+    return cotangent_laplacian(Vs, Fs)

@@ -20,9 +20,10 @@ from . import metrics as _m
 from .constraints import nearest_pseudo_edges, no_constraints, order_pseudo_edges, overlap_pairs
 from .finish import PLANE_SNAP, ReliefResult, cut_and_close, physical_scale
 from .params import SESSION_FIELDS, ReliefParams
-from .scene import denoise_depth, place_plane, prepare_scene
+from .scene import denoise_depth, place_plane, prepare_scene, relief_laplacian
 from .seed import Reconstruction, seed_reconstruction
-from .solvers import DirectSolver, ExactSolver, relief_solver_for
+from .solver_choice import relief_solver_for
+from .solvers import DirectSolver, ExactSolver
 
 if TYPE_CHECKING:
     from .envelope import EnvelopeScene
@@ -31,18 +32,6 @@ if TYPE_CHECKING:
 __all__ = ["ReliefSession", "high_relief", "relief_laplacian"]
 
 _FIXED = tuple(f for f in ReliefParams.field_names() if f not in SESSION_FIELDS)
-
-
-def relief_laplacian(Vs: np.ndarray, Fs: np.ndarray, kind: str, edges=None):
-    """Build the operator of the differential coordinates (``ReliefParams.laplacian``).
-
-    ``edges``: the unique edges of ``Fs``, when known (the uniform one uses them).
-    """
-    from ..operators.laplacian import cotangent_laplacian, uniform_laplacian
-
-    if kind == "uniform":
-        return uniform_laplacian(Vs, Fs, edges=edges)
-    return cotangent_laplacian(Vs, Fs)
 
 
 class ReliefSession:

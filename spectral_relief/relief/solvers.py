@@ -52,10 +52,8 @@ from scipy.sparse.csgraph import connected_components
 from ..errors import ParameterError, SolverError
 from ..operators.solve import ConstrainedSolver, factorize
 from .constraints import Constraints, PseudoEdges
-from .params import ReliefParams
 
-__all__ = ["DirectSolver", "ExactSolver", "exact_fits_in_memory", "relief_solver_for",
-           "operator_components"]
+__all__ = ["DirectSolver", "ExactSolver", "operator_components"]
 
 
 def operator_components(L: sp.csr_matrix) -> tuple[int, np.ndarray]:
@@ -76,39 +74,6 @@ def operator_components(L: sp.csr_matrix) -> tuple[int, np.ndarray]:
     G = sp.csr_matrix(((L.data != 0).astype(np.int8), L.indices, L.indptr), shape=L.shape)
     G.eliminate_zeros()
     return connected_components(G, directed=False)
-
-
-def exact_fits_in_memory(n: int) -> tuple[bool, int]:
-    """Whether an exact-solver relief of ``n`` vertices fits in memory.
-
-    The estimate is :func:`spectral_relief.operators.memory.estimate_relief` (the CHOLMOD
-    factor of the grounded operator, the scene and the Green's functions);
-    it fits when it takes at most 70 % of
-    :func:`spectral_relief.operators.memory.available_memory` (the machine, or a batch
-    worker's limit).  Returns ``(fits, estimate in bytes)``.
-    """
-    from ..operators.memory import available_memory, estimate_relief
-
-    est = estimate_relief(n, solver="exact")
-    return est <= 0.7 * available_memory()[0], est
-
-
-def relief_solver_for(n: int, params: ReliefParams) -> tuple[str, str]:
-    """Choose the solver a relief of ``n`` vertices runs with ``params``, and say why.
-
-    ``auto`` resolves to ``spectral`` when a spectral option was given or
-    the exact solver does not fit (:func:`exact_fits_in_memory`), else
-    ``exact``.  Returns ``(name, reason)``; the reason is empty unless ``auto``.
-    """
-    name = params.solver
-    if name != "auto":
-        return name, ""
-    if params.wants_spectral:
-        return "spectral", "a spectral option was given"
-    fits, est = exact_fits_in_memory(n)
-    if fits:
-        return "exact", f"it fits in memory (estimate {est / 2**30:.1f} GiB)"
-    return "spectral", f"the exact solver would not fit in memory (estimate {est / 2**30:.1f} GiB)"
 
 
 class DirectSolver:
@@ -259,12 +224,35 @@ class ExactSolver:
         return self._centre(X)
 
     def pinv(self, B: np.ndarray) -> np.ndarray:
-        """``L^+ B`` for an (n, c) block (block solves of the grounded factor)."""
+        """Apply ``L^+`` to a block (block solves of the grounded factor).
+
+        Parameters
+        ----------
+        B : (n, c) or (n,) float array
+
+        Returns
+        -------
+        (n, c) float array
+            ``L^+ B``, centred per connected component.
+        """
         B = self._rhs(np.array(B, dtype=np.float64, order="F").reshape(self.n, -1, order="F"))
         return self._solve_blocks(B.shape[1], lambda s, e: B[:, s:e])
 
     def green(self, U: np.ndarray) -> np.ndarray:
-        """Green's functions ``L^+ e_v`` of the vertices ``U`` as an (n, u) array."""
+        """Return the Green's functions ``L^+ e_v`` of the vertices ``U``.
+
+        Computed ones are cached (up to ``max_columns``, least recently used
+        dropped first).
+
+        Parameters
+        ----------
+        U : (u,) int array
+            Vertex indices.
+
+        Returns
+        -------
+        (n, u) float array
+        """
         U = np.asarray(U, dtype=np.int64)
         missing = np.array([v for v in U.tolist() if v not in self._green], dtype=np.int64)
         if missing.size:

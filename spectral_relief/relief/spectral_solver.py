@@ -86,6 +86,18 @@ class ReducedSystem:
         return_solver : bool
             Also return the function ``r -> A^-1 r`` of this system's m x m
             matrix (the coarse correction of the session's refinement).
+
+        Returns
+        -------
+        Y : (m,) float array
+            The coefficients.
+        coarse : callable
+            ``r -> A^-1 r``, only with ``return_solver``.
+
+        Raises
+        ------
+        SolverError
+            When the reduced solve is not finite.
         """
         sp_ = self.space
         Pc = sp_.rows(constrained)
@@ -216,7 +228,34 @@ class SpectralSolver:
     def solve(self, Vs: np.ndarray, cons: Constraints, pseudo: PseudoEdges | None, *,
               mode: str, weight: float, basis_size: int | None = None, refine: int | None = None,
               refine_patch: float = 2.0) -> tuple[np.ndarray, dict]:
-        """Solve the relief in the basis (soft constraints only; see the class notes)."""
+        """Solve the relief in the basis (soft constraints only; see the class notes).
+
+        Parameters
+        ----------
+        Vs, cons, pseudo, weight
+            As for :meth:`~spectral_relief.relief.solvers.ExactSolver.solve`.
+        mode : {"soft"}
+            Only soft constraints are solved here.
+        basis_size : int, optional
+            Use the first ``basis_size`` vectors of the basis (all by default).
+        refine : int, optional
+            Two-level Schwarz cycles after the Galerkin solve (default 2 for an
+            exact basis, 0 for a lifted one).
+        refine_patch : float
+            Vertices per refinement patch, in multiples of n / m.
+
+        Returns
+        -------
+        X : (s, 3) float array
+            The relief (only the depth changed).
+        info : dict
+            The solver, ``backend="dense"`` and the ``reduced`` solve's figures.
+
+        Raises
+        ------
+        ParameterError
+            For hard constraints, or a ``basis_size`` above the basis held.
+        """
         if mode != "soft":
             raise ParameterError("the spectral solver solves soft constraints only "
                                  "(use --constraints soft, or --solver exact for hard ones)")
@@ -250,7 +289,21 @@ class SpectralSolver:
                                               if isinstance(v, (int, float, str))}}}
 
     def depth_split(self, z: np.ndarray, t: float, basis_size: int | None = None):
-        """Smooth base and detail of the depth, in the basis (:func:`spectral_depth_split`)."""
+        """Split the depth into a smooth base and detail (:func:`spectral_depth_split`).
+
+        Parameters
+        ----------
+        z : (s,) float array
+            The depth.
+        t : float
+            The heat time of the split.
+        basis_size : int, optional
+            Use the first ``basis_size`` vectors of the basis (all by default).
+
+        Returns
+        -------
+        base, detail : (s,) float arrays
+        """
         space, _ = self._truncated(self.space.m if basis_size is None else int(basis_size))
         return spectral_depth_split(z, space, self.mass_diag, t)
 

@@ -116,7 +116,7 @@ def test_relief_too_large_fails_before_allocating(tmp_path, capsys, monkeypatch)
 def test_relief_auto_falls_back_to_spectral_then_fails(monkeypatch):
     from spectral_relief.cli.relief import memory_guard
     from spectral_relief.relief import ReliefParams
-    from spectral_relief.relief.solvers import relief_solver_for
+    from spectral_relief.relief.solver_choice import relief_solver_for
 
     n = 100_000  # exact about 0.45 GiB, spectral about 0.77 GiB
     monkeypatch.setenv(LIMIT_ENV, _limit_above_rss(2**29))
