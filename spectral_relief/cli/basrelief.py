@@ -158,7 +158,7 @@ def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolut
         res = bas_relief(m.V, m.F, params=params)
         source = str(mesh)
 
-    report = {"input": source, "output": str(output),
+    report: dict = {"input": source, "output": str(output),
               "image": {"rows": res.height.shape[0], "cols": res.height.shape[1],
                         "pixel_size_mm": res.pixel_size,
                         # the plate: pixel centre to pixel centre, what --width sets
@@ -173,10 +173,10 @@ def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolut
         info = write_png16(output, res.height, pixel_size=res.pixel_size, units="mm")
         report["png"] = {k: info[k] for k in ("pixel_size", "z_scale", "z_offset", "units")}
     else:
-        from ..meshops import decimate, describe
         from ..geometry.heightfield import heightfield_mesh
-        from ..meshio.io import save
         from ..mesh import Mesh
+        from ..meshio.io import save
+        from ..meshops import decimate, describe
 
         V, F = heightfield_mesh(res.height, pixel_size=res.pixel_size, base=base)
         out_mesh = Mesh(V, F, name=str(output))

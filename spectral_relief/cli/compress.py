@@ -18,7 +18,8 @@ from .common import emit, json_option
 @click.option("--patch-size", type=click.IntRange(16, 4096), default=300, show_default=True,
               help="Largest patch, vertices.")
 @click.option("--no-connectivity", is_flag=True,
-              help="Do not embed the faces (the file references them by SHA-256; vertex order kept).")
+              help="Do not embed the faces (the file references them by SHA-256; vertex order "
+                   "kept).")
 @click.option("--permutation", type=click.Path(dir_okay=False, path_type=str), default=None,
               help="Write the input vertex of every decoded vertex here (.npy): the decoded "
                    "vertex order is Draco's, not the input's.")

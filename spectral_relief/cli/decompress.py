@@ -22,9 +22,8 @@ def command(srz, output, connectivity, coefficients, as_json):
     import time
 
     from ..compression import decode_srz
-    from ..meshio.io import load, save
     from ..mesh import Mesh
-
+    from ..meshio.io import load, save
     from ..meshio.outputs import MESH_EXTS, check_output
     check_output(output, MESH_EXTS)
     faces = load(connectivity).faces if connectivity else None

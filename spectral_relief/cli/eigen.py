@@ -10,14 +10,16 @@ from .common import emit, json_option, progress_enabled
 @click.command("eigen")
 @click.argument("mesh", type=click.Path(dir_okay=False, path_type=str))
 @click.option("-k", "k", type=click.IntRange(min=1), required=True, help="Number of eigenpairs.")
-@click.option("--laplacian", type=click.Choice(["cotan", "uniform"]), default="cotan", show_default=True,
+@click.option("--laplacian", type=click.Choice(["cotan", "uniform"]), default="cotan",
+              show_default=True,
               help="Cotangent Laplacian with Voronoi mass, or the graph Laplacian (M = I).")
 @click.option("--method", type=click.Choice(["auto", "arpack", "block", "dense"]), default="auto",
               show_default=True, help="Eigensolver (see spectral_relief.spectral.basis).")
 @click.option("--backend", type=click.Choice(["auto", "cholmod", "superlu"]), default="auto",
               show_default=True, help="Sparse factorisation of L - sigma M.")
 @click.option("--sigma", type=float, default=None, help="Negative shift (default: automatic).")
-@click.option("--tol", type=float, default=None, help="Convergence tolerance (default: 1e-10 arpack, 1e-8 block).")
+@click.option("--tol", type=float, default=None,
+              help="Convergence tolerance (default: 1e-10 arpack, 1e-8 block).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the start vector.")
 @click.option("--cache/--no-cache", default=False, show_default=True,
               help="Reuse/store the basis in the on-disk cache ($SPECTRAL_RELIEF_CACHE).")
@@ -41,8 +43,8 @@ def command(mesh, k, laplacian, method, backend, sigma, tol, seed, cache, output
     from ..meshops.description import check_surface
     from ..operators.laplacian import laplacian as operators
     from ..operators.memory import estimate_eigen, require
-    from .selfcheck import check_eigenpairs, check_foreground
     from ..spectral.compute import compute_basis, orthonormality_error, residuals
+    from .selfcheck import check_eigenpairs, check_foreground
 
     if output:
         check_output(output, (".npz",))

@@ -12,8 +12,8 @@ from .common import emit, json_option
 @json_option
 def command(mesh: str, as_json: bool) -> None:
     """Print vertices, faces, components, boundary, manifoldness, genus, size of MESH."""
-    from ..meshops.description import describe
     from ..meshio.io import load
+    from ..meshops.description import describe
 
     d = describe(load(mesh))
     emit({"file": mesh, **d.as_dict()}, as_json=as_json)

@@ -39,10 +39,10 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, verbose, 
     render). The advanced and spectral-solver options are listed by
     --help-all.
     """
-    from ..meshops.description import check_surface
-    from ..meshops.repairing import repair
     from ..meshio.io import load, save
     from ..meshio.outputs import IMAGE_EXTS, MESH_EXTS, check_outputs
+    from ..meshops.description import check_surface
+    from ..meshops.repairing import repair
     from ..relief import high_relief
     from .selfcheck import check_relief
 
@@ -91,8 +91,24 @@ def command(mesh, output, surface_out, no_repair, render_png, as_json, verbose, 
 
 
 def summary_lines(report: dict, V, surface_out: str | None = None) -> list[str]:
-    """The default output of ``relief``: at most 12 lines (outputs, size,
-    view, solver, time, key quality figures); ``--json``/``--verbose`` give all."""
+    """Format the default output of ``relief``: at most 12 lines.
+
+    The lines give the outputs, size, view, solver, time and key quality
+    figures; ``--json``/``--verbose`` give all.
+
+    Parameters
+    ----------
+    report : dict
+        The command's report (as ``--json`` prints it).
+    V : (n, 3) float array
+        The written mesh's vertices (its size is reported).
+    surface_out : str, optional
+        The path of the surface written beside a solid.
+
+    Returns
+    -------
+    list of str
+    """
     import numpy as np
 
     unit = "mm" if report.get("units") == "mm" else "model units"
@@ -124,13 +140,14 @@ def memory_guard(name: str, n: int, params: ReliefParams) -> None:
     """Fail before the relief allocates when it would not fit in memory.
 
     Estimates the run of the solver that will run (``auto`` resolved as the
-    session resolves it; the envelope's hidden rebuild as a direct solve) with :func:`spectral_relief.operators.memory.estimate_relief`
-    and raises :class:`~spectral_relief.errors.MemoryLimitError` (exit 1; in a
-    batch a failed record) when it exceeds what the machine, or the batch
+    session resolves it; the envelope's hidden rebuild as a direct solve) with
+    :func:`spectral_relief.operators.memory.estimate_relief` and raises
+    :class:`~spectral_relief.errors.MemoryLimitError` (exit 1; in a batch a
+    failed record) when it exceeds what the machine, or the batch
     worker's memory limit, leaves.
     """
     from ..operators.memory import estimate_relief, require
-    from ..relief.solvers import relief_solver_for
+    from ..relief.solver_choice import relief_solver_for
     from ..relief.spectral_solver import EXACT_BASIS_MAX_N
 
     if params.method == "envelope":

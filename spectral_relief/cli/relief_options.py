@@ -1,5 +1,7 @@
-"""The relief options shared by ``relief`` and ``tune``, with their defaults
-taken from :class:`~spectral_relief.relief.ReliefParams` (one source of truth).
+"""The relief options shared by ``relief`` and ``tune``.
+
+Their defaults are taken from :class:`~spectral_relief.relief.ReliefParams`
+(one source of truth).
 
 Options marked ``advanced`` are hidden from ``--help`` and shown by
 ``--help-all`` (the spectral solver's knobs are also described in
@@ -56,20 +58,22 @@ _OPTIONS = [
                         help="Size in mm: the longer side of the outline as seen from the viewer "
                              "(the same rule as basrelief --width)."), False),
     (("--depth",), dict(type=float, default=None,
-                        help="Depth budget: the relief's maximum depth (mm with --width, else model "
-                             "units)."), False),
+                        help="Depth budget: the relief's maximum depth (mm with --width, else "
+                             "model units)."), False),
     (("--base",), dict(type=float, default=None,
-                       help="Write a printable solid on a backing plate this thick (output units)."),
+                       help="Write a printable solid on a backing plate this thick (output "
+                            "units)."),
      False),
     (("--solid",), dict(type=click.Choice(["heightfield", "undercut"]), default=D["solid"],
                         show_default=True,
-                        help="With --base: heightfield (what the viewer sees on the plate, undercuts "
-                             "filled; for milling) or undercut (the relief surface itself, overhangs "
-                             "kept; for 3D printing)."), False),
+                        help="With --base: heightfield (what the viewer sees on the plate, "
+                             "undercuts filled; for milling) or undercut (the relief surface "
+                             "itself, overhangs kept; for 3D printing)."), False),
     (("--view",), dict(default=D["view"], show_default=True, callback=parse_view,
-                       help="The side the viewer stands on: auto (the axis of least extent, the side "
-                            "showing more surface), front|back|left|right|top|bottom, or X,Y,Z "
-                            "pointing from the object toward the eye (as in render --view)."), False),
+                       help="The side the viewer stands on: auto (the axis of least extent, the "
+                            "side showing more surface), front|back|left|right|top|bottom, or "
+                            "X,Y,Z pointing from the object toward the eye (as in render "
+                            "--view)."), False),
     (("--method",), dict(type=click.Choice(["envelope", "seed"]), default=D["method"],
                          show_default=True,
                          help="envelope: the bas relief's gradient compression of the visible "
@@ -96,27 +100,28 @@ _OPTIONS = [
                          "Without --depth the relief can stay as deep as the input where few "
                          "points fall; --depth sets the depth."), False),
     (("--beta",), dict(default=str(D["beta"]), show_default=True, callback=_beta,
-                       help="seed: depth scale of the attenuation points (> 0); one value or k values "
-                            "a,b,..."), True),
+                       help="seed: depth scale of the attenuation points (> 0); one value or k "
+                            "values a,b,..."), True),
     (("--constraints",), dict(type=click.Choice(["soft", "hard"]), default=D["constraints"],
                               show_default=True,
-                              help="seed: soft: attenuation points pulled with --weight (the seed's "
-                                   "energy, no dimples); hard: pinned exactly (the seed's literal "
-                                   "option; leaves a pinhole dimple at each point)."), True),
+                              help="seed: soft: attenuation points pulled with --weight (the "
+                                   "seed's energy, no dimples); hard: pinned exactly (the seed's "
+                                   "literal option; leaves a pinhole dimple at each "
+                                   "point)."), True),
     (("--weight",), dict(type=float, default=D["weight"], show_default=True,
                          help="seed: weight of soft constraints (> 0)."), True),
     (("--detail",), dict(type=float, default=D["detail"], show_default=True,
-                         help="seed: scale of the detail layer the depth budget keeps (1 = the seed: full "
-                              "depth; below 1 softens scan texture)."), True),
+                         help="seed: scale of the detail layer the depth budget keeps (1 = the "
+                              "seed: full depth; below 1 softens scan texture)."), True),
     (("--denoise",), dict(type=float, default=D["denoise"], show_default=True,
-                          help="seed: smooth scan noise out of the depth before the reconstruction, over "
-                               "this many edge lengths (0: off)."), True),
+                          help="seed: smooth scan noise out of the depth before the "
+                               "reconstruction, over this many edge lengths (0: off)."), True),
     (("--connect",), dict(type=click.Choice(["push", "none", "nearest", "order"]),
                           default=D["connect"], show_default=True,
-                          help="seed: separate parts: push moves a part forward as a whole until it is "
-                               "in front of the parts it overlaps in the view; nearest ties each "
-                               "to its nearest parts; order keeps overlapping parts in order with "
-                               "pseudo-edges (bending them); none solves them on their own."),
+                          help="seed: separate parts: push moves a part forward as a whole until "
+                               "it is in front of the parts it overlaps in the view; nearest ties "
+                               "each to its nearest parts; order keeps overlapping parts in order "
+                               "with pseudo-edges (bending them); none solves them on their own."),
      True),
     (("--plane-offset",), dict(type=float, default=D["plane_offset"], show_default=True,
                                help="Move the relief plane into the scene, as a share of the "
@@ -148,16 +153,18 @@ _OPTIONS = [
     (("--solid-resolution",), dict(type=int, default=D["solid_resolution"], show_default=True,
                                    help="Grid points on the long side of the solid's top."), True),
     (("--laplacian",), dict(type=click.Choice(["uniform", "cotan"]), default=D["laplacian"],
-                            show_default=True, help="seed: operator of the differential coordinates."),
+                            show_default=True, help="seed: operator of the differential "
+                                                    "coordinates."),
      True),
-    (("--seed",), dict(type=int, default=D["seed"], show_default=True, help="seed: seed of k-means."),
-     True),
+    (("--seed",), dict(type=int, default=D["seed"], show_default=True,
+                       help="seed: seed of k-means."), True),
     (("--backend",), dict(type=click.Choice(["auto", "cholmod", "superlu"]), default=D["backend"],
-                          show_default=True, help="Sparse direct solver (the seed's reconstruction, the envelope's hidden "
+                          show_default=True, help="Sparse direct solver (the seed's "
+                                                  "reconstruction, the envelope's hidden "
                                     "rebuild)."), True),
     (("--no-reseat",), dict(is_flag=True,
-                            help="seed: clip the reconstruction as it is, even where it sinks visible "
-                                 "parts behind the plane."), True),
+                            help="seed: clip the reconstruction as it is, even where it sinks "
+                                 "visible parts behind the plane."), True),
     (("--keep-hidden/--no-keep-hidden",), dict(
         default=D["keep_hidden"], show_default=True,
         help="Move hidden surface that the solve folded in front of the visible surface back "
@@ -167,8 +174,8 @@ _OPTIONS = [
                              help="seed, spectral solver: basis vectors m."), True),
     (("--spectral-compression",), dict(type=float, default=D["spectral_compression"],
                                        show_default=True,
-                                       help="seed, spectral solver: flatten the low frequencies of the "
-                                            "depth by up to this share, in [0, 1]."), True),
+                                       help="seed, spectral solver: flatten the low frequencies "
+                                            "of the depth by up to this share, in [0, 1]."), True),
     (("--basis", "basis_kind"), dict(type=click.Choice(["auto", "exact", "proxy"]),
                                      default=D["basis"], show_default=True,
                                      help="seed, spectral solver: the mesh's own eigenbasis or one "
@@ -183,13 +190,14 @@ _OPTIONS = [
                          help="seed, spectral solver: cycles of exact patch solves after the basis "
                               "solve (default 2 with an exact basis, 0 with a proxy)."), True),
     (("--refine-patch",), dict(type=float, default=D["refine_patch"], show_default=True,
-                               help="seed, spectral solver: vertices per refinement patch, in multiples "
-                                    "of n / m."), True),
+                               help="seed, spectral solver: vertices per refinement patch, in "
+                                    "multiples of n / m."), True),
 ]
 
 # Options a session fixes (tune takes them on its command line only).
-FIXED_ONLY = {"--method", "--viewpoint", "--vanishing", "--perspective-strength", "--laplacian", "--solver",
-              "--basis", "--proxy-vertices", "--proxy-method", "--no-perspective", "--view"}
+FIXED_ONLY = {"--method", "--viewpoint", "--vanishing", "--perspective-strength", "--laplacian",
+              "--solver", "--basis", "--proxy-vertices", "--proxy-method", "--no-perspective",
+              "--view"}
 
 
 def relief_options(func):
@@ -200,7 +208,23 @@ def relief_options(func):
 
 
 def params_from_options(opts: dict):
-    """The :class:`ReliefParams` of parsed options (validated by its constructor)."""
+    """Build the :class:`ReliefParams` of parsed options (validated by its constructor).
+
+    Parameters
+    ----------
+    opts : dict
+        The relief options as click parsed them (keyword names of
+        :func:`relief_options`).
+
+    Returns
+    -------
+    ReliefParams
+
+    Raises
+    ------
+    ParameterError
+        When a value is out of its range.
+    """
     from ..relief.params import ReliefParams
 
     o = dict(opts)

@@ -12,6 +12,8 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Iterable
+from typing import Any
 
 import click
 
@@ -52,14 +54,15 @@ def parse_line(line: str) -> dict:
             raise ParameterError(f"not a JSON object: {exc}") from None
         if not isinstance(obj, dict):
             raise ParameterError("a JSON line must be an object")
-        items = obj.items()
+        items: Iterable[tuple[Any, Any]] = obj.items()
     else:
-        items = []
+        pairs: list[tuple[str, Any]] = []
         for tok in line.split():
             if "=" not in tok:
                 raise ParameterError(f"expected key=value, got {tok!r}")
-            k, v = tok.split("=", 1)
-            items.append((k, _value(v)))
+            name, text = tok.split("=", 1)
+            pairs.append((name, _value(text)))
+        items = pairs
     out = {}
     for k, v in items:
         k = str(k).strip().replace("-", "_")
@@ -104,15 +107,16 @@ surface equals what relief writes with the same options."""
 @click.option("--light", is_flag=True, hidden=True,
               help="Deprecated name of --no-metrics (render's --light is the lighting).")
 @help_all_option
-def command(mesh, output, cache_dir, no_repair, no_metrics, light, **opts):
+def command(mesh, output, cache_dir, no_repair, no_metrics, light, **opts):  # noqa: D103
+    # No docstring: the --help text is ``_tune_help()``, given to click.command.
     from dataclasses import replace
     from pathlib import Path
 
-    from ..meshops.description import check_surface
-    from ..meshops.repairing import repair
     from ..errors import ParameterError, SpectralReliefError
     from ..meshio.io import format_of, load, save
     from ..meshio.outputs import MESH_EXTS, check_output
+    from ..meshops.description import check_surface
+    from ..meshops.repairing import repair
     from ..relief import ReliefSession
     from ..relief.params import SESSION_FIELDS
     from .common import to_jsonable
