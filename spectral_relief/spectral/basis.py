@@ -29,7 +29,18 @@ FORMAT_VERSION = 1
 
 
 def mesh_hash(V: np.ndarray, F: np.ndarray) -> str:
-    """SHA-256 of the mesh content, the same value as :meth:`Mesh.content_hash`."""
+    """Return the SHA-256 of the mesh content, the same value as :meth:`Mesh.content_hash`.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     from ..mesh import Mesh
 
     return Mesh(V, F).content_hash()
@@ -133,6 +144,15 @@ class SpectralBasis:
         ----------
         coeffs : (j,) or (j, d) float array, j <= k
             The first ``j`` coefficients (missing ones count as zero).
+
+        Returns
+        -------
+        (n,) or (n, d) float array
+
+        Raises
+        ------
+        ParameterError
+            When ``j > k``.
         """
         c = np.asarray(coeffs, dtype=np.float64)
         j = c.shape[0]
@@ -142,6 +162,11 @@ class SpectralBasis:
 
     def energy_spectrum(self, X) -> np.ndarray:
         """Energy per frequency and coordinate: squared coefficients ``(Phi^T M X)**2``.
+
+        Parameters
+        ----------
+        X : (n,) or (n, d) float array
+            A signal on the vertices.
 
         Returns
         -------
@@ -186,7 +211,17 @@ class SpectralBasis:
 
     # -- files ---------------------------------------------------------------
     def save(self, path) -> Path:
-        """Write the basis to a ``.npz`` file atomically; returns the path."""
+        """Write the basis to a ``.npz`` file atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+            The path written.
+        """
         from ..meshio.io import atomic_path
 
         path = Path(path)
@@ -203,6 +238,14 @@ class SpectralBasis:
     @classmethod
     def load(cls, path) -> "SpectralBasis":
         """Read a basis written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        SpectralBasis
 
         Raises
         ------

@@ -32,7 +32,17 @@ _ROWS = 16384  # row chunk of the in-place dense updates
 
 
 def orth_against(Z: np.ndarray, Y: np.ndarray) -> None:
-    """``Z -= Y (Y^T Z)`` twice (classical Gram-Schmidt, re-orthogonalised)."""
+    """Orthogonalise ``Z`` against ``Y`` in place: ``Z -= Y (Y^T Z)``, twice.
+
+    Classical Gram-Schmidt, re-orthogonalised.
+
+    Parameters
+    ----------
+    Z : (n, p) float array
+        Overwritten.
+    Y : (n, q) float array
+        Orthonormal columns.
+    """
     for _ in range(2):
         Z -= Y @ (Y.T @ Z)
 

@@ -60,7 +60,14 @@ __all__ = ["compute_basis", "residuals", "orthonormality_error", "default_cache_
 
 
 def default_cache_dir() -> Path:
-    """``$SPECTRAL_RELIEF_CACHE/bases`` or ``~/.cache/spectral_relief/bases``."""
+    """Return the folder of cached bases.
+
+    Returns
+    -------
+    Path
+        ``$SPECTRAL_RELIEF_CACHE/bases``, or ``~/.cache/spectral_relief/bases``
+        when the variable is unset or empty.
+    """
     root = os.environ.get("SPECTRAL_RELIEF_CACHE")
     base = Path(root) if root else Path.home() / ".cache" / "spectral_relief"
     return base / "bases"
@@ -215,6 +222,12 @@ def residuals(basis: SpectralBasis, L) -> np.ndarray:
     of the basis instead of ``lambda`` (a relative residual of a zero pair is
     undefined).
 
+    Parameters
+    ----------
+    basis : SpectralBasis
+    L : (n, n) sparse matrix
+        The operator the basis was computed for.
+
     Returns
     -------
     (k,) float array
@@ -231,7 +244,16 @@ def residuals(basis: SpectralBasis, L) -> np.ndarray:
 
 
 def orthonormality_error(basis: SpectralBasis) -> float:
-    """``max |Phi^T M Phi - I|``."""
+    """Measure how far the basis is from M-orthonormal: ``max |Phi^T M Phi - I|``.
+
+    Parameters
+    ----------
+    basis : SpectralBasis
+
+    Returns
+    -------
+    float
+    """
     phi = basis.eigenvectors
     G = phi.T @ (basis.mass @ phi)
     return float(np.abs(G - np.eye(G.shape[0])).max())

@@ -31,13 +31,22 @@ __all__ = ["ideal_lowpass", "heat_kernel", "butterworth", "apply_filter", "smoot
 
 
 def ideal_lowpass(eigenvalues, m: int) -> np.ndarray:
-    """Gains 1 for the first ``m`` pairs, 0 after.
+    """Return gains 1 for the first ``m`` pairs, 0 after.
 
     Parameters
     ----------
     eigenvalues : (k,) float array
     m : int
         ``1 <= m``; values above ``k`` keep everything.
+
+    Returns
+    -------
+    (k,) float array
+
+    Raises
+    ------
+    ParameterError
+        When ``m < 1``.
     """
     lam = np.asarray(eigenvalues, dtype=np.float64)
     if int(m) < 1:
@@ -48,7 +57,25 @@ def ideal_lowpass(eigenvalues, m: int) -> np.ndarray:
 
 
 def heat_kernel(eigenvalues, t: float) -> np.ndarray:
-    """Gains ``exp(-t lambda)`` (``t >= 0``)."""
+    """Return the heat kernel's gains ``exp(-t lambda)``.
+
+    Parameters
+    ----------
+    eigenvalues : (k,) float array
+        Negative values (round-off) count as 0.
+    t : float
+        The heat time, ``t >= 0``.
+
+    Returns
+    -------
+    (k,) float array
+        In (0, 1].
+
+    Raises
+    ------
+    ParameterError
+        When ``t`` is negative or not finite.
+    """
     if not (np.isfinite(t) and t >= 0):
         raise ParameterError(f"heat time t must be >= 0, got {t}")
     lam = np.maximum(np.asarray(eigenvalues, dtype=np.float64), 0.0)
@@ -69,6 +96,16 @@ def butterworth(eigenvalues, *, low: float | None = None, high: float | None = N
         Upper cut-off; frequencies well above it are removed.  None: high-pass.
     order : int
         Steepness; the gain is 1/sqrt(2) at each cut-off.
+
+    Returns
+    -------
+    (k,) float array
+
+    Raises
+    ------
+    ParameterError
+        When neither cut-off is given, a cut-off is not > 0, ``low >= high``
+        or ``order < 1``.
     """
     if low is None and high is None:
         raise ParameterError("butterworth needs low, high or both")

@@ -148,6 +148,15 @@ def t_dot(Q: np.ndarray, W: np.ndarray) -> np.ndarray:
     These products are bound by memory bandwidth, which one core does not
     saturate; each thread's BLAS call stays single-threaded (the caller's
     thread limit), so the BLAS pools do not fight.
+
+    Parameters
+    ----------
+    Q : (n, p) float array
+    W : (n, r) float array
+
+    Returns
+    -------
+    (p, r) float array
     """
     sl = row_slices(Q.shape[0])
     if len(sl) == 1:
@@ -163,7 +172,15 @@ def t_dot(Q: np.ndarray, W: np.ndarray) -> np.ndarray:
 
 
 def t_sub(W: np.ndarray, Q: np.ndarray, C: np.ndarray) -> None:
-    """``W -= Q C`` in place, row halves on two threads (see :func:`t_dot`)."""
+    """Compute ``W -= Q C`` in place, row halves on two threads (see :func:`t_dot`).
+
+    Parameters
+    ----------
+    W : (n, r) float array
+        Overwritten.
+    Q : (n, p) float array
+    C : (p, r) float array
+    """
     sl = row_slices(Q.shape[0])
     if len(sl) == 1:
         W -= Q @ C
@@ -277,6 +294,18 @@ def basis_buffer(n: int, cols: int, order: Literal["C", "F"] = "F") -> np.ndarra
     default), each first touch of a block stalled (measured:
     docs/benchmarks/docstring_timings.md).  An anonymous map
     advised ``MADV_NOHUGEPAGE`` faults 4 KiB pages without compaction.
+
+    Parameters
+    ----------
+    n, cols : int
+        The shape.
+    order : {"F", "C"}
+        Memory order.
+
+    Returns
+    -------
+    (n, cols) float64 array
+        Uninitialised (an anonymous map for large arrays, else ``np.empty``).
     """
     import mmap
 
@@ -318,6 +347,12 @@ class Prefault:
         """Fault in columns ``[start, upto)`` not touched yet (in the background).
 
         The caller writes none of them before :meth:`wait`.
+
+        Parameters
+        ----------
+        start, upto : int
+            The column range (clamped to the buffer; columns already touched
+            are skipped).
         """
         lo, upto = max(start, self._done), min(upto, self._ncols)
         if upto > lo:

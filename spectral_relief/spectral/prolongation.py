@@ -109,7 +109,15 @@ def barycentric_coordinates(T: np.ndarray, P: np.ndarray) -> np.ndarray:
 
 
 def prolongation_matrix(V, Vc, Fc) -> sp.csr_matrix:
-    """Barycentric interpolation from the proxy ``(Vc, Fc)`` to the points ``V``.
+    """Build the barycentric interpolation from the proxy ``(Vc, Fc)`` to the points ``V``.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+        The points (the full mesh's vertices).
+    Vc : (q, 3) float array
+    Fc : (f, 3) int array
+        The proxy.
 
     Returns
     -------
@@ -133,6 +141,26 @@ def smooth_prolongation(P, L, *, steps: int = 1, omega: float = 0.5) -> sp.csr_m
     ``L`` is the full mesh's (PSD) operator and ``D`` its diagonal.  Each step
     damps the interpolation's high frequencies as the full operator sees them;
     rows still sum to 1 (``L`` annihilates constants).
+
+    Parameters
+    ----------
+    P : (n, q) sparse matrix
+        The prolongation (:func:`prolongation_matrix`).
+    L : (n, n) sparse matrix
+        The full mesh's operator.
+    steps : int
+        Jacobi steps, ``>= 0`` (0 returns ``P`` as CSR).
+    omega : float
+        The damping factor.
+
+    Returns
+    -------
+    (n, q) CSR matrix
+
+    Raises
+    ------
+    ParameterError
+        When ``steps < 0``.
     """
     if steps < 0:
         raise ParameterError(f"steps must be >= 0, got {steps}")

@@ -96,28 +96,68 @@ class Subspace:
         return Subspace(self.W, self.eigenvalues, prolongation=self.P[rows], info=self.info)
 
     def rows(self, idx) -> np.ndarray:
-        """``Phi[idx]``, (len(idx), m)."""
+        """Return the rows ``Phi[idx]`` of the basis.
+
+        Parameters
+        ----------
+        idx : (r,) int array
+            Vertex indices.
+
+        Returns
+        -------
+        (r, m) float array
+        """
         idx = np.asarray(idx, dtype=np.int64)
         if self.P is None:
             return self.W[idx]
         return np.asarray(self.P[idx] @ self.W)
 
     def apply(self, c) -> np.ndarray:
-        """``Phi @ c`` for (m,) or (m, d) coefficients."""
+        """Evaluate ``Phi @ c`` on every vertex.
+
+        Parameters
+        ----------
+        c : (m,) or (m, d) float array
+            Coefficients.
+
+        Returns
+        -------
+        (n,) or (n, d) float array
+        """
         c = np.asarray(c, dtype=np.float64)
         if self.P is None:
             return self.W @ c
         return self.P @ (self.W @ c)
 
     def apply_t(self, x) -> np.ndarray:
-        """``Phi^T @ x`` for an (n,) or (n, d) signal."""
+        """Compute ``Phi^T @ x`` (the plain transpose: add the mass for a projection).
+
+        Parameters
+        ----------
+        x : (n,) or (n, d) float array
+            A signal on the vertices.
+
+        Returns
+        -------
+        (m,) or (m, d) float array
+        """
         x = np.asarray(x, dtype=np.float64)
         if self.P is None:
             return self.W.T @ x
         return self.W.T @ (self.P.T @ x)
 
     def gram(self, K) -> np.ndarray:
-        """``Phi^T K Phi`` (m x m) for a sparse (n, n) matrix ``K``."""
+        """Compute the Gram matrix ``Phi^T K Phi``, symmetrised.
+
+        Parameters
+        ----------
+        K : (n, n) sparse matrix
+            Symmetric (an operator or a mass matrix).
+
+        Returns
+        -------
+        (m, m) float array
+        """
         if self.P is None:
             G = self.W.T @ (K @ self.W)
         else:
@@ -126,7 +166,19 @@ class Subspace:
         return 0.5 * (G + G.T)
 
     def normal_gram(self, L) -> np.ndarray:
-        """``(L Phi)^T (L Phi)`` (m x m)."""
+        """Compute ``(L Phi)^T (L Phi)``, symmetrised.
+
+        For a lifted basis the coarse ``(L P)^T (L P)`` is cached per ``L``
+        and shared by rotations of this basis.
+
+        Parameters
+        ----------
+        L : (n, n) sparse matrix
+
+        Returns
+        -------
+        (m, m) float array
+        """
         if self.P is None:
             LW = L @ self.W
             G = LW.T @ LW
@@ -174,6 +226,22 @@ def ritz(space: Subspace, Lc, M, *, rtol: float = 1e-10) -> Subspace:
     ``rtol``: near-dependent columns, e.g. after restricting to a subset of
     vertices) are dropped, so ``m`` may shrink; ``info["ritz_dropped"]`` says
     how many.
+
+    Parameters
+    ----------
+    space : Subspace
+        The basis to rotate.
+    Lc : (n, n) sparse matrix
+        The operator (symmetric positive semi-definite).
+    M : (n, n) sparse matrix
+        The mass matrix.
+    rtol : float
+        Relative threshold of the mass Gram matrix's eigenvalues kept.
+
+    Returns
+    -------
+    Subspace
+        At most ``space.m`` columns, frequencies ascending and >= 0.
     """
     A = space.gram(Lc)
     B = space.gram(M)
@@ -185,7 +253,20 @@ def ritz(space: Subspace, Lc, M, *, rtol: float = 1e-10) -> Subspace:
 
 
 def heat_gains(eigenvalues: np.ndarray, t: float) -> np.ndarray:
-    """``h(lambda) = 1 / (1 + t lambda)``: the share of each frequency in the smooth base."""
+    """Return ``h(lambda) = 1 / (1 + t lambda)``: the share of each frequency in the smooth base.
+
+    Parameters
+    ----------
+    eigenvalues : (m,) float array
+        Negative values count as 0.
+    t : float
+        The heat time (>= 0).
+
+    Returns
+    -------
+    (m,) float array
+        In (0, 1].
+    """
     return 1.0 / (1.0 + t * np.maximum(np.asarray(eigenvalues, dtype=np.float64), 0.0))
 
 
