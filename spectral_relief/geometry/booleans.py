@@ -111,7 +111,23 @@ def to_solid(V, F):
 
 
 def solid_arrays(solid) -> tuple[np.ndarray, np.ndarray]:
-    """``(V, F)`` of a Manifold: float64 vertices, int64 faces."""
+    """Return the arrays ``(V, F)`` of a Manifold.
+
+    Parameters
+    ----------
+    solid : manifold3d.Manifold
+
+    Returns
+    -------
+    V : (n, 3) float64 array
+    F : (m, 3) int64 array
+        Copies (manifold3d's own arrays are read-only views).
+
+    Raises
+    ------
+    MeshError
+        When manifold3d could not build the solid.
+    """
     m3 = manifold_module()
     if solid.status() != m3.Error.NoError:
         raise MeshError(f"manifold3d could not build the solid ({solid.status().name})")
