@@ -127,7 +127,20 @@ def check_against_file(path: Path, fmt: str, nv: int, nf: int) -> None:
 
 
 def precheck_stl(path: Path) -> None:
-    """Raise MeshFileError unless the file looks like binary or ascii STL."""
+    """Raise MeshFileError unless the file looks like binary or ascii STL.
+
+    Parameters
+    ----------
+    path : Path
+        The STL file.
+
+    Raises
+    ------
+    MeshFileError
+        When the size does not fit binary STL and the text is not ascii STL
+        with facets, or the ascii file has bare CR line ends (pymeshlab's
+        reader hangs on them).
+    """
     size = path.stat().st_size
     with path.open("rb") as fh:
         head = fh.read(84)
@@ -149,7 +162,19 @@ def precheck_stl(path: Path) -> None:
 
 
 def precheck_off(path: Path) -> None:
-    """Raise MeshFileError when an ascii OFF face references a missing vertex."""
+    """Raise MeshFileError when an ascii OFF face references a missing vertex.
+
+    Parameters
+    ----------
+    path : Path
+        The OFF file.
+
+    Raises
+    ------
+    MeshFileError
+        When the header's counts are not integers, or a face references a
+        vertex the file does not have.
+    """
     with path.open("rb") as fh:
         lines = (ln.split(b"#", 1)[0].split() for ln in fh)
         lines = (ln for ln in lines if ln)

@@ -42,6 +42,19 @@ def read_simple_ply(path, header: PlyHeader | None = None, *, name: str | None =
     parsed it (parsed here when not given).  None means the file is not the
     plain case described in the module notes (or is malformed): read it the
     general way.
+
+    Parameters
+    ----------
+    path : str or Path
+        The PLY file.
+    header : PlyHeader, optional
+        Its parsed header.
+    name : str, optional
+        The name given to the mesh.
+
+    Returns
+    -------
+    Mesh or None
     """
     path = Path(path)
     if header is None:
