@@ -145,6 +145,19 @@ def memory_guard(name: str, n: int, params: ReliefParams) -> None:
     :class:`~spectral_relief.errors.MemoryLimitError` (exit 1; in a batch a
     failed record) when it exceeds what the machine, or the batch
     worker's memory limit, leaves.
+
+    Parameters
+    ----------
+    name : str
+        The input, named in the error.
+    n : int
+        Vertices of the mesh.
+    params : ReliefParams
+
+    Raises
+    ------
+    MemoryLimitError
+        When the estimate exceeds the memory left.
     """
     from ..operators.memory import estimate_relief, require
     from ..relief.solver_choice import relief_solver_for

@@ -43,7 +43,24 @@ def _value(text: str):
 
 
 def parse_line(line: str) -> dict:
-    """Parameter changes of one input line (``key=value ...`` or a JSON object)."""
+    """Parse the parameter changes of one input line (``key=value ...`` or a JSON object).
+
+    Parameters
+    ----------
+    line : str
+        ``key=value`` tokens (values: none/null, true/false, numbers,
+        comma-separated numbers, else strings) or one JSON object.
+
+    Returns
+    -------
+    dict
+        Keys with ``-`` turned into ``_``; lists become tuples.
+
+    Raises
+    ------
+    ParameterError
+        When the line is neither.
+    """
     from ..errors import ParameterError
 
     line = line.strip()
