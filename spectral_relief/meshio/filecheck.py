@@ -1,5 +1,7 @@
-"""What a mesh file declares, checked against what the reader returned, and the
-cheap pre-checks that keep unsafe pymeshlab readers away from bad files.
+"""What a mesh file declares, checked against what the reader returned.
+
+Also the cheap pre-checks that keep unsafe pymeshlab readers away from bad
+files.
 
 pymeshlab's readers silently drop vertices with NaN coordinates, faces that
 reference missing vertices (OBJ) and faces with a repeated vertex;
@@ -78,6 +80,26 @@ def _declared_counts(path: Path, fmt: str) -> tuple[int | None, int | None]:
 
 
 def check_against_file(path: Path, fmt: str, nv: int, nf: int) -> None:
+    """Compare the counts a mesh file declares with the counts that were read.
+
+    Parameters
+    ----------
+    path : Path
+        The mesh file.
+    fmt : str
+        Its format (``"obj"``, ``"off"``, ``"ply"``, ``"stl"``, ...).
+    nv, nf : int
+        Vertices and faces the reader returned.
+
+    Raises
+    ------
+    MeshFileError
+        When fewer vertices were read than declared (NaN, infinite or
+        malformed coordinates, with the first bad line where it can be found),
+        or an STL file has facets with non-finite coordinates.
+    MeshError
+        When an OBJ face references a vertex the file does not have.
+    """
     want_v, want_f = _declared_counts(path, fmt)
     if want_v is not None and nv < want_v:
         where = _first_bad_vertex_line(path) if fmt in ("obj", "off", "ply") else None
@@ -105,7 +127,20 @@ def check_against_file(path: Path, fmt: str, nv: int, nf: int) -> None:
 
 
 def precheck_stl(path: Path) -> None:
-    """Raise MeshFileError unless the file looks like binary or ascii STL."""
+    """Raise MeshFileError unless the file looks like binary or ascii STL.
+
+    Parameters
+    ----------
+    path : Path
+        The STL file.
+
+    Raises
+    ------
+    MeshFileError
+        When the size does not fit binary STL and the text is not ascii STL
+        with facets, or the ascii file has bare CR line ends (pymeshlab's
+        reader hangs on them).
+    """
     size = path.stat().st_size
     with path.open("rb") as fh:
         head = fh.read(84)
@@ -127,7 +162,19 @@ def precheck_stl(path: Path) -> None:
 
 
 def precheck_off(path: Path) -> None:
-    """Raise MeshFileError when an ascii OFF face references a missing vertex."""
+    """Raise MeshFileError when an ascii OFF face references a missing vertex.
+
+    Parameters
+    ----------
+    path : Path
+        The OFF file.
+
+    Raises
+    ------
+    MeshFileError
+        When the header's counts are not integers, or a face references a
+        vertex the file does not have.
+    """
     with path.open("rb") as fh:
         lines = (ln.split(b"#", 1)[0].split() for ln in fh)
         lines = (ln for ln in lines if ln)

@@ -1,5 +1,7 @@
-"""Stages 4, 5 and 7 of the high relief: attenuation points, their migration,
-one constraint per part, and the pseudo-edges between parts.
+"""Stages 4, 5 and 7 of the high relief: attenuation points and pseudo-edges.
+
+The attenuation points, their migration, one constraint per part, and the
+pseudo-edges between parts.
 
 Every function takes the arrays and the few numbers it uses.
 """
@@ -41,7 +43,18 @@ class Constraints:
     extra: np.ndarray
 
     def targets(self, Vs: np.ndarray) -> np.ndarray:
-        """(c, 3) target positions: x and y stay, depth migrated."""
+        """Return the target positions: x and y stay, depth migrated.
+
+        Parameters
+        ----------
+        Vs : (s, 3) float array
+            The deformed scene.
+
+        Returns
+        -------
+        (c, 3) float array
+            One row per constrained vertex.
+        """
         return np.column_stack([Vs[self.vertices, 0], Vs[self.vertices, 1], self.depth])
 
 
@@ -73,7 +86,9 @@ class PseudoEdges:
 def attenuation_constraints(Vs: np.ndarray, vis: np.ndarray, part: np.ndarray, nparts: int, *,
                             k: int, beta, seed: int = 0, labels: np.ndarray | None = None
                             ) -> tuple[Constraints, np.ndarray]:
-    """k-means clusters (unless ``labels`` is given), attenuation points,
+    """Build the constraints: attenuation points, their migration, one per part.
+
+    k-means clusters (unless ``labels`` is given), attenuation points,
     migration, and a constraint for every part that got none.
 
     Parameters
@@ -118,7 +133,13 @@ def attenuation_constraints(Vs: np.ndarray, vis: np.ndarray, part: np.ndarray, n
 
 
 def no_constraints() -> Constraints:
-    """No constraint at all (a method without attenuation points: the envelope)."""
+    """Return an empty constraint set (a method without attenuation points: the envelope).
+
+    Returns
+    -------
+    Constraints
+        With no vertex.
+    """
     e_i, e_f = np.zeros(0, np.int64), np.zeros(0)
     att = Attenuation(clusters=e_i, vertices=e_i, depth=e_f, mean_visible_depth=e_f, g=e_f,
                       f=e_f, beta=e_f, new_depth=e_f)
@@ -126,7 +147,20 @@ def no_constraints() -> Constraints:
 
 
 def depth_ratio(Vs: np.ndarray, cons: Constraints, diag: float) -> float:
-    """The migration's typical depth scale: median target over original depth, in [0, 1]."""
+    """Return the migration's typical depth scale: median target over original depth.
+
+    Parameters
+    ----------
+    cons : Constraints
+        The migrated constraints (their ``depth`` targets).
+    zs : (s,) float array
+        The scene's depths before the solve.
+
+    Returns
+    -------
+    float
+        In [0, 1].
+    """
     zs = Vs[cons.vertices, 2]
     r = float(np.median(cons.depth / np.maximum(zs, 1e-12 * diag)))
     return min(max(r, 0.0), 1.0)
@@ -134,8 +168,31 @@ def depth_ratio(Vs: np.ndarray, cons: Constraints, diag: float) -> float:
 
 def nearest_pseudo_edges(Vs: np.ndarray, part: np.ndarray, cons: Constraints, *, diag: float,
                          weight: float, pairs: np.ndarray | None = None) -> PseudoEdges:
-    """Springs tying each part to its nearest parts, keeping their offsets with
-    the depth scaled as the migration scales it (``pairs``: reuse earlier ones)."""
+    """Build springs tying each part to its nearest parts.
+
+    The springs keep the parts' offsets with the depth scaled as the migration
+    scales it.
+
+    Parameters
+    ----------
+    Vs : (s, 3) float array
+        The deformed scene.
+    part : (s,) int array
+        Part label of each vertex.
+    cons : Constraints
+        The migrated constraints (they give the depth scale).
+    diag : float
+        The scene's diagonal.
+    weight : float
+        The springs' weight.
+    pairs : (p, 2) int array, optional
+        Earlier nearest-part pairs to reuse.
+
+    Returns
+    -------
+    PseudoEdges
+        Of kind ``"nearest"``.
+    """
     if pairs is None:
         pairs = nearest_component_pairs(Vs, part)
     offsets = Vs[pairs[:, 0]] - Vs[pairs[:, 1]]
@@ -153,6 +210,31 @@ def overlap_pairs(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np.ndar
     the nearest corner of the triangle hit form a pair.  Visible vertices are
     sampled (at most ``samples``), and each ordered part pair keeps at most
     ``per_pair`` of its pairs, spread over the overlap (the closest gaps first).
+
+    Parameters
+    ----------
+    Vs : (s, 3) float array
+    Fs : (f, 3) int array
+        The deformed scene.
+    vis : (s,) bool array
+        Visible vertices.
+    part : (s,) int array
+        Part label of each vertex.
+    viewpoint : (3,) float array
+        The eye.
+    diag : float
+        The scene's diagonal.
+    per_pair : int
+        Pairs kept per ordered part pair.
+    samples : int
+        Visible vertices cast at most.
+    seed : int
+        Seed of the sampling.
+
+    Returns
+    -------
+    (p, 2) int64 array
+        ``(front, behind)`` vertex pairs; none when no part covers another.
     """
     from ..geometry.raycast import RayCaster
 
@@ -205,6 +287,21 @@ def order_pseudo_edges(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np
     part in front stays in front with a visible gap.  The nearest-part
     springs (:func:`nearest_pseudo_edges`) are included, so every part stays
     tied to the scene.
+
+    Parameters
+    ----------
+    Vs, Fs, vis, part, viewpoint, cons, diag, weight
+        As for :func:`overlap_pairs` and :func:`nearest_pseudo_edges`.
+    clearance : float
+        Least gap kept, as a share of the visible depth range.
+    nearest : (p, 2) int array, optional
+        Earlier nearest-part pairs to reuse.
+    overlap : (q, 2) int array, optional
+        Earlier :func:`overlap_pairs` to reuse.
+
+    Returns
+    -------
+    PseudoEdges
     """
     near = nearest_pseudo_edges(Vs, part, cons, diag=diag, weight=weight, pairs=nearest)
     if overlap is None:
@@ -224,9 +321,12 @@ def order_pseudo_edges(Vs: np.ndarray, Fs: np.ndarray, vis: np.ndarray, part: np
 def anchor_lost_parts(X: np.ndarray, Vs: np.ndarray, vis: np.ndarray, part: np.ndarray,
                       nparts: int, cons: Constraints, labels: np.ndarray, *, k: int, beta
                       ) -> Constraints | None:
-    """A visible part that the solve left wholly behind the plane would vanish:
-    the constraints with it anchored by its visible vertex nearest the viewer
-    at beta times its depth, or None when no part is lost."""
+    """Anchor the visible parts that the solve left wholly behind the plane.
+
+    Such a part would vanish.  The constraints come back with each such part
+    anchored by its visible vertex nearest the viewer at beta times its
+    depth, or None when no part is lost.
+    """
     C = cons.vertices
     zs = Vs[:, 2]
     part_front = np.full(nparts, -np.inf)
@@ -242,7 +342,8 @@ def anchor_lost_parts(X: np.ndarray, Vs: np.ndarray, vis: np.ndarray, part: np.n
         return None
     beta_k = np.broadcast_to(np.asarray(beta, float), (k,))
     return replace(cons, vertices=np.concatenate([C, anchors]),
-                   depth=np.concatenate([cons.depth, beta_k[labels[anchors]] * np.maximum(zs[anchors], 0)]))
+                   depth=np.concatenate([cons.depth,
+                                         beta_k[labels[anchors]] * np.maximum(zs[anchors], 0)]))
 
 
 def push_parts_forward(X: np.ndarray, overlap: np.ndarray, part: np.ndarray, nparts: int, *,

@@ -30,6 +30,17 @@ def fit_base_to_budget(z, base, detail, depth: float | None, *, s_max: float = 1
     with ``s``).  When even ``s = 0`` leaves the detail deeper than the
     budget, the detail is scaled too (``f < 1``).
 
+    Parameters
+    ----------
+    z, base, detail : float arrays of one shape
+        The depths, their smooth base and the detail ``z - base``.
+    depth : float or None
+        The budget: the largest depth allowed; None for none.
+    s_max : float
+        The largest base scale.
+    detail_gain : float
+        ``g``, the gain of the detail layer.
+
     Returns
     -------
     z_new : array, the shape of ``z``
@@ -77,8 +88,8 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     ``(P^T (M + t L) P) b_c = P^T M z`` (Galerkin: the best base in that span
     for the heat energy).  The proxy's edges are about a quarter of the
     smoothing length, so the base it can hold is the one the rule asks for,
-    and no factorisation of the full mesh is needed (at 2.15M vertices that
-    factorisation took 20.8 s).
+    and no factorisation of the full mesh is needed (a slow one on large
+    meshes: docs/benchmarks/docstring_timings.md).
 
     ``couple`` (p, 2) vertex pairs of different parts that overlap in the
     view (:func:`~spectral_relief.relief.constraints.overlap_pairs`) join the
@@ -86,6 +97,21 @@ def heat_base(V: np.ndarray, F: np.ndarray, z: np.ndarray, *, detail_scale: floa
     that overlapping parts share their base: scaling the base then moves them
     together and the detail, which holds the gap between them, keeps the one
     in front in front.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    z : (n,) float array
+        The field to smooth.
+    detail_scale : float
+        Smoothing length as a share of the bounding-box diagonal.
+    couple : (p, 2) int array, optional
+        Vertex pairs joined by springs.
+    proxy_vertices : int
+        Size of the proxy above ``DIRECT_MAX_N`` vertices.
+    backend : str
+        Sparse factorisation backend.
 
     Returns
     -------
@@ -133,17 +159,34 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float | None, *,
     """Bring the part in front of the plane within ``depth``, keeping its detail.
 
     The depth ``z`` (clamped at 0) splits into a smooth base ``b``
-    (:func:`heat_base`, its parts joined by the ``couple`` pairs, or
-    ``split(z)`` returning ``(base, detail)``) and the detail ``z - b``.  The base is scaled (``z' = max(s b + g detail, s z)``,
-    with the largest ``s`` in [0, ``s_max``] for which ``max(z') <= depth``,
-    ``g = detail``); the second term is the plain linear scaling: it takes
-    over in hollows near the plane, where subtracting the detail from a
-    flattened base would push the surface behind the plane and cut holes; so
-    every vertex in front of the plane stays in front.  When even ``s = 0``
-    leaves the detail deeper than the budget, the detail is scaled too.
-    Vertices behind the plane are left as they are (they are clipped).
-    Nothing is done when ``depth`` is None (or met), ``s_max`` is 1 and the
-    detail gain is 1.
+    (:func:`heat_base`, its parts joined by the ``couple`` pairs, or ``split(z)``
+    returning ``(base, detail)``) and the detail ``z - b``. The base is scaled
+    (``z' = max(s b + g detail, s z)``, with the largest ``s`` in [0, ``s_max``]
+    for which ``max(z') <= depth``, ``g = detail``); the second term is the plain
+    linear scaling: it takes over in hollows near the plane, where subtracting the
+    detail from a flattened base would push the surface behind the plane and cut
+    holes; so every vertex in front of the plane stays in front. When even
+    ``s = 0`` leaves the detail deeper than the budget, the detail is scaled too.
+    Vertices behind the plane are left as they are (they are clipped). Nothing is
+    done when ``depth`` is None (or met), ``s_max`` is 1 and the detail gain is 1.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+        The relief, the plane at z = 0.
+    depth : float or None
+        The budget (model units); None for none.
+    detail_scale : float
+        Smoothing length of the base (:func:`heat_base`), as a share of the diagonal.
+    detail : float
+        The detail gain ``g``.
+    s_max : float
+        The largest base scale.
+    split : callable, optional
+        ``split(z) -> (base, detail)`` instead of :func:`heat_base`.
+    couple : (p, 2) int array, optional
+        Vertex pairs whose parts share their base.
 
     Returns
     -------
@@ -153,7 +196,7 @@ def compress_depth(V: np.ndarray, F: np.ndarray, depth: float | None, *,
     """
     z = V[:, 2]
     front = z >= 0
-    info = {"applied": False, "base_scale": 1.0, "detail_scale_factor": 1.0,
+    info: dict = {"applied": False, "base_scale": 1.0, "detail_scale_factor": 1.0,
             "detail_gain": float(detail)}
     zmax = float(z[front].max()) if front.any() else 0.0
     if not front.any() or ((depth is None or zmax <= depth) and s_max == 1.0 and detail == 1.0):

@@ -1,10 +1,13 @@
-"""Stages 8-10 of the high relief and its result: re-seat, physical size, depth
-budget, the cut at the plane, the printable solid."""
+"""Stages 8-10 of the high relief and its result.
+
+Re-seat, physical size, depth budget, the cut at the plane, the printable solid.
+"""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -14,7 +17,8 @@ from .attenuation import Attenuation
 from .depth_budget import compress_depth
 from .occlusion import keep_hidden_behind
 
-__all__ = ["ReliefResult", "reseat", "physical_scale", "cut_and_close", "snap_to_plane", "PLANE_SNAP"]
+__all__ = ["ReliefResult", "reseat", "physical_scale", "cut_and_close", "snap_to_plane",
+           "PLANE_SNAP"]
 
 
 @dataclass(frozen=True)
@@ -61,8 +65,24 @@ class ReliefResult:
 
 
 def reseat(X: np.ndarray, vis: np.ndarray) -> tuple[np.ndarray, float]:
-    """Move the relief forward so that its deepest visible vertex is on the plane
-    again (only when the reconstruction sank it behind); returns ``(X, lift)``."""
+    """Move the relief forward so that its deepest visible vertex is on the plane again.
+
+    Only when the reconstruction sank it behind.
+
+    Parameters
+    ----------
+    X : (s, 3) float array
+        The relief, the plane at z = 0.
+    vis : (s,) bool array
+        The visible vertices.
+
+    Returns
+    -------
+    X : (s, 3) float array
+        ``X`` itself when nothing moved, else a moved copy.
+    lift : float
+        How far it moved (>= 0).
+    """
     zmin = float(X[vis, 2].min()) if vis.any() else 0.0
     if zmin >= 0:
         return X, 0.0
@@ -72,8 +92,28 @@ def reseat(X: np.ndarray, vis: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def physical_scale(X: np.ndarray, width: float | None) -> float:
-    """Model to output units: the longer side of the outline in front of the
-    plane, as the viewer sees it (x-y extent), becomes ``width``."""
+    """Return the scale from model to output units.
+
+    The longer side of the outline in front of the plane, as the viewer sees
+    it (x-y extent), becomes ``width``.
+
+    Parameters
+    ----------
+    X : (s, 3) float array
+        The relief, the plane at z = 0.
+    width : float or None
+        The wanted size; None keeps model units.
+
+    Returns
+    -------
+    float
+        1.0 when ``width`` is None.
+
+    Raises
+    ------
+    MeshError
+        When the relief has no extent in x and y.
+    """
     if width is None:
         return 1.0
     front = X[:, 2] >= 0
@@ -123,9 +163,10 @@ def snap_to_plane(X: np.ndarray, movable: np.ndarray, tol: float) -> np.ndarray:
 
 def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float | None,
                   detail_scale: float, detail: float, base: float | None, solid_resolution: int,
-                  solid: str = "heightfield", split=None, s_max: float = 1.0, couple=None, timings: dict, say,
+                  solid: str = "heightfield", split=None, s_max: float = 1.0, couple=None,
+                  timings: dict, say,
                   visible: np.ndarray | None = None, hidden=None) -> tuple:
-    """Depth budget, clip at the plane, optional solid.
+    """Run the finishing stages: depth budget, clip at the plane, optional solid.
 
     ``visible`` (the input's visibility per vertex) puts the hidden vertices
     that lie less than :data:`PLANE_SNAP` of the depth behind the plane onto
@@ -140,11 +181,52 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     ``solid`` is the kind of printable solid made when ``base`` is given
     (:func:`~spectral_relief.geometry.printable.relief_solid`).
 
-    Returns ``(Xc, clip, surface, solid, grid, budget_info)``: the
-    compressed relief on the scene's vertices, the clip, the surface and
-    solid in output units, the solid's height grid
-    (:func:`~spectral_relief.geometry.solid.front_height_grid`, None without a solid)
-    and what the budget did.
+    Parameters
+    ----------
+    X : (s, 3) float array
+        The relief on the scene's vertices, model units, the plane at z = 0.
+    Fs : (f, 3) int array
+        The scene's faces.
+    scale : float
+        Model to output units (:func:`physical_scale`).
+    depth : float or None
+        The depth budget in output units; None for none.
+    detail_scale, detail, s_max, split, couple
+        As for :func:`~spectral_relief.relief.depth_budget.compress_depth`.
+    base : float or None
+        Plate thickness of the solid (output units); None for no solid.
+    solid_resolution : int
+        Grid points on the long side of the solid's top.
+    solid : {"heightfield", "undercut"}
+        The kind of solid.
+    timings : dict
+        Stage times are added here.
+    say : callable
+        Progress messages.
+    visible : (s,) bool array, optional
+    hidden : tuple, optional
+        See above.
+
+    Returns
+    -------
+    Xc : (s, 3) float array
+        The compressed relief on the scene's vertices (model units).
+    clip : ClipResult
+        The relief cut at the plane.
+    surface : Mesh
+        The clipped surface in output units.
+    solid : Mesh or None
+        The printable solid in output units, with ``base``.
+    grid : tuple or None
+        The solid's height grid
+        (:func:`~spectral_relief.geometry.solid.front_height_grid`), None without a solid.
+    budget_info : dict
+        What the budget did.
+
+    Raises
+    ------
+    MeshError
+        When nothing of the relief is left in front of the plane.
     """
     from ..geometry.printable import relief_solid
     from ..geometry.solid import clip_at_plane, front_height_grid
@@ -162,7 +244,8 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
         eye, clearance, z_ref, L_uniform = hidden
         zvis = Xc[visible, 2]
         gap = max(clearance, 1e-3) * float(zvis.max() - zvis.min())
-        Xc, moved = keep_hidden_behind(Xc, Fs, visible, eye, gap=gap, z_ref=z_ref,
+        # ``hidden`` comes with ``visible``
+        Xc, moved = keep_hidden_behind(Xc, Fs, cast(np.ndarray, visible), eye, gap=gap, z_ref=z_ref,
                                        L_uniform=L_uniform)
         info = {**info, "hidden_moved": moved}
         timings["occlusion"] = clock() - t0
@@ -178,13 +261,13 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
         raise MeshError("nothing of the relief is left in front of the plane")
     surface = Mesh(clip.vertices * scale, clip.faces)
     timings["clip"] = clock() - t0
-    kind, solid, grid = solid, None, None
+    kind, solid_mesh, grid = solid, None, None
     if base is not None:
         t0 = clock()
         say("solid")
         grid = front_height_grid(surface.vertices, surface.faces, solid_resolution)
         Vsol, Fsol = relief_solid(surface.vertices, surface.faces, base=base, kind=kind,
                                   resolution=solid_resolution, grid=grid)
-        solid = Mesh(Vsol, Fsol)
+        solid_mesh = Mesh(Vsol, Fsol)
         timings["solid"] = clock() - t0
-    return Xc, clip, surface, solid, grid, info
+    return Xc, clip, surface, solid_mesh, grid, info

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
+from typing import Literal, cast
 
 import numpy as np
 import scipy.linalg
@@ -51,51 +52,28 @@ from scipy.sparse.csgraph import connected_components
 from ..errors import ParameterError, SolverError
 from ..operators.solve import ConstrainedSolver, factorize
 from .constraints import Constraints, PseudoEdges
-from .params import ReliefParams
 
-__all__ = ["DirectSolver", "ExactSolver", "exact_fits_in_memory", "relief_solver_for",
-           "operator_components"]
+__all__ = ["DirectSolver", "ExactSolver", "operator_components"]
 
 
 def operator_components(L: sp.csr_matrix) -> tuple[int, np.ndarray]:
-    """Connected components of the pattern of ``L``'s non-zero off-diagonal entries."""
+    """Label the connected components of the pattern of ``L``'s off-diagonal entries.
+
+    Parameters
+    ----------
+    L : (n, n) sparse matrix
+
+    Returns
+    -------
+    ncomp : int
+        Number of components.
+    labels : (n,) int array
+        Component of each vertex.
+    """
     L = sp.csr_matrix(L)
     G = sp.csr_matrix(((L.data != 0).astype(np.int8), L.indices, L.indptr), shape=L.shape)
     G.eliminate_zeros()
     return connected_components(G, directed=False)
-
-
-def exact_fits_in_memory(n: int) -> tuple[bool, int]:
-    """Whether an exact-solver relief of ``n`` vertices fits in memory.
-
-    The estimate is :func:`spectral_relief.operators.memory.estimate_relief` (the CHOLMOD
-    factor of the grounded operator, the scene and the Green's functions);
-    it fits when it takes at most 70 % of
-    :func:`spectral_relief.operators.memory.available_memory` (the machine, or a batch
-    worker's limit).  Returns ``(fits, estimate in bytes)``.
-    """
-    from ..operators.memory import available_memory, estimate_relief
-
-    est = estimate_relief(n, solver="exact")
-    return est <= 0.7 * available_memory()[0], est
-
-
-def relief_solver_for(n: int, params: ReliefParams) -> tuple[str, str]:
-    """The solver a relief of ``n`` vertices runs with ``params``, and why.
-
-    ``auto`` resolves to ``spectral`` when a spectral option was given or
-    the exact solver does not fit (:func:`exact_fits_in_memory`), else
-    ``exact``.  Returns ``(name, reason)``; the reason is empty unless ``auto``.
-    """
-    name = params.solver
-    if name != "auto":
-        return name, ""
-    if params.wants_spectral:
-        return "spectral", "a spectral option was given"
-    fits, est = exact_fits_in_memory(n)
-    if fits:
-        return "exact", f"it fits in memory (estimate {est / 2**30:.1f} GiB)"
-    return "spectral", f"the exact solver would not fit in memory (estimate {est / 2**30:.1f} GiB)"
 
 
 class DirectSolver:
@@ -112,21 +90,45 @@ class DirectSolver:
     def __init__(self, L, *, backend: str = "auto"):
         self.L = sp.csr_matrix(L)
         self.backend = backend
-        self._last = None  # (key, ConstrainedSolver)
+        self._last: tuple | None = None  # (key, ConstrainedSolver)
 
     def solve(self, Vs: np.ndarray, cons: Constraints, pseudo: PseudoEdges | None, *,
               mode: str, weight: float) -> tuple[np.ndarray, dict]:
+        """Solve the relief's depths for one set of constraints.
+
+        Parameters
+        ----------
+        Vs : (s, 3) float array
+            The deformed scene (its differential coordinates are kept).
+        cons : Constraints
+            The constrained vertices and their target depths.
+        pseudo : PseudoEdges or None
+            Springs between parts, or None.
+        mode : {"hard", "soft"}
+            Constraints met exactly, or as weighted rows.
+        weight : float
+            The weight of the soft constraint rows.
+
+        Returns
+        -------
+        X : (s, 3) float array
+            The relief.
+        info : dict
+            The solver's name and its backend or counts.
+        """
         pairs = None if pseudo is None or not len(pseudo) else pseudo.pairs
+        ps = cast(PseudoEdges, pseudo)  # read only where pairs is not None
         key = (cons.vertices.tobytes(), mode, float(weight),
-               None if pairs is None else (pairs.tobytes(), pseudo.weight))
+               None if pairs is None else (pairs.tobytes(), ps.weight))
         if self._last is None or self._last[0] != key:
-            solver = ConstrainedSolver(self.L, cons.vertices, mode=mode, weight=weight,
+            solver = ConstrainedSolver(self.L, cons.vertices,
+                                       mode=cast(Literal["hard", "soft"], mode), weight=weight,
                                        backend=self.backend, pseudo_edges=pairs,
-                                       pseudo_weight=1.0 if pairs is None else pseudo.weight)
+                                       pseudo_weight=1.0 if pairs is None else ps.weight)
             self._last = (key, solver)
         solver = self._last[1]
         X = solver.solve(self.L @ Vs, cons.targets(Vs),
-                         pseudo_offsets=None if pairs is None else pseudo.offsets)
+                         pseudo_offsets=None if pairs is None else ps.offsets)
         return X, {"solver": self.name, "backend": solver.backend}
 
 
@@ -202,11 +204,13 @@ class ExactSolver:
         return B
 
     def _solve_blocks(self, c: int, block) -> np.ndarray:
-        """``L^+`` of ``c`` columns, ``block(s, e)`` giving columns ``s:e`` as from
-        :meth:`_rhs`.  CHOLMOD's dense solve holds its workspace and result
+        """Apply ``L^+`` to ``c`` columns, ``block(s, e)`` giving columns ``s:e``.
+
+        The blocks come as from :meth:`_rhs`.  CHOLMOD's dense solve holds its workspace and result
         beside the right-hand side: at 2.2M vertices and 64 columns, 2.3 GB on
         top of the factor; column blocks of at most ``BLOCK_BYTES`` keep that
-        to ~1.1 GB there (three blocks) for a few per cent more time."""
+        to ~1.1 GB there (three blocks) for a few per cent more time.
+        """
         nb = max(1, -(-c * 8 * self.n // self.BLOCK_BYTES))
         if nb == 1:
             X = np.asfortranarray(self.factor.solve(block(0, c)))
@@ -220,12 +224,35 @@ class ExactSolver:
         return self._centre(X)
 
     def pinv(self, B: np.ndarray) -> np.ndarray:
-        """``L^+ B`` for an (n, c) block (block solves of the grounded factor)."""
+        """Apply ``L^+`` to a block (block solves of the grounded factor).
+
+        Parameters
+        ----------
+        B : (n, c) or (n,) float array
+
+        Returns
+        -------
+        (n, c) float array
+            ``L^+ B``, centred per connected component.
+        """
         B = self._rhs(np.array(B, dtype=np.float64, order="F").reshape(self.n, -1, order="F"))
         return self._solve_blocks(B.shape[1], lambda s, e: B[:, s:e])
 
     def green(self, U: np.ndarray) -> np.ndarray:
-        """Green's functions ``L^+ e_v`` of the vertices ``U`` as an (n, u) array."""
+        """Return the Green's functions ``L^+ e_v`` of the vertices ``U``.
+
+        Computed ones are cached (up to ``max_columns``, least recently used
+        dropped first).
+
+        Parameters
+        ----------
+        U : (u,) int array
+            Vertex indices.
+
+        Returns
+        -------
+        (n, u) float array
+        """
         U = np.asarray(U, dtype=np.int64)
         missing = np.array([v for v in U.tolist() if v not in self._green], dtype=np.int64)
         if missing.size:
@@ -264,6 +291,28 @@ class ExactSolver:
     # -- solve ---------------------------------------------------------------
     def solve(self, Vs: np.ndarray, cons: Constraints, pseudo: PseudoEdges | None, *,
               mode: str, weight: float) -> tuple[np.ndarray, dict]:
+        """Solve the relief's depths for one set of constraints.
+
+        Parameters
+        ----------
+        Vs : (s, 3) float array
+            The deformed scene (its differential coordinates are kept).
+        cons : Constraints
+            The constrained vertices and their target depths.
+        pseudo : PseudoEdges or None
+            Springs between parts, or None.
+        mode : {"hard", "soft"}
+            Constraints met exactly, or as weighted rows.
+        weight : float
+            The weight of the soft constraint rows.
+
+        Returns
+        -------
+        X : (s, 3) float array
+            The relief.
+        info : dict
+            The solver's name and its backend or counts.
+        """
         t0 = time.perf_counter()
         solves0 = self.solves
         z = Vs[:, 2]
@@ -277,7 +326,8 @@ class ExactSolver:
             t_parts.append(pseudo.offsets[:, 2] - (z[i] - z[j]))
             winv2.append(np.full(i.size, 1.0 / float(pseudo.weight) ** 2))
         U, inv = np.unique(np.concatenate(rows_v), return_inverse=True)
-        r, p = C.size, 0 if len(rows_v) == 1 else pseudo.pairs.shape[0]
+        # more than one row set only when pseudo is not None
+        r, p = C.size, 0 if len(rows_v) == 1 else cast(PseudoEdges, pseudo).pairs.shape[0]
         # A_U: rows x u, a +1 per constrained row, +1/-1 per pseudo-edge.
         ri = np.r_[np.arange(r), np.repeat(r + np.arange(p), 2)]
         vals = np.r_[np.ones(r), np.tile([1.0, -1.0], p)]
@@ -301,7 +351,8 @@ class ExactSolver:
             sizes = np.sort(self.count[np.setdiff1d(np.arange(self.ncomp), present)])[::-1]
             raise ParameterError(
                 f"{self.ncomp - present.size} of {self.ncomp} connected components have no "
-                f"constrained vertex (sizes in vertices: {', '.join(str(int(s)) for s in sizes[:10])}); "
+                "constrained vertex (sizes in vertices: "
+                f"{', '.join(str(int(s)) for s in sizes[:10])}); "
                 "constrain at least one vertex in each, or join them with pseudo-edges")
         K = A @ np.asarray(A @ M).T  # A M A^T (M symmetric)
         K = 0.5 * (K + K.T) + np.diag(np.concatenate(winv2))

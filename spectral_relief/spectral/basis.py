@@ -1,5 +1,7 @@
-"""The Laplacian eigenbasis of a mesh as an object: projection, reconstruction,
-truncation, and its file format (what the cache and ``eigen -o`` write).
+"""The Laplacian eigenbasis of a mesh as an object.
+
+Projection, reconstruction, truncation, and its file format (what the cache
+and ``eigen -o`` write).
 
 The basis holds the pairs of ``L phi = lambda M phi`` (DESIGN.md sections 3
 and 5): ``L`` positive semi-definite (cotangent or uniform), ``M`` the lumped
@@ -27,16 +29,30 @@ FORMAT_VERSION = 1
 
 
 def mesh_hash(V: np.ndarray, F: np.ndarray) -> str:
-    """SHA-256 of the mesh content, the same value as :meth:`Mesh.content_hash`."""
+    """Return the SHA-256 of the mesh content, the same value as :meth:`Mesh.content_hash`.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+
+    Returns
+    -------
+    str
+        The hex digest.
+    """
     from ..mesh import Mesh
 
     return Mesh(V, F).content_hash()
 
 
 def _frozen(a) -> np.ndarray:
-    """A read-only float64 array: read-only input is kept as it is (views of a
-    basis share its memory), anything writable is copied first, so a basis
-    never aliases an array its caller can still change."""
+    """Return a read-only float64 array holding ``a``.
+
+    Read-only input is kept as it is (views of a basis share its memory),
+    anything writable is copied first, so a basis never aliases an array its
+    caller can still change.
+    """
     arr = np.asarray(a, dtype=np.float64)
     if arr.flags.writeable:
         arr = arr.copy()
@@ -128,6 +144,15 @@ class SpectralBasis:
         ----------
         coeffs : (j,) or (j, d) float array, j <= k
             The first ``j`` coefficients (missing ones count as zero).
+
+        Returns
+        -------
+        (n,) or (n, d) float array
+
+        Raises
+        ------
+        ParameterError
+            When ``j > k``.
         """
         c = np.asarray(coeffs, dtype=np.float64)
         j = c.shape[0]
@@ -138,6 +163,11 @@ class SpectralBasis:
     def energy_spectrum(self, X) -> np.ndarray:
         """Energy per frequency and coordinate: squared coefficients ``(Phi^T M X)**2``.
 
+        Parameters
+        ----------
+        X : (n,) or (n, d) float array
+            A signal on the vertices.
+
         Returns
         -------
         (k,) or (k, d) float array
@@ -147,11 +177,29 @@ class SpectralBasis:
         return self.project(X) ** 2
 
     def truncate(self, m: int) -> "SpectralBasis":
-        """The basis of the lowest ``m`` pairs (a view, no copy of the mass)."""
+        """Return the basis of the lowest ``m`` pairs (a view, no copy of the mass).
+
+        Parameters
+        ----------
+        m : int
+            Number of pairs kept, ``1 <= m <= k``.
+
+        Returns
+        -------
+        SpectralBasis
+            The first ``m`` eigenpairs, sharing this basis's arrays; its
+            ``info`` records ``truncated_from``.
+
+        Raises
+        ------
+        ParameterError
+            When ``m`` is outside ``[1, k]``.
+        """
         if not 1 <= m <= self.k:
             raise ParameterError(f"m must be in [1, {self.k}], got {m}")
         return SpectralBasis(self.eigenvalues[:m], self.eigenvectors[:, :m], self.mass,
-                             self.laplacian_kind, self.mesh_hash, {**self.info, "truncated_from": self.k})
+                             self.laplacian_kind, self.mesh_hash,
+                             {**self.info, "truncated_from": self.k})
 
     def _signal(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=np.float64)
@@ -163,7 +211,17 @@ class SpectralBasis:
 
     # -- files ---------------------------------------------------------------
     def save(self, path) -> Path:
-        """Write the basis to a ``.npz`` file atomically; returns the path."""
+        """Write the basis to a ``.npz`` file atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+            The path written.
+        """
         from ..meshio.io import atomic_path
 
         path = Path(path)
@@ -181,6 +239,14 @@ class SpectralBasis:
     def load(cls, path) -> "SpectralBasis":
         """Read a basis written by :meth:`save`.
 
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        SpectralBasis
+
         Raises
         ------
         ParameterError
@@ -193,11 +259,13 @@ class SpectralBasis:
                 lam = z["eigenvalues"]
                 phi = z["eigenvectors"]
                 n = phi.shape[0]
-                mass = sp.csr_matrix((z["mass_data"], z["mass_indices"], z["mass_indptr"]), shape=(n, n))
+                mass = sp.csr_matrix((z["mass_data"], z["mass_indices"], z["mass_indptr"]),
+                                     shape=(n, n))
             if meta.get("format") != FORMAT_VERSION:
                 raise ParameterError(f"{path}: basis format {meta.get('format')} is not supported "
                                      f"(expected {FORMAT_VERSION}); recompute it")
-            return cls(lam, phi, mass, meta["laplacian_kind"], meta["mesh_hash"], meta.get("info", {}))
+            return cls(lam, phi, mass, meta["laplacian_kind"], meta["mesh_hash"],
+                       meta.get("info", {}))
         except ParameterError:
             raise
         except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:

@@ -21,6 +21,8 @@ Transfer functions (gain arrays over a basis' eigenvalues):
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from ..errors import ParameterError
@@ -29,13 +31,22 @@ __all__ = ["ideal_lowpass", "heat_kernel", "butterworth", "apply_filter", "smoot
 
 
 def ideal_lowpass(eigenvalues, m: int) -> np.ndarray:
-    """Gains 1 for the first ``m`` pairs, 0 after.
+    """Return gains 1 for the first ``m`` pairs, 0 after.
 
     Parameters
     ----------
     eigenvalues : (k,) float array
     m : int
         ``1 <= m``; values above ``k`` keep everything.
+
+    Returns
+    -------
+    (k,) float array
+
+    Raises
+    ------
+    ParameterError
+        When ``m < 1``.
     """
     lam = np.asarray(eigenvalues, dtype=np.float64)
     if int(m) < 1:
@@ -46,7 +57,25 @@ def ideal_lowpass(eigenvalues, m: int) -> np.ndarray:
 
 
 def heat_kernel(eigenvalues, t: float) -> np.ndarray:
-    """Gains ``exp(-t lambda)`` (``t >= 0``)."""
+    """Return the heat kernel's gains ``exp(-t lambda)``.
+
+    Parameters
+    ----------
+    eigenvalues : (k,) float array
+        Negative values (round-off) count as 0.
+    t : float
+        The heat time, ``t >= 0``.
+
+    Returns
+    -------
+    (k,) float array
+        In (0, 1].
+
+    Raises
+    ------
+    ParameterError
+        When ``t`` is negative or not finite.
+    """
     if not (np.isfinite(t) and t >= 0):
         raise ParameterError(f"heat time t must be >= 0, got {t}")
     lam = np.maximum(np.asarray(eigenvalues, dtype=np.float64), 0.0)
@@ -67,6 +96,16 @@ def butterworth(eigenvalues, *, low: float | None = None, high: float | None = N
         Upper cut-off; frequencies well above it are removed.  None: high-pass.
     order : int
         Steepness; the gain is 1/sqrt(2) at each cut-off.
+
+    Returns
+    -------
+    (k,) float array
+
+    Raises
+    ------
+    ParameterError
+        When neither cut-off is given, a cut-off is not > 0, ``low >= high``
+        or ``order < 1``.
     """
     if low is None and high is None:
         raise ParameterError("butterworth needs low, high or both")
@@ -109,7 +148,8 @@ def apply_filter(basis, signal, gains, *, keep_residual: bool = False) -> np.nda
     S = basis._signal(signal)
     g = np.asarray(gains, dtype=np.float64)
     if g.ndim != 1 or g.size > basis.k:
-        raise ParameterError(f"gains must be a vector of at most {basis.k} values, got shape {g.shape}")
+        raise ParameterError(f"gains must be a vector of at most {basis.k} values, "
+                             f"got shape {g.shape}")
     X = basis.project(S)
     j = g.size
     gX = X[:j] * (g[:, None] if X.ndim == 2 else g)
@@ -172,12 +212,14 @@ def smooth(V, F, *, basis=None, k: int | None = None, lowpass: int | None = None
     chosen = [name for name, v in (("lowpass", lowpass), ("heat", heat), ("bandpass", bandpass))
               if v is not None]
     if len(chosen) != 1:
-        raise ParameterError(f"give exactly one of lowpass, heat, bandpass (got {chosen or 'none'})")
+        raise ParameterError("give exactly one of lowpass, heat, bandpass "
+                             f"(got {chosen or 'none'})")
     V = np.asarray(V, dtype=np.float64)
     n = V.shape[0]
     if basis is None:
         used = int(np.unique(np.asarray(F)).size)  # the eigenproblem leaves out unused vertices
-        kk = k if k is not None else (min(int(lowpass), used) if lowpass is not None else min(used, 200))
+        kk = k if k is not None else (min(int(lowpass), used) if lowpass is not None
+                                      else min(used, 200))
         basis = compute_basis(V, F, kk, laplacian=laplacian, **basis_options)
     elif basis.n != n:
         raise ParameterError(f"basis has {basis.n} vertices but the mesh has {n}")
@@ -188,7 +230,7 @@ def smooth(V, F, *, basis=None, k: int | None = None, lowpass: int | None = None
     elif heat is not None:
         g = heat_kernel(basis.eigenvalues, heat)
     else:
-        low, high = bandpass
+        low, high = cast(tuple[float, float], bandpass)  # the one filter chosen
         g = butterworth(basis.eigenvalues, low=low, high=high, order=order)
     S = V if signal is None else signal
     return apply_filter(basis, S, g, keep_residual=keep_residual)
