@@ -56,22 +56,26 @@ def compress(V, F, path, *, k: int, bits: int = 12, patch_size: int = 300,
     n = V.shape[0]
     nb = len(enc.data)
     return {"bytes": nb, "bits_per_vertex": 8.0 * nb / max(n, 1),
-            "connectivity_bytes": enc.connectivity_bytes, "geometry_bytes": nb - enc.connectivity_bytes,
+            "connectivity_bytes": enc.connectivity_bytes,
+            "geometry_bytes": nb - enc.connectivity_bytes,
             "rms_error": rms_error(V[enc.permutation], enc.reconstruction),
             "n_patches": enc.n_patches, "k": enc.k, "bits": enc.bits, "vertices": n,
             "decoded_vertices": int(enc.reconstruction.shape[0]),
             "vertex_order": "draco" if connectivity == "draco" else "input",
-            "reconstruction": enc.reconstruction, "faces": enc.faces, "permutation": enc.permutation}
+            "reconstruction": enc.reconstruction, "faces": enc.faces,
+            "permutation": enc.permutation}
 
 
-def decompress(path, *, faces=None, coefficients: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def decompress(
+    path, *, faces=None, coefficients: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Decode a ``.srz`` file to ``(V, F)`` (see :func:`decode_srz` for the details)."""
     d = decode_srz(path, faces=faces, coefficients=coefficients)
     return d.vertices, d.faces
 
 
 def example_srz(*, size: int = 16, k: int = 40, bits: int = 10, seed: int = 0) -> bytes:
-    """The bytes of a small valid ``.srz`` file (a bumpy torus), for fuzzers and tests.
+    """Return the bytes of a small valid ``.srz`` file (a bumpy torus), for fuzzers and tests.
 
     Parameters
     ----------
@@ -93,12 +97,15 @@ def example_srz(*, size: int = 16, k: int = 40, bits: int = 10, seed: int = 0) -
 
 
 def _torus(nu: int, nv: int, rng) -> tuple[np.ndarray, np.ndarray]:
-    u, v = np.meshgrid(np.arange(nu) * 2 * np.pi / nu, np.arange(nv) * 2 * np.pi / nv, indexing="ij")
+    u, v = np.meshgrid(np.arange(nu) * 2 * np.pi / nu, np.arange(nv) * 2 * np.pi / nv,
+                       indexing="ij")
     a = rng.uniform(1, 4, 2)
     r = 0.4 * (1 + 0.15 * np.sin(a[0] * u) * np.cos(a[1] * v))
-    V = np.stack([(1 + r * np.cos(v)) * np.cos(u), (1 + r * np.cos(v)) * np.sin(u), r * np.sin(v)], -1)
+    V = np.stack([(1 + r * np.cos(v)) * np.cos(u), (1 + r * np.cos(v)) * np.sin(u),
+                  r * np.sin(v)], -1)
     idx = np.arange(nu * nv).reshape(nu, nv)
     i0, i1 = idx, np.roll(idx, -1, axis=0)
     i2, i3 = np.roll(i1, -1, axis=1), np.roll(idx, -1, axis=1)
-    F = np.concatenate([np.stack([i0, i1, i2], -1).reshape(-1, 3), np.stack([i0, i2, i3], -1).reshape(-1, 3)])
+    F = np.concatenate([np.stack([i0, i1, i2], -1).reshape(-1, 3),
+                        np.stack([i0, i2, i3], -1).reshape(-1, 3)])
     return V.reshape(-1, 3), F.astype(np.int64)

@@ -58,7 +58,8 @@ def coefficient_order(bases: PatchBases, mp: np.ndarray) -> tuple[np.ndarray, np
     """
     P = bases.n_patches
     pj = [np.arange(1, m) for m in mp]
-    patch = np.concatenate([np.full(m - 1, p, dtype=np.int64) for p, m in enumerate(mp)] + [np.zeros(0, np.int64)])
+    patch = np.concatenate([np.full(m - 1, p, dtype=np.int64) for p, m in enumerate(mp)]
+                           + [np.zeros(0, np.int64)])
     j = np.concatenate(pj + [np.zeros(0, np.int64)]).astype(np.int64)
     lam = np.concatenate([bases.values[p][1:m] for p, m in enumerate(mp)] + [np.zeros(0)])
     o = np.lexsort((j, patch, lam))
@@ -266,7 +267,8 @@ def decode_srz(path, *, faces=None, coefficients: int | None = None) -> Decoded:
                                  "(decompress --connectivity MESH)")
         F = np.ascontiguousarray(faces, dtype=np.int64)
         if faces_hash(F) != conn:
-            raise ParameterError(f"{path}: the given connectivity is not the one this file was encoded with")
+            raise ParameterError(
+                f"{path}: the given connectivity is not the one this file was encoded with")
         n, order = head.n_vertices, "input"
         if F.size and int(F.max()) >= n:
             raise ParameterError(f"{path}: the given faces reference more than {n} vertices")

@@ -105,9 +105,11 @@ def decode_chunk(data: bytes, count: int) -> np.ndarray:
         pos += 4 * nw
         try:
             dec = constriction.stream.queue.RangeDecoder(words)
-            x = dec.decode(_model(R), np.zeros(count), np.full(count, _scale(code))).astype(np.int64)
+            x = dec.decode(_model(R), np.zeros(count),
+                           np.full(count, _scale(code))).astype(np.int64)
             if shift:
-                x = x * (1 << shift) + dec.decode(constriction.stream.model.Uniform(1 << shift), count)
+                x = x * (1 << shift) + dec.decode(
+                    constriction.stream.model.Uniform(1 << shift), count)
         except BaseException as exc:  # constriction panics derive from BaseException
             if isinstance(exc, (KeyboardInterrupt, SystemExit)):
                 raise

@@ -21,6 +21,8 @@ from.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from ..errors import DependencyError, MeshError, MeshFileError
@@ -38,7 +40,8 @@ def _draco():
     try:
         import DracoPy
     except ImportError as exc:  # pragma: no cover - a declared dependency
-        raise DependencyError("the .srz connectivity coder needs DracoPy (pip install DracoPy)") from exc
+        raise DependencyError(
+            "the .srz connectivity coder needs DracoPy (pip install DracoPy)") from exc
     return DracoPy
 
 
@@ -47,7 +50,7 @@ def _encode(V: np.ndarray, F: np.ndarray, bits: int) -> bytes:
 
 
 def _two_encodings(V: np.ndarray, F: np.ndarray) -> tuple[bytes, bytes]:
-    """The 1-bit blob (stored) and the fine one (for the vertex map), on both cores.
+    """Code the 1-bit blob (stored) and the fine one (for the vertex map), on both cores.
 
     DracoPy holds the GIL, so the 1-bit coding runs in a forked child while
     this process codes the fine one; where fork is unavailable, one after
@@ -69,11 +72,11 @@ def _two_encodings(V: np.ndarray, F: np.ndarray) -> tuple[bytes, bytes]:
         _FORKED = None
 
 
-_FORKED = None
+_FORKED: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _encode_forked() -> bytes:
-    return _encode(*_FORKED, 1)
+    return _encode(*cast("tuple[np.ndarray, np.ndarray]", _FORKED), 1)
 
 
 def _match(V: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

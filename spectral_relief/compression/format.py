@@ -1,9 +1,9 @@
-"""The ``.srz`` file layout (version 3): sections, checksums, prefix reads.
+r"""The ``.srz`` file layout (version 3): sections, checksums, prefix reads.
 
 Little-endian; every section ends with the CRC-32 of its bytes, so a
 truncated or corrupt file fails with a one-line :class:`MeshFileError`::
 
-    header      magic b"\\x89SRZ", struct "<HHIIIIHBxHd": version (3),
+    header      magic b"\x89SRZ", struct "<HHIIIIHBxHd": version (3),
                 flags (bit 0: Draco connectivity embedded, else the
                 SHA-256 of the faces), vertices, faces, patches,
                 coefficients per coordinate k, patch size, bits, chunks,
@@ -67,7 +67,7 @@ def _section(payload: bytes) -> bytes:
 
 
 def pack_srz(head: Header, connectivity: bytes, chunks: list[tuple[int, bytes]]) -> bytes:
-    """The bytes of a file: header, connectivity, directory, chunks.
+    """Return the bytes of a file: header, connectivity, directory, chunks.
 
     Parameters
     ----------

@@ -22,7 +22,8 @@ def rms_error(V, V2) -> float:
 def _geometric_laplacian(V, E) -> np.ndarray:
     n = V.shape[0]
     w = 1.0 / np.maximum(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1), 1e-300)
-    W = sp.coo_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n)).tocsr()
+    W = sp.coo_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+                      shape=(n, n)).tocsr()
     s = np.asarray(W.sum(axis=1)).ravel()
     s[s == 0] = 1.0
     return V - (W @ V) / s[:, None]
@@ -40,4 +41,6 @@ def kg_error(V, V2, F) -> float:
     V2 = np.asarray(V2, float)
     E = unique_edges(F)
     n = V.shape[0]
-    return float((np.linalg.norm(V - V2) + np.linalg.norm(_geometric_laplacian(V, E) - _geometric_laplacian(V2, E))) / (2 * n))
+    return float((np.linalg.norm(V - V2)
+                  + np.linalg.norm(_geometric_laplacian(V, E) - _geometric_laplacian(V2, E)))
+                 / (2 * n))

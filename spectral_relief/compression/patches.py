@@ -28,13 +28,15 @@ from __future__ import annotations
 
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ParameterError
 
-__all__ = ["partition", "PatchBases", "patch_bases", "coefficients_per_patch", "face_edges", "MAX_PATCH_SIZE"]
+__all__ = ["partition", "PatchBases", "patch_bases", "coefficients_per_patch", "face_edges",
+           "MAX_PATCH_SIZE"]
 
 #: Largest allowed ``patch_size``: a dense patch Laplacian of 4096 vertices
 #: is 128 MB, its eigenvectors as much again.
@@ -42,7 +44,7 @@ MAX_PATCH_SIZE = 4096
 
 
 def face_edges(F) -> np.ndarray:
-    """The three edges of every face, ``(3 m, 2)`` int64, repeats kept.
+    """Return the three edges of every face, ``(3 m, 2)`` int64, repeats kept.
 
     An interior edge appears twice (once per face); the graph searches and
     the patch Laplacians (built by assignment) do not mind, and skipping the
@@ -56,7 +58,8 @@ def face_edges(F) -> np.ndarray:
 def _graph(size: int, E: np.ndarray) -> sp.csr_matrix:
     # int8 weights: graph searches only need the pattern, and 1-byte data
     # make the CSR build (a counting sort of 2e entries) cheaper.
-    return sp.csr_matrix((np.ones(2 * E.shape[0], dtype=np.int8), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+    return sp.csr_matrix((np.ones(2 * E.shape[0], dtype=np.int8),
+                          (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
                          shape=(size, size))
 
 
@@ -72,7 +75,8 @@ def _hops(G: sp.csr_matrix, sources: np.ndarray) -> np.ndarray:
 
     if sources.size != 1:
         return dijkstra(G, indices=sources, unweighted=True, min_only=True)
-    order, pred = breadth_first_order(G, int(sources[0]), directed=True)  # G is symmetric: no transpose
+    # G is symmetric: no transpose
+    order, pred = breadth_first_order(G, int(sources[0]), directed=True)
     pos = np.empty(G.shape[0], dtype=np.int64)
     pos[order] = np.arange(order.size)
     pp = pos[pred[order[1:]]]  # parent position of the i+1-th vertex, non-decreasing
@@ -94,7 +98,9 @@ def _farthest(d: np.ndarray, order: np.ndarray, starts: np.ndarray) -> np.ndarra
     return np.minimum.reduceat(cand, starts)
 
 
-def _bisect(X: np.ndarray, order: np.ndarray, starts: np.ndarray, patch_size: int) -> tuple[np.ndarray, int]:
+def _bisect(
+    X: np.ndarray, order: np.ndarray, starts: np.ndarray, patch_size: int
+) -> tuple[np.ndarray, int]:
     """Leaf label per vertex of the recursive median bisection, leaves in depth-first order.
 
     All parts of one level are split at once (one sort per level, keyed by
@@ -242,10 +248,12 @@ class PatchBases:
 
     @property
     def n_patches(self) -> int:
+        """Number of patches ``P``."""
         return len(self.members)
 
     @property
     def sizes(self) -> np.ndarray:
+        """Vertices per patch, ``(P,)`` int64."""
         return np.array([m.size for m in self.members], dtype=np.int64)
 
 
@@ -315,7 +323,7 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
     ecut = np.searchsorted(elab[eo], np.arange(P + 1))
     El = rank[E[eo]]
 
-    def solve(p: int):
+    def solve(p: int | np.integer) -> tuple[np.ndarray, np.ndarray]:
         if const[p]:
             # A patch is connected, so its lowest eigenvector is the constant
             # one (eigenvalue 0): no eigensolve.  At the rates that matter on
@@ -327,7 +335,7 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
         Ap[e[:, 1], e[:, 0]] = 1.0
         return _patch_eigen(Ap, int(mp[p]))
 
-    res = [None] * P
+    res: list[tuple[np.ndarray, np.ndarray] | None] = [None] * P
     dense = np.flatnonzero(~const)
     for p in np.flatnonzero(const):
         res[p] = solve(p)
@@ -339,4 +347,5 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
         else:
             for p in dense:
                 res[p] = solve(p)
-    return PatchBases(labels, members, [r[0] for r in res], [r[1] for r in res], const)
+    done = cast("list[tuple[np.ndarray, np.ndarray]]", res)
+    return PatchBases(labels, members, [r[0] for r in done], [r[1] for r in done], const)
