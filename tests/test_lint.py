@@ -29,20 +29,11 @@ def _run(cmd: list[str]) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
 
 
-# Open criterion of issue 26, recorded: the modules the session's other work
-# was changing (relief/, spectral/, compression/, the newest geometry and cli
-# modules) still have findings; strict, so this fails once they are clean.
-OPEN = pytest.mark.xfail(strict=True, reason="issue 26: relief/, spectral/, compression/ and a "
-                         "few geometry, meshio and cli modules are not yet clean")
-
-
-@OPEN
 def test_ruff_is_clean():
     res = _run(_tool("ruff") + ["check", "spectral_relief"])
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-@OPEN
 def test_mypy_is_clean():
     res = _run(_tool("mypy") + ["spectral_relief"])
     assert res.returncode == 0, res.stdout + res.stderr

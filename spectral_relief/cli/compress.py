@@ -65,4 +65,5 @@ def _memory_guard(name: str, m, *, k: int, patch_size: int) -> None:
     ps = min(int(patch_size), n)
     need = 8 * (2 * 5 * ps * ps + (1.5 * n + k * ps) + 3 * k + 64 * n)
     require(int(need), what=f"{name}: compress",
-            hint=f"its largest patch has {ps} vertices at most (of {n}); give a smaller --patch-size")
+            hint=f"its largest patch has {ps} vertices at most (of {n}); "
+                 "give a smaller --patch-size")
