@@ -121,8 +121,10 @@ def summary_lines(report: dict, V, surface_out: str | None = None) -> list[str]:
         f"relief: {report['input']} -> {outputs}",
         f"size: {size[0]:.4g} x {size[1]:.4g} x {size[2]:.4g} {unit} (x, y, depth)",
         f"view: {view}{auto}",
-        f"solver: {report.get('solver_choice', report.get('solver'))}, "
-        f"{report.get('constraints')} constraints, k = {report.get('attenuation_points')}",
+        ("solver: envelope (the bas relief's compression of the visible envelope)"
+         if report.get("method") == "envelope" else
+         f"solver: {report.get('solver_choice', report.get('solver'))} (seed), "
+         f"{report.get('constraints')} constraints, k = {report.get('attenuation_points')}"),
         f"time: {report.get('total_time', float('nan')):.2f} s, "
         f"peak memory {report.get('peak_memory_mib', float('nan')):.0f} MiB",
         f"depth: {report.get('output_depth_range', float('nan')):.4g} {unit} "
