@@ -55,8 +55,9 @@ class ReliefSession:
     resolve : bool, default True
         Keep what makes a re-solve with new constraint values cheap (see
         :class:`~spectral_relief.relief.solvers.ExactSolver`), and the exact
-        solver's Green's functions between solves (a new k reuses the
-        vertices it shares with the old one); :func:`high_relief` turns it off.
+        solver's Green's functions between solves (new values on the same
+        constrained vertices solve no column again); :func:`high_relief` turns
+        it off.
 
     Attributes
     ----------

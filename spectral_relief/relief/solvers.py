@@ -32,10 +32,12 @@ is the same with ``L^+`` once and ``W^-2`` zero on the pinned rows.
 ``L^+ e_v`` (the Green's function of vertex v) comes from one factorisation
 of the grounded operator (one vertex per component replaced by an identity
 row), applied to ``e_v`` minus its component mean, then centred.  So a set
-of r constrained vertices costs r triangular solves (cached per vertex: a
-new k reuses the vertices it shares), an (r + c) x (r + c) dense system and
-an n x r product (soft: one more solve, or a second block of r solves kept
-for re-solves).
+of r constrained vertices costs r triangular solves (kept for the set: new
+target values on the same vertices solve none again; a set with any new
+vertex solves all of its columns in one block, as a single relief does,
+since CHOLMOD rounds a column differently beside other columns), an
+(r + c) x (r + c) dense system and an n x r product (soft: one more
+single-column solve).
 """
 
 from __future__ import annotations
