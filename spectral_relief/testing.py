@@ -73,18 +73,13 @@ def ssim(actual, expected, *, sigma: float = 1.5) -> float:
     ParameterError
         When an image is not uint8 of one of these shapes, or the shapes differ.
     """
-    from scipy.ndimage import gaussian_filter
+    from .relief.fidelity import ssim as masked_ssim
 
     x = _luma(_as_image(actual, "actual"))
     y = _luma(_as_image(expected, "expected"))
     if x.shape != y.shape:
         raise ParameterError(f"images differ in shape: actual {x.shape}, expected {y.shape}")
-    c1, c2 = (0.01 * 255) ** 2, (0.03 * 255) ** 2
-    g = lambda a: gaussian_filter(a, sigma, mode="reflect")  # noqa: E731
-    mx, my = g(x), g(y)
-    vx, vy, cxy = g(x * x) - mx * mx, g(y * y) - my * my, g(x * y) - mx * my
-    s = ((2 * mx * my + c1) * (2 * cxy + c2)) / ((mx * mx + my * my + c1) * (vx + vy + c2))
-    return float(s.mean())
+    return masked_ssim(x / 255.0, y / 255.0, np.ones(x.shape, bool), sigma=sigma)
 
 
 def _blurred_diff(a: np.ndarray, e: np.ndarray, blur: float) -> np.ndarray:

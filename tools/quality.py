@@ -17,6 +17,10 @@ vertical (``--tilt 30``: what a viewer walking past sees), roughness gain,
 steps gain, needles.  The table goes between the ``quality-table`` markers of
 ``--out``; the issue's criteria are checked per row (appearance >= the bas
 relief's, roughness and steps gain <= 1.5, needles <= the input's + 1).
+Beside reliefcheck's appearance, the table gives the one both commands' JSONs
+report (``fidelity``, spectral_relief.relief.fidelity): reliefcheck's
+definitions with the relief's box registered to within a pixel, and the
+criteria with it ("criteria, registered").
 
 ``--sheets DIR`` also writes one picture per scan (the first view, the first method): input | high relief | bas
 relief under the same raking light, and the high relief seen 30 degrees off
@@ -48,8 +52,9 @@ def cli(*args: str) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, cwd=str(ROOT))
 
 
-def relief(mesh: Path, out: Path, view: str, method: str) -> tuple[str, float]:
-    """Write the high relief's solid; returns the view it was seen from and the wall time."""
+def relief(mesh: Path, out: Path, view: str, method: str) -> tuple[str, float, dict]:
+    """Write the high relief's solid; returns the view it was seen from, the wall time and its
+    JSON's ``fidelity``."""
     extra = [] if method == "default" else ["--method", method]
     t0 = time.perf_counter()
     r = cli("relief", str(mesh), "-o", str(out), "--width", str(WIDTH), "--depth", str(DEPTH),
@@ -57,14 +62,17 @@ def relief(mesh: Path, out: Path, view: str, method: str) -> tuple[str, float]:
     wall = time.perf_counter() - t0
     if r.returncode != 0:
         raise RuntimeError(r.stderr.strip().splitlines()[-1] if r.stderr.strip() else "failed")
-    return json.loads(r.stdout)["view"], wall
+    report = json.loads(r.stdout)
+    return report["view"], wall, report["fidelity"]
 
 
-def bas(mesh: Path, out: Path, view: str) -> None:
+def bas(mesh: Path, out: Path, view: str) -> dict:
+    """Write the bas relief's solid; returns its JSON's ``fidelity``."""
     r = cli("basrelief", str(mesh), "-o", str(out), "--width", str(WIDTH), "--height",
-            str(BAS_HEIGHT), "--base", str(BASE), "--view", view)
+            str(BAS_HEIGHT), "--base", str(BASE), "--view", view, "--json")
     if r.returncode != 0:
         raise RuntimeError(r.stderr.strip().splitlines()[-1] if r.stderr.strip() else "failed")
+    return json.loads(r.stdout)["fidelity"]
 
 
 def reliefcheck(mesh: Path, solid: Path, view: str) -> dict:
@@ -75,9 +83,9 @@ def reliefcheck(mesh: Path, solid: Path, view: str) -> dict:
     return json.loads(r.stdout)["high"]
 
 
-def verdict(high: dict, bas_: dict) -> str:
+def verdict(high: dict, bas_: dict, key: str = "appearance_ssim") -> str:
     misses = []
-    if high["appearance_ssim"] < bas_["appearance_ssim"]:
+    if high[key] < bas_[key]:
         misses.append("appearance")
     if high["roughness_gain"] > 1.5:
         misses.append("roughness")
@@ -110,20 +118,23 @@ def sheet(mesh: Path, high: Path, bas_: Path, view: str, out: Path) -> None:
 
 
 def table(rows: list[dict]) -> str:
-    head = ("| scan | view | method | appearance high / bas | tilted 30 deg high / bas | "
-            "roughness gain | steps gain | needles (input) | relief s | criteria |")
-    lines = [head, "|---|---|---|---|---|---|---|---|---|---|"]
+    head = ("| scan | view | method | appearance high / bas | registered high / bas | "
+            "tilted 30 deg high / bas | roughness gain | steps gain | needles (input) | relief s "
+            "| criteria | criteria, registered |")
+    lines = [head, "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         if "error" in r:
             lines.append(f"| {r['scan']} | {r['view']} | {r['method']} | error: {r['error']} "
-                         "| | | | | | |")
+                         "| | | | | | | | |")
             continue
         h, b = r["high"], r["bas"]
         lines.append(
             f"| {r['scan']} | {r['view']} | {r['method']} | {h['appearance_ssim']:.3f} / "
-            f"{b['appearance_ssim']:.3f} | {h['appearance_tilt30']:.3f} / "
+            f"{b['appearance_ssim']:.3f} | {h['appearance']:.3f} / {b['appearance']:.3f} | "
+            f"{h['appearance_tilt30']:.3f} / "
             f"{b['appearance_tilt30']:.3f} | {h['roughness_gain']:.2f} | {h['steps_gain']:.2f} "
-            f"| {h['needles']} ({h['needles_input']}) | {r['seconds']:.1f} | {r['verdict']} |")
+            f"| {h['needles']} ({h['needles_input']}) | {r['seconds']:.1f} | {r['verdict']} "
+            f"| {r['verdict_registered']} |")
     return "\n".join(lines)
 
 
@@ -148,21 +159,27 @@ def main() -> int:
         for name in names:
             mesh = MESHES / name
             scan = Path(name).stem
+            bas_fid: dict = {}
             for view in args.views.split(","):
                 for spec in args.methods.split(","):
                     method, _, only = spec.partition(":")
                     if only and view not in only.split("+"):
                         continue
                     row = {"scan": scan, "view": view, "method": method}
-                    hi, bs = tmp / f"{scan}-{view}-{method}.stl", tmp / f"{scan}-{view}-bas.stl"
+                    hi = tmp / f"{scan}-{view}-{method}.stl"
                     try:
-                        seen, wall = relief(mesh, hi, view, method)
+                        seen, wall, fid_high = relief(mesh, hi, view, method)
                         row["view"] = view if view == seen else f"{view} ({seen})"
-                        if not bs.exists():
-                            bas(mesh, bs, seen)
+                        bs = tmp / f"{scan}-{seen}-bas.stl"
+                        if seen not in bas_fid:
+                            bas_fid[seen] = bas(mesh, bs, seen)
                         row.update(high=reliefcheck(mesh, hi, seen),
                                    bas=reliefcheck(mesh, bs, seen), seconds=wall)
+                        # The JSONs' own figures: registered appearance (relief.fidelity).
+                        row["high"]["appearance"] = fid_high["appearance"]
+                        row["bas"]["appearance"] = bas_fid[seen]["appearance"]
                         row["verdict"] = verdict(row["high"], row["bas"])
+                        row["verdict_registered"] = verdict(row["high"], row["bas"], "appearance")
                         if (args.sheets and spec == args.methods.split(",")[0]
                                 and view == args.views.split(",")[0]):
                             args.sheets.mkdir(parents=True, exist_ok=True)

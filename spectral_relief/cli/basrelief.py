@@ -21,6 +21,22 @@ def _detail(ctx, param, value):
     return s, r
 
 
+def _fidelity(V, F, res, solid) -> dict:
+    """Compare the written relief with its input, seen along the view (relief.fidelity).
+
+    The input goes into the depth map's camera frame (x right, y up, z toward
+    the viewer); a perspective view is compared orthographically, as the
+    viewer of the relief sees it.
+    """
+    import numpy as np
+
+    from ..relief.fidelity import solid_fidelity
+
+    cam = res.depth_map.camera
+    P = np.asarray(V, float) @ np.stack([cam.right, cam.up, -np.asarray(cam.forward)], axis=1)
+    return solid_fidelity(P, F, solid.V, solid.F, plate=float(res.background_level))
+
+
 def _load_depth(path: Path, depth_means: str | None, pixel_size: float | None):
     """Depth (distance from the viewer), mask and pixel size from a .npy or .png file."""
     import numpy as np
@@ -184,6 +200,8 @@ def command(mesh, output, from_depth, depth_means, pixel_size, view, up, resolut
         if max_triangles is not None and out_mesh.n_faces > max_triangles:
             out_mesh = decimate(out_mesh, target_faces=max_triangles)
         save(out_mesh, output)
+        if res.depth_map is not None:
+            report["fidelity"] = _fidelity(m.V, m.F, res, out_mesh)
         d = describe(out_mesh)
         report["mesh"] = {"vertices": out_mesh.n_vertices, "faces": out_mesh.n_faces,
                           "faces_before_decimation": faces_before,

@@ -133,6 +133,13 @@ def summary_lines(report: dict, V, surface_out: str | None = None) -> list[str]:
         f"depth order kept: {100 * (report.get('depth_order_preserved') or 0):.1f} %",
         f"normal deviation: mean {nd.get('mean_deg', float('nan')):.1f} deg, "
         f"p95 {nd.get('p95_deg', float('nan')):.1f} deg",
+    ]
+    fid = report.get("fidelity")
+    if fid:
+        lines.append(f"looks like the input: appearance {fid['appearance']:.3f} (shading SSIM, "
+                     f"1 = same), roughness gain {fid['roughness_gain']:.2f}, "
+                     f"steps gain {fid['steps_gain']:.2f}, needles {fid['needles']}")
+    lines += [
         "full report: --verbose or --json",
     ]
     return lines

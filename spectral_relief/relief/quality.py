@@ -1,64 +1,104 @@
-"""Quality figures of a relief that an artist would see (docs/quality.md).
+"""Grid figures of a relief that an artist would see (docs/quality.md).
 
-- :func:`roughness`: RMS of a height map minus its Gaussian blur at 1% of the
-  width, over its depth range (masked, normalised convolution);
-- :func:`needle_count`: grid points standing more than a share of the depth
+On height maps, as :mod:`~spectral_relief.relief.fidelity` takes them from a
+solid and its input:
+
+- :func:`roughness`: RMS of a height map minus its Gaussian blur (4 grid
+  points), inside the mask, over its 1-99 % depth range;
+- :func:`step_share`: the share of grid-neighbour pairs that jump by more than
+  3 % of the depth range;
+- :func:`needle_count`: grid points standing more than 2 % of the depth range
   above all 8 neighbours;
-- :func:`dimple_depths`: each attenuation point's depth minus the mean of its
-  2-ring, in median edge lengths;
+
+and on the mesh, :func:`dimple_depths`: each attenuation point's depth minus
+the mean of its 2-ring, in median edge lengths.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from scipy import ndimage
 
 from ..meshops.topology import adjacency, unique_edges
 
-__all__ = ["roughness", "needle_count", "dimple_depths", "height_grid_figures"]
+__all__ = ["roughness", "step_share", "needle_count", "dimple_depths"]
 
 
-def roughness(height: np.ndarray, mask: np.ndarray, *, blur: float = 0.01) -> float:
-    """Measure the RMS of ``height - blur(height)`` over the mask, over the masked depth range.
+def _depth_range(h: np.ndarray) -> float:
+    """Return the 1-99 % percentile range: a figure's depth without its few extremes."""
+    lo, hi = np.percentile(h, [1.0, 99.0])
+    return float(hi - lo)
 
-    The blur is Gaussian with a standard deviation of ``blur`` times the
-    map's longer side, normalised by the blurred mask so that the background
-    does not pull the edges down.
+
+def roughness(height: np.ndarray, mask: np.ndarray, *, sigma: float = 4.0) -> float:
+    """Measure the RMS of ``height - blur(height)`` inside the mask, over the depth range.
+
+    The blur is Gaussian with a standard deviation of ``sigma`` grid points;
+    only the points more than ``3 sigma + 2`` points inside the mask count, so
+    that the outline's drop does not.  The depth range is the 1-99 %
+    percentile range of the same points.
+
+    Parameters
+    ----------
+    height : (H, W) float array
+        Heights (any value off the mask).
+    mask : (H, W) bool array
+        The grid points on the object.
+    sigma : float
+        Standard deviation of the blur, in grid points.
+
+    Returns
+    -------
+    float
+        NaN when fewer than 100 points are inside or their depth range is 0.
+    """
+    inner = ndimage.binary_erosion(mask, iterations=int(3 * sigma) + 2)
+    if np.count_nonzero(inner) < 100:
+        return float("nan")
+    filled = np.where(mask, height, float(np.mean(height[mask])))
+    rng = _depth_range(height[inner])
+    if rng <= 0:
+        return float("nan")
+    r = (filled - ndimage.gaussian_filter(filled, sigma))[inner]
+    return float(np.sqrt(np.mean(r * r)) / rng)
+
+
+def step_share(height: np.ndarray, mask: np.ndarray, *, share: float = 0.03) -> float:
+    """Return the share of neighbour pairs in the mask whose heights differ by more than ``share``.
+
+    ``share`` is taken of the masked 1-99 % depth range; a pair counts when
+    both points are on the mask (rows and columns).
 
     Parameters
     ----------
     height : (H, W) float array
     mask : (H, W) bool array
-        The grid points on the object.
-    blur : float
-        Standard deviation of the blur, as a share of the longer side.
+    share : float
+        The jump that counts as a step, as a share of the depth range.
 
     Returns
     -------
     float
-        NaN when fewer than 4 points are masked or the depth range is 0.
+        In [0, 1]; 0 without pairs.
     """
-    from scipy.ndimage import gaussian_filter
-
-    m = mask.astype(np.float64)
-    if m.sum() < 4:
-        return float("nan")
-    sigma = blur * max(height.shape)
-    num = gaussian_filter(height * m, sigma, mode="constant")
-    den = gaussian_filter(m, sigma, mode="constant")
-    smooth = np.divide(num, den, out=np.zeros_like(num), where=den > 1e-6)
-    h = height[mask]
-    rng = float(h.max() - h.min())
-    if rng <= 0:
-        return float("nan")
-    r = (height - smooth)[mask]
-    return float(np.sqrt(np.mean(r * r)) / rng)
+    if not mask.any():
+        return 0.0
+    step = share * _depth_range(height[mask])
+    jumps = pairs = 0
+    for axis in (0, 1):
+        both = np.logical_and(np.delete(mask, 0, axis), np.delete(mask, -1, axis))
+        diff = np.abs(np.diff(np.where(mask, height, 0.0), axis=axis))
+        pairs += int(np.count_nonzero(both))
+        jumps += int(np.count_nonzero(diff[both] > step))
+    return jumps / max(pairs, 1)
 
 
 def needle_count(height: np.ndarray, mask: np.ndarray, *, share: float = 0.02) -> int:
     """Count the grid points more than ``share`` of the depth range above all 8 neighbours.
 
-    Neighbours outside the map or the mask count at height 0 (the plate).
+    Neighbours off the mask or off the map do not count; the depth range is
+    the masked 1-99 % percentile range.
 
     Parameters
     ----------
@@ -71,17 +111,15 @@ def needle_count(height: np.ndarray, mask: np.ndarray, *, share: float = 0.02) -
     -------
     int
     """
-    h = np.where(mask, height, 0.0)
-    rng = float(h[mask].max() - h[mask].min()) if mask.any() else 0.0
+    if not mask.any():
+        return 0
+    rng = _depth_range(height[mask])
     if rng <= 0:
         return 0
-    P = np.pad(h, 1, mode="constant")
-    H, W = h.shape
-    neigh = np.full(h.shape, -np.inf)
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            if di or dj:
-                neigh = np.maximum(neigh, P[1 + di:1 + di + H, 1 + dj:1 + dj + W])
+    h = np.where(mask, height, -np.inf)
+    ring = np.ones((3, 3), bool)
+    ring[1, 1] = False
+    neigh = ndimage.maximum_filter(h, footprint=ring, mode="constant", cval=-np.inf)
     return int(np.count_nonzero(mask & (h > neigh + share * rng)))
 
 
@@ -123,44 +161,3 @@ def dimple_depths(z: np.ndarray, F: np.ndarray, points: np.ndarray, edge_length:
     cnt = np.asarray(R2.sum(axis=1)).ravel()
     mean = (R2 @ z) / np.maximum(cnt, 1)
     return (z[points] - mean) / edge_length
-
-
-def height_grid_figures(surface_V: np.ndarray, surface_F: np.ndarray, input_V: np.ndarray,
-                        input_F: np.ndarray, *, resolution: int = 512, relief_grid=None) -> dict:
-    """Compare the roughness of the relief's front envelope with the input's.
-
-    The input's depth map is taken from the same view (both ray cast along -z
-    on a grid of ``resolution`` points on the long side,
-    :func:`~spectral_relief.geometry.solid.front_height_grid`), and the
-    relief's needle count is added (``relief_grid``: the solid's grid, when
-    made).
-
-    Parameters
-    ----------
-    surface_V : (n, 3) float array
-    surface_F : (m, 3) int array
-        The relief's surface.
-    input_V : (n0, 3) float array
-    input_F : (m0, 3) int array
-        The input scene in the relief frame.
-    resolution : int
-        Grid points on the long side.
-    relief_grid : optional
-        The solid's height grid, when the solid was made.
-
-    Returns
-    -------
-    dict
-        The roughness of input and output, their ratio ``roughness_gain``
-        and the needle count.
-    """
-    from ..geometry.solid import front_height_grid
-
-    hr, mr, _, _ = front_height_grid(surface_V, surface_F, resolution) if relief_grid is None \
-        else relief_grid
-    hi, mi, _, _ = front_height_grid(input_V, input_F, resolution)
-    r_out, r_in = roughness(hr, mr), roughness(hi, mi)
-    return {"roughness_in": r_in, "roughness_out": r_out,
-            "roughness_gain": (r_out / r_in if r_in and np.isfinite(r_in) and r_in > 0
-                               else float("nan")),
-            "needles": needle_count(hr, mr)}

@@ -8,7 +8,8 @@ from ..meshops.normals import face_cross, vertex_normals
 from ..meshops.topology import adjacency
 from . import metrics as _m
 from .attenuation import visible_vertices
-from .quality import dimple_depths, height_grid_figures
+from .fidelity import solid_fidelity
+from .quality import dimple_depths
 
 __all__ = ["relief_metrics", "contour_vertices"]
 
@@ -93,8 +94,10 @@ def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, gr
         sink = d_in - d_out
         dimples = {"worst_sink_edges": float(sink.max()) if sink.size else 0.0,
                    "median_sink_edges": float(np.median(sink)) if sink.size else 0.0}
-        figures = height_grid_figures(surface.vertices, surface.faces, Vin, Fs,
-                                   resolution=p.solid_resolution, relief_grid=grid)
+        # From the solid that is written, against the input, as a file-based
+        # check takes them (relief.fidelity): what the renders show.
+        made = solid if solid is not None else surface
+        figures = solid_fidelity(Vin, Fs, made.vertices, made.faces)
     vis_kept = int(np.count_nonzero(vis_s & kept))
     in_range = _m.depth_range(np.maximum(z_in, 0.0), in_front)
     out_range = float(surface.vertices[:, 2].max() - surface.vertices[:, 2].min())
@@ -141,8 +144,7 @@ def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, gr
     if sc.view_info:
         met["view_auto"] = sc.view_info
     if figures is not None:
-        met.update(roughness_gain=figures["roughness_gain"], roughness_in=figures["roughness_in"],
-                   roughness_out=figures["roughness_out"], needles=figures["needles"])
+        met["fidelity"] = figures
     if "parts_pushed" in solve_info:
         met["parts_pushed"] = solve_info["parts_pushed"]
         met["push_max"] = solve_info["push_max"]

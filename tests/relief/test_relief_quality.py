@@ -180,9 +180,9 @@ def test_shared_mesh_solids_have_no_needles_and_no_dimples(path):
         assert "flat" in str(exc)
         return
     m = res.metrics
-    assert m["needles"] == 0
+    assert m["fidelity"]["needles"] <= m["fidelity"]["needles_input"] + 1
     assert m["dimples"]["worst_sink_edges"] <= 2.0
-    assert m["roughness_gain"] <= 2.0
+    assert m["fidelity"]["roughness_gain"] <= 1.5
 
 
 def sheet_before_sphere():
