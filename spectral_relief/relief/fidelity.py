@@ -237,8 +237,9 @@ def solid_fidelity(input_V: np.ndarray, input_F: np.ndarray, solid_V: np.ndarray
     if box is None:
         return {"appearance": nan, "roughness_gain": nan, "steps_gain": nan, "needles": 0,
                 "needles_input": needle_count(ref.height, ref.mask), "outline_iou": 0.0}
+
     def cast_box(b: tuple[float, float, float, float]) -> FrontView:
-        """The relief over ``b`` at its own aspect, 400 points across."""
+        """Cast the relief over ``b`` at its own aspect, 400 points across."""
         own = (max(8, int(round(RESOLUTION * (b[3] - b[1]) / max(b[2] - b[0], 1e-12)))),
                RESOLUTION)
         v = front_view(caster, normals, b, own, _top(solid_V))
@@ -246,7 +247,7 @@ def solid_fidelity(input_V: np.ndarray, input_F: np.ndarray, solid_V: np.ndarray
         return v
 
     def look(b: tuple[float, float, float, float]) -> tuple[float, FrontView]:
-        """Appearance with the relief's box ``b``, resampled onto the input's grid."""
+        """Score the relief's box ``b``: its image resampled onto the input's grid."""
         v = _onto(cast_box(b), shape)
         u = ref.mask | v.mask
         return float(np.mean([ssim(shading(ref, L), shading(v, L), u) for L in LIGHTS])), v
