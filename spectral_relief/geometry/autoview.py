@@ -21,12 +21,30 @@ def auto_view(V: np.ndarray, F: np.ndarray, *, samples: int = 20000, seed: int =
     ray cast from far away on that side) carry more area wins; a tie keeps
     the + side.
 
+    Parameters
+    ----------
+    V : (n, 3) float64 array
+    F : (m, 3) int64 array
+        Triangle mesh, already validated; at least one triangle.
+    samples : int
+        At most this many referenced vertices are ray cast per side (a seeded
+        random sample when there are more).
+    seed : int
+        Seed of that sample.
+
     Returns
     -------
     view : str
         A named view (``front``, ``back``, ``right``, ...).
     info : dict
-        The extents and the visible area from each side.
+        ``extent`` (the bounding box's 3 extents), ``axis`` (``"x"``, ``"y"``
+        or ``"z"``) and ``visible_area`` (the sampled visible vertex area of
+        each of the two named sides).
+
+    Raises
+    ------
+    RenderError
+        When open3d fails.
     """
     used = np.zeros(V.shape[0], bool)
     used[F.reshape(-1)] = True

@@ -101,6 +101,18 @@ def basis_from_forward(forward, up=None) -> tuple[np.ndarray, np.ndarray, np.nda
     or, looking along y, -z (looking down) / +z (looking up), so images are
     not mirrored.  A given ``up`` is made orthogonal to ``forward``.
 
+    Parameters
+    ----------
+    forward : (3,) float
+        Viewing direction (from the eye into the scene); normalised here.
+    up : (3,) float, optional
+        Direction shown upward in the image.
+
+    Returns
+    -------
+    forward, right, up : (3,) float64 arrays
+        Unit vectors.
+
     Raises
     ------
     ParameterError
@@ -135,6 +147,16 @@ def view_basis(view, up=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     up : (3,) float, optional
         Direction shown upward in the image; default the named view's (y for
         side views, -z for top, +z for bottom), else as :func:`basis_from_forward`.
+
+    Returns
+    -------
+    forward, right, up : (3,) float64 arrays
+        Unit vectors of a right-handed frame.
+
+    Raises
+    ------
+    ParameterError
+        For an invalid view, or an ``up`` that is zero or along the view direction.
 
     Examples
     --------
@@ -218,7 +240,13 @@ class Camera:
                 oy + H * self.step / 2)
 
     def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return the unit ``(forward, right, up)`` vectors."""
+        """Return the unit ``(forward, right, up)`` vectors.
+
+        Returns
+        -------
+        forward, right, up : (3,) float arrays
+            The camera's stored vectors (not copies).
+        """
         return self.forward, self.right, self.up
 
     def rays_at(self, rows, cols, *, shift=None, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
@@ -229,6 +257,21 @@ class Camera:
         (a broadcast view where all rays share it).  ``shift`` is subtracted
         from the origins (a ray caster's centre) before the conversion to
         ``dtype``, so float32 rays keep their precision.
+
+        Parameters
+        ----------
+        rows, cols : (p,) float arrays
+            Continuous pixel coordinates (flattened; same length).
+        shift : (3,) float array, optional
+            Subtracted from the origins before the conversion to ``dtype``.
+        dtype : numpy dtype
+            dtype of the returned arrays (default float64).
+
+        Returns
+        -------
+        origins, directions : (p, 3) arrays of ``dtype``
+            Directions are not normalised (perspective: ``forward + x right + y up``);
+            the shared one of the two is a read-only broadcast view.
         """
         H, W = self.shape
         cf = np.asarray(cols, dtype=np.float64).reshape(-1)
@@ -257,6 +300,11 @@ class Camera:
             The block's pixel rows and columns.
         shift : (3,) float array, optional
             Subtracted from the origins before the float32 conversion.
+
+        Returns
+        -------
+        (r * c, 6) float32 array
+            Per ray, the origin's three components then the direction's.
         """
         H, W = self.shape
         cf = np.asarray(cols, dtype=np.float64).reshape(-1)
@@ -280,13 +328,24 @@ class Camera:
         return out.reshape(-1, 6)
 
     def rays(self) -> tuple[np.ndarray, np.ndarray]:
-        """Origins and directions of one ray per pixel centre, row-major, each ``(H * W, 3)``."""
+        """Origins and directions of one ray per pixel centre, row-major.
+
+        Returns
+        -------
+        origins, directions : (H * W, 3) float64 arrays
+            As :meth:`rays_at` at every pixel centre.
+        """
         H, W = self.shape
         rows, cols = np.divmod(np.arange(H * W), W)
         return self.rays_at(rows, cols)
 
     def project(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Continuous pixel coordinates and planar depth of 3D points.
+
+        Parameters
+        ----------
+        points : (p, 3) float array
+            World points (anything that reshapes to ``(-1, 3)``).
 
         Returns
         -------
@@ -308,7 +367,22 @@ class Camera:
 
 
 def image_size(size) -> tuple[int, int]:
-    """Validate ``(width, height)`` in pixels (16-8192 per side)."""
+    """Validate ``(width, height)`` in pixels (16-8192 per side).
+
+    Parameters
+    ----------
+    size : (width, height)
+        Two values convertible to int.
+
+    Returns
+    -------
+    width, height : int
+
+    Raises
+    ------
+    ParameterError
+        When ``size`` is not two integers or a side is outside 16-8192.
+    """
     try:
         w, h = (int(x) for x in size)
     except (TypeError, ValueError):
@@ -343,6 +417,12 @@ def fit_camera(V, *, view="z", projection: str = "orthographic", size=(800, 600)
     Returns
     -------
     Camera
+
+    Raises
+    ------
+    ParameterError
+        For an invalid size, projection, view or up, or a negative
+        ``reserve_right`` or one that leaves fewer than 9 pixels.
 
     Examples
     --------

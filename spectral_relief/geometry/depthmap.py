@@ -28,7 +28,22 @@ def view_direction(view) -> np.ndarray:
     Kept for the relief and bas-relief callers; it is ``-camera.eye_direction(view)``:
     a view (a name such as ``"front"``, a string ``"x,y,z"`` or a 3-vector)
     names the side the viewer stands on, so a vector points from the object
-    toward the eye (see :mod:`spectral_relief.camera`).
+    toward the eye (see :mod:`spectral_relief.geometry.camera`).
+
+    Parameters
+    ----------
+    view : str or (3,) float
+        A view, as for :func:`~spectral_relief.geometry.camera.eye_direction`.
+
+    Returns
+    -------
+    (3,) float64 array
+        Unit vector from the eye toward the object.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name, a malformed vector, or a zero or non-finite one.
 
     Examples
     --------
@@ -68,7 +83,13 @@ class DepthMap:
         return tuple(self.depth.shape)
 
     def height(self) -> np.ndarray:
-        """Height toward the viewer, ``max(depth) - depth`` on the mask, 0 elsewhere."""
+        """Height toward the viewer, ``max(depth) - depth`` on the mask, 0 elsewhere.
+
+        Returns
+        -------
+        (H, W) float64 array
+            A new array; all zeros when no pixel hit the mesh.
+        """
         h = np.zeros(self.depth.shape)
         if self.mask.any():
             d = self.depth[self.mask]
@@ -94,7 +115,8 @@ def depth_map(
     V : (n, 3) float array
     F : (m, 3) int array
     view : str or (3,) float array
-        The side the viewer stands on (see :func:`spectral_relief.camera.eye_direction`:
+        The side the viewer stands on (see
+        :func:`spectral_relief.geometry.camera.eye_direction`:
         a vector points from the object toward the eye); default ``"front"``:
         eye on +z, looking along -z.
     up : (3,) float array, optional
@@ -118,7 +140,15 @@ def depth_map(
 
     Raises
     ------
-    ParameterError, MeshError, RenderError
+    ParameterError
+        For a resolution outside [8, 16384], a margin outside [0, 0.25), an
+        unknown projection, a perspective fov outside (0, 170), or an invalid
+        view or up.
+    MeshError
+        For invalid arrays, no triangle, or a mesh that is a point or
+        projects to one.
+    RenderError
+        When open3d fails.
 
     Examples
     --------

@@ -25,7 +25,18 @@ __all__ = ["RayCaster", "cast_rays", "open3d_module"]
 
 
 def open3d_module():
-    """open3d, imported on first use (DependencyError when it is missing)."""
+    """Return open3d, imported on first use.
+
+    Returns
+    -------
+    module
+        The ``open3d`` module.
+
+    Raises
+    ------
+    DependencyError
+        When open3d is not installed.
+    """
     try:
         import open3d as o3d
     except ImportError as exc:  # pragma: no cover - open3d is a dependency
@@ -50,6 +61,13 @@ class RayCaster:
     V : (n, 3) float array
     F : (m, 3) int array
         Triangle mesh; at least one triangle.
+
+    Raises
+    ------
+    MeshError
+        For invalid arrays, no triangle, or 2**32 - 1 vertices or more.
+    RenderError
+        When open3d cannot build the scene.
 
     Notes
     -----
@@ -169,6 +187,11 @@ class RayCaster:
         For renderers: ``rays`` is a trusted float32 ``(r, 6)`` block (origin
         relative to :attr:`center`, then direction), not validated as in :meth:`cast`.
 
+        Parameters
+        ----------
+        rays : (r, 6) float32 array
+            Per ray, origin (relative to :attr:`center`) then direction.
+
         Returns
         -------
         t_hit : (r,) float32 array
@@ -177,6 +200,11 @@ class RayCaster:
             ``-1`` where the ray misses.
         uv : (r, 2) float32 array
             The hit is ``(1 - u - v) V[f0] + u V[f1] + v V[f2]`` of its triangle ``f``.
+
+        Raises
+        ------
+        RenderError
+            When open3d fails.
         """
         o3d = open3d_module()
         ans = _native(f"ray casting failed on {len(rays)} rays", self._scene.cast_rays,
@@ -196,6 +224,25 @@ class RayCaster:
         unique indices into ``F``.  ``origins`` and ``directions`` as in
         :meth:`cast` (a (3,) row broadcasts; the same checks); one batch through
         Embree's all-hits query (``list_intersections``).
+
+        Parameters
+        ----------
+        origins, directions : (r, 3) float arrays
+            As for :meth:`cast`.
+        tmax : float
+            Hits at or beyond this ray parameter are ignored.
+
+        Returns
+        -------
+        (k,) int64 array
+            Sorted unique face indices.
+
+        Raises
+        ------
+        ParameterError
+            As :meth:`cast`.
+        RenderError
+            When open3d fails.
         """
         rays = self._ray_block(origins, directions)
         r = rays.shape[0]
@@ -212,9 +259,25 @@ class RayCaster:
     def occluded_block(self, rays: np.ndarray, *, tfar: float = np.inf) -> np.ndarray:
         """Test whether each ray of a trusted float32 ``(r, 6)`` block hits the mesh.
 
-        ``rays`` as for :meth:`cast_block`; ``tfar`` in units of each direction's
-        length; returns ``(r,)`` bool.  One batch; shadow and ambient-occlusion
-        rays use it.
+        One batch; shadow and ambient-occlusion rays use it.
+
+        Parameters
+        ----------
+        rays : (r, 6) float32 array
+            As for :meth:`cast_block`.
+        tfar : float
+            Only hits before this ray parameter (units of each direction's
+            length) count.
+
+        Returns
+        -------
+        (r,) bool array
+            True where the ray hits the mesh before ``tfar``.
+
+        Raises
+        ------
+        RenderError
+            When open3d fails.
         """
         o3d = open3d_module()
         hit = _native(f"occlusion test failed on {len(rays)} rays",
@@ -242,6 +305,13 @@ class RayCaster:
         closest : (r, 3) float64 array
             The closest points (open3d computes them in float32, to about 1e-7
             of the mesh size).
+
+        Raises
+        ------
+        ParameterError
+            When ``points`` is not ``(r, 3)``.
+        RenderError
+            When open3d fails.
         """
         o3d = open3d_module()
         ans = _native("closest-point query failed", self._scene.compute_closest_points,
@@ -250,7 +320,24 @@ class RayCaster:
         return tri, ans["points"].numpy().astype(np.float64) + self._center
 
     def distance(self, points) -> np.ndarray:
-        """Unsigned distance from each query point to the mesh, ``(r,)`` float64."""
+        """Unsigned distance from each query point to the mesh.
+
+        Parameters
+        ----------
+        points : (r, 3) float array
+
+        Returns
+        -------
+        (r,) float64 array
+            Distances, computed in float32 by open3d.
+
+        Raises
+        ------
+        ParameterError
+            When ``points`` is not ``(r, 3)``.
+        RenderError
+            When open3d fails.
+        """
         o3d = open3d_module()
         d = _native("distance query failed", self._scene.compute_distance,
                     o3d.core.Tensor(self._points(points)))
@@ -274,6 +361,15 @@ def cast_rays(V, F, origins, directions) -> tuple[np.ndarray, np.ndarray]:
         ``inf`` for rays that miss.
     triangle_ids : (r,) int64 array
         ``-1`` for rays that miss.
+
+    Raises
+    ------
+    MeshError
+        As :class:`RayCaster`.
+    ParameterError
+        As :meth:`RayCaster.cast`.
+    RenderError
+        When open3d fails.
 
     Notes
     -----
