@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..meshops.normals import face_normals
+
 __all__ = ["write_ply_binary", "write_stl_binary"]
 
 
@@ -58,12 +60,10 @@ def write_stl_binary(path: Path, V: np.ndarray, F: np.ndarray) -> None:
     # chunks of 256k faces: small temporaries are recycled (whole-array ones
     # took 5.5 s for 4.4M faces, mostly fresh pages)
     for a in range(0, F.shape[0], 1 << 18):
-        corners = V[F[a:a + (1 << 18)]]                    # (c, 3, 3)
-        normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        length = np.linalg.norm(normal, axis=1, keepdims=True)
-        chunk = rec[a:a + corners.shape[0]]
-        chunk["n"] = np.divide(normal, length, out=np.zeros_like(normal), where=length > 0)
-        chunk["v"] = corners
+        f = F[a:a + (1 << 18)]
+        chunk = rec[a:a + f.shape[0]]
+        chunk["n"] = face_normals(V, f)  # zero-area facets get a zero normal
+        chunk["v"] = V[f]                                  # (c, 3, 3)
     with open(path, "wb") as fh:
         fh.write(b"binary STL written by spectral_relief".ljust(80, b" "))
         fh.write(np.uint32(F.shape[0]).tobytes())

@@ -6,6 +6,10 @@ area and a vertex whose faces have no area (or that no face uses) have no
 normal.  :func:`face_normals` and :func:`vertex_normals` return a zero
 vector there, or ``fallback`` when the caller needs a unit vector (the
 renderer shades such a point as if it faced the viewer, +z).
+
+Numpy only, importing nothing else of the package: it sits in layer 1 of
+docs/architecture.md, beside ``meshio``, whose STL writer takes its facet
+normals from here.
 """
 
 from __future__ import annotations

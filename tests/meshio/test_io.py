@@ -126,6 +126,31 @@ def test_numpy_binary_writers_match_pymeshlabs(tmp_path, ext):
         np.testing.assert_array_equal(a.vertices, V)  # doubles: exact
 
 
+def test_stl_writer_bytes_are_the_facets_with_unit_normals(tmp_path):
+    """write_stl_binary against a record-by-record reference: per facet, the float64
+    cross product of its edges divided by its length (zero for a zero-area facet),
+    then the corners, as float32; a degenerate facet and a tiny one included."""
+    import struct
+
+    from spectral_relief.meshio.writers import write_stl_binary
+
+    V, F = icosphere(1)
+    V = np.vstack([V * 3.7 + 0.25, [[2.0, 0, 0], [1e-300, 0, 0]]])
+    n = V.shape[0]
+    F = np.vstack([F, [[0, 1, 1], [0, 2, n - 2], [1, n - 1, 1], [0, 0, 0]]])
+    write_stl_binary(tmp_path / "m.stl", V, F)
+    ref = [b"binary STL written by spectral_relief".ljust(80, b" "), struct.pack("<I", len(F))]
+    for f in F:
+        c = V[f]
+        nrm = np.cross(c[1] - c[0], c[2] - c[0])
+        length = np.linalg.norm(nrm)
+        nrm = nrm / length if length > 0 else np.zeros(3)
+        ref.append(np.concatenate([nrm, c.reshape(-1)]).astype("<f4").tobytes() + b"\0\0")
+    data = (tmp_path / "m.stl").read_bytes()
+    assert data == b"".join(ref)
+    assert data[-50:-38] == bytes(12)  # the facet of one repeated corner: a zero normal
+
+
 def _ply_bytes(V, F, *, order="<", vtype="f8", extra_vertex=False, counts=None, itype="i4"):
     names = {"f4": "float", "f8": "double"}
     fmt = "binary_little_endian" if order == "<" else "binary_big_endian"
