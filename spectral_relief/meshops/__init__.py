@@ -1,7 +1,8 @@
 """Operations on a mesh's structure: topology, normals, description, repair, decimation.
 
 ``topology`` holds the pure numpy counts (unique edges, components,
-non-manifold edges and vertices, Euler characteristic); ``normals`` the face
+non-manifold edges and vertices, Euler characteristic), with ``fans`` the
+walk around each vertex that finds non-manifold ones; ``normals`` the face
 and vertex normals and areas every other module uses; ``description`` sums
 a mesh up; ``repairing`` fixes it through pymeshlab (only where a numpy
 check finds something to repair); ``simplify`` decimates it (quadric

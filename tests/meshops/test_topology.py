@@ -1,5 +1,6 @@
 import numpy as np
 
+from spectral_relief.meshops import fans
 from spectral_relief.meshops import topology as T
 from conftest import grid, icosphere
 
@@ -76,5 +77,5 @@ def test_fan_walk_matches_corner_graph():
                                     | (F[:, 0] == F[:, 2])):
             continue
         tested += 1
-        assert T._split_fans_by_walk(n, F, order, ks) == T._split_fans_by_graph(n, F, order, ks)
+        assert fans._split_fans_by_walk(n, F, order, ks) == fans._split_fans_by_graph(n, F, order, ks)
     assert tested > 300
