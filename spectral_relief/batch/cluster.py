@@ -33,8 +33,12 @@ def restore_environ(saved: dict[str, str]) -> None:
     before it spawns a worker (``os.environ.update``: :data:`WORKER_ENV`,
     ``MALLOC_TRIM_THRESHOLD_``, ``PYTHONHASHSEED``, ``__DASK_PARENT_PID``), so
     a batch run from Python would leave ``OMP_NUM_THREADS=1`` behind, and
-    every solve after it on one thread (issue 25).  ``saved`` is
-    ``dict(os.environ)`` from before the cluster started.
+    every solve after it on one thread (issue 25).
+
+    Parameters
+    ----------
+    saved : dict of str to str
+        ``dict(os.environ)`` from before the cluster started.
     """
     for name in set(os.environ) - set(saved):
         del os.environ[name]

@@ -26,10 +26,21 @@ _UNITS = {"b": 1, "kb": 10**3, "mb": 10**6, "gb": 10**9, "tb": 10**12,
 def parse_size(value: Any) -> int:
     """Bytes from ``"4GiB"``, ``"500MB"``, ``"2.5 GiB"`` or a plain number of bytes.
 
+    Parameters
+    ----------
+    value : str, int or float
+        A number with an optional unit (B, KB, MB, GB, TB decimal; KiB, MiB,
+        GiB, TiB binary; any case), or a number of bytes.
+
+    Returns
+    -------
+    int
+        Bytes, rounded down.
+
     Raises
     ------
     ParameterError
-        When the text is not a size.
+        When the value is a bool, is not a size, or is not positive.
     """
     if isinstance(value, bool):
         raise ParameterError(f"not a size: {value!r} (write e.g. \"4GiB\")")
@@ -59,6 +70,23 @@ def find_line(text: str, table: str | None, key: str | None, index: int = 0) -> 
 
     ``table=None`` means the top level (before any header).  A scan of the text
     is enough here: job files are small and keys are simple.
+
+    Parameters
+    ----------
+    text : str
+        The job file's text.
+    table : str or None
+        Table name (dotted as in the header), or None for the top level.
+    key : str or None
+        Key to find; None finds the table's header line.
+    index : int
+        Which occurrence of the table (0 for the first ``[[table]]``).
+
+    Returns
+    -------
+    int
+        1-based line number: the key's line, else the table's header line,
+        else 0.
     """
     count: dict[str, int]
     current, count = None, {}

@@ -80,7 +80,13 @@ class BatchSummary:
     failures: list[dict] = field(default_factory=list)
 
     def as_dict(self) -> dict:
-        """Return the summary as a plain dict (for JSON)."""
+        """Return the summary as a plain dict (for JSON).
+
+        Returns
+        -------
+        dict
+            The fields by name (``dataclasses.asdict``: ``failures`` deep-copied).
+        """
         from dataclasses import asdict
 
         return asdict(self)

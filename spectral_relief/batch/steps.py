@@ -286,7 +286,19 @@ def _word(v: Any) -> str:
 
 
 def label_steps(steps: list[Step]) -> list[Step]:
-    """``{step}`` labels: the command name, numbered when a command repeats."""
+    """``{step}`` labels: the command name, numbered when a command repeats.
+
+    Parameters
+    ----------
+    steps : list of Step
+        The job's steps, in order.
+
+    Returns
+    -------
+    list of Step
+        New steps with ``label`` set: ``run``, or ``run`` followed by its
+        1-based occurrence (``relief1``, ``relief2``) when the command repeats.
+    """
     from dataclasses import replace
 
     seen: dict[str, int] = {}

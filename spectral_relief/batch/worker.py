@@ -71,7 +71,14 @@ class MainThreadImports(_worker_plugin_base()):  # type: ignore[misc] # base fou
 
     name = "spectral-relief-main-thread-imports"
 
-    def setup(self, worker) -> None:  # noqa: D102 - see the class docstring
+    def setup(self, worker) -> None:
+        """Run :func:`main_thread_setup` (called by the worker, once).
+
+        Parameters
+        ----------
+        worker : distributed.Worker
+            The worker starting up (unused).
+        """
         main_thread_setup()
 
 

@@ -64,11 +64,34 @@ class LazyGroup(click.Group):
         self.table = dict(table)
 
     def list_commands(self, ctx: click.Context) -> list[str]:
-        """List the sub-command names, sorted, without importing them."""
+        """List the sub-command names, sorted, without importing them.
+
+        Parameters
+        ----------
+        ctx : click.Context
+            The current context (unused).
+
+        Returns
+        -------
+        list of str
+        """
         return sorted(self.table)
 
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
-        """Import and return the sub-command ``cmd_name`` (None when unknown)."""
+        """Import and return the sub-command ``cmd_name``.
+
+        Parameters
+        ----------
+        ctx : click.Context
+            The current context (unused).
+        cmd_name : str
+            A name of the group's table.
+
+        Returns
+        -------
+        click.Command or None
+            None when the name is not in the table (click then reports it).
+        """
         module = self.table.get(cmd_name)
         return None if module is None else load_command(module)
 

@@ -55,7 +55,13 @@ class MeshDescription:
     degenerate: str | None = None
 
     def as_dict(self) -> dict:
-        """Return the description as a plain dict (for JSON)."""
+        """Return the description as a plain dict (for JSON).
+
+        Returns
+        -------
+        dict
+            The fields by name (``dataclasses.asdict``).
+        """
         from dataclasses import asdict
 
         return asdict(self)

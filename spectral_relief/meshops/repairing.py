@@ -32,7 +32,13 @@ class RepairReport:
     steps: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        """Return the report as a plain dict (for JSON)."""
+        """Return the report as a plain dict (for JSON).
+
+        Returns
+        -------
+        dict
+            The fields by name (``dataclasses.asdict``: ``steps`` deep-copied).
+        """
         from dataclasses import asdict
 
         return asdict(self)
