@@ -17,7 +17,8 @@ from ..geometry.camera import Camera, fit_camera
 from .filament import FilamentRenderer
 from .images import eigenvector_sheet, render_sheet, save_png
 from .prepared import DEFAULT_COLOR
-from .raytrace import Renderer, render_mesh, shared_renderer, silhouette_mask
+from .raytrace import Renderer, render_mesh, shared_renderer
+from .sampling import silhouette_mask
 from .shading import (  # noqa: F401
     _Light,
     distance_to_mesh,

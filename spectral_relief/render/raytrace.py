@@ -31,7 +31,7 @@ from .lighting import light_rig
 from .prepared import Material, PreparedMesh, material, mesh_key, prepare_mesh, validated_dtypes
 from .sampling import TILE, edge_pixels, footprint, put_planar, tile_order
 
-__all__ = ["Renderer", "render_mesh", "shared_renderer", "silhouette_mask"]
+__all__ = ["Renderer", "render_mesh", "shared_renderer"]
 
 
 
@@ -251,7 +251,29 @@ class Renderer:
                     colorbar_label: str | None = None, camera: Camera | None = None,
                     up=None, normals: str | None = None, ao_samples: int | None = None,
                     supersample: int | None = None) -> np.ndarray:
-        """Render a mesh to an ``(h, w, 3)`` uint8 image; see :func:`render_mesh`."""
+        """Render a mesh to an image; the options as for :func:`render_mesh`.
+
+        Parameters
+        ----------
+        V, F, view, projection, size, light, color, vertex_colors, scalars, cmap, colorbar
+            As for :func:`render_mesh`.
+        background, vmin, vmax, colorbar_label, camera, up, normals, ao_samples, supersample
+            As for :func:`render_mesh`'s keywords; None for ``normals``,
+            ``ao_samples`` or ``supersample``: the renderer's setting.
+
+        Returns
+        -------
+        (h, w, 3) uint8 array
+
+        Raises
+        ------
+        ParameterError
+            For bad options.
+        MeshError
+            Invalid mesh arrays.
+        RenderError
+            When open3d's ray casting fails.
+        """
         from .colormap import colorbar_panel
 
         w, h = image_size(size)
@@ -366,30 +388,3 @@ def render_mesh(V, F, *, view="z", projection: str = "orthographic", size=(800, 
     return r.render_mesh(V, F, view=view, projection=projection, size=size, light=light,
                          color=color, vertex_colors=vertex_colors, scalars=scalars, cmap=cmap,
                          colorbar=colorbar, background=background, **kwargs)
-
-
-def silhouette_mask(V, F, camera: Camera) -> np.ndarray:
-    """Find the pixels whose centre ray hits the mesh, ray-cast with open3d.
-
-    Parameters
-    ----------
-    V : (n, 3) float array
-    F : (m, 3) int array
-    camera : Camera
-
-    Returns
-    -------
-    (height, width) bool array
-
-    Raises
-    ------
-    MeshError
-        Invalid mesh arrays.
-    RenderError
-        When open3d's ray casting fails.
-    """
-    from ..geometry.raycast import RayCaster
-
-    O, D = camera.rays()
-    t, _ = RayCaster(V, F).cast(O, D)
-    return np.isfinite(t).reshape(camera.height, camera.width)

@@ -4,6 +4,7 @@ Primary rays go only through the pixels that the mesh's bounding box covers
 (:func:`footprint`), tile by tile (:func:`tile_order`); the pixels on an edge
 (:func:`edge_pixels`) get a grid of ``supersample x supersample`` rays.  Colours
 are planar ``(3, n)`` arrays, written into the image with :func:`put_planar`.
+:func:`silhouette_mask` gives the pixels whose centre ray hits the mesh.
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import numpy as np
 
 from ..geometry.camera import Camera
 
-__all__ = ["EDGE_CONTRAST", "TILE", "footprint", "put_planar", "tile_order", "edge_pixels"]
+__all__ = ["EDGE_CONTRAST", "TILE", "footprint", "put_planar", "tile_order", "edge_pixels",
+           "silhouette_mask"]
 
 #: A pixel is re-sampled when its colour's second difference along a row or a column
 #: exceeds this (0-1 units, channel sum), or it differs from a neighbour in coverage or shadow.
@@ -135,3 +137,30 @@ def edge_pixels(signal: np.ndarray, hit: np.ndarray, shadow: np.ndarray) -> np.n
     edge[1:-1] |= np.abs(g[2:] - 2.0 * g[1:-1] + g[:-2]) > EDGE_CONTRAST
     edge[:, 1:-1] |= np.abs(g[:, 2:] - 2.0 * g[:, 1:-1] + g[:, :-2]) > EDGE_CONTRAST
     return edge
+
+
+def silhouette_mask(V, F, camera: Camera) -> np.ndarray:
+    """Find the pixels whose centre ray hits the mesh, ray-cast with open3d.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
+    camera : Camera
+
+    Returns
+    -------
+    (height, width) bool array
+
+    Raises
+    ------
+    MeshError
+        Invalid mesh arrays.
+    RenderError
+        When open3d's ray casting fails.
+    """
+    from ..geometry.raycast import RayCaster
+
+    O, D = camera.rays()
+    t, _ = RayCaster(V, F).cast(O, D)
+    return np.isfinite(t).reshape(camera.height, camera.width)
