@@ -42,6 +42,10 @@ def check_eigenpairs(residuals, orthonormality_error: float, *, name: str = "the
         Largest entry of ``|Phi^T M Phi - I|``.
     name : str
         The mesh, for the message.
+    max_residual : float
+        Largest relative residual accepted.
+    max_orthonormality : float
+        Largest orthonormality error accepted.
 
     Raises
     ------
@@ -75,6 +79,8 @@ def check_foreground(image: np.ndarray, *, background=(255, 255, 255), name: str
         The rendered image.
     background : 3 ints
         The background colour (0-255).
+    name : str
+        The mesh, for the message.
     min_fraction : float
         Least share of foreground pixels.
 
@@ -112,6 +118,8 @@ def check_relief(surface_vertices: np.ndarray, *, depth: float | None, solid_ver
         The depth budget in the same units; None: no budget to check.
     solid_vertices : (p, 3) float array, optional
         The printable solid, checked for finite coordinates.
+    name : str
+        The relief, for the message.
     tolerance : float
         Allowed excess over the budget, as a share of it.
 
@@ -119,7 +127,8 @@ def check_relief(surface_vertices: np.ndarray, *, depth: float | None, solid_ver
     ------
     SolverError
         Non-finite coordinates, an empty surface, or a depth outside
-        ``[0, depth * (1 + tolerance)]`` (the measured range in the message).
+        ``[-tolerance * depth, depth * (1 + tolerance)]`` (the measured range
+        in the message).
     """
     V = np.asarray(surface_vertices, dtype=np.float64)
     if V.shape[0] == 0:

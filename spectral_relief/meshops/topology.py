@@ -32,12 +32,19 @@ __all__ = [
 
 
 def drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Drop the vertices no face uses from ``(V, F)`` ((n, 3), (m, 3)); renumber the faces.
+    """Drop the vertices no face uses from ``(V, F)``; renumber the faces.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
 
     Returns
     -------
     V : (q, 3) array
+        The used vertices, in their order.
     F : (m, 3) int array
+        Faces indexing the kept vertices.
     used : (n,) bool array
         Which input vertices were kept (all True: ``V`` and ``F`` are the inputs).
     """
@@ -97,11 +104,17 @@ def edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def unique_edges(F: np.ndarray) -> np.ndarray:
-    """Return the undirected edges of ``F`` ((m, 3) int array) as sorted pairs.
+    """Return the undirected edges of ``F`` as sorted pairs.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
 
     Returns
     -------
     (e, 2) int64 array
+        ``edges[:, 0] < edges[:, 1]`` (for faces without repeated vertices), in
+        lexicographic order, as :func:`edge_face_counts`.
     """
     return edge_face_counts(F)[0]
 
@@ -153,10 +166,18 @@ def _shared_edge_face_pairs(F: np.ndarray, sort=None) -> tuple[np.ndarray, np.nd
 def edges_and_face_components(n_vertices: int, F: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
     """Return :func:`unique_edges` and :func:`face_components` from one sort of the edges.
 
+    Parameters
+    ----------
+    n_vertices : int
+        Number of vertices (unused: the faces alone define both results).
+    F : (m, 3) int array
+
     Returns
     -------
     edges : (e, 2) int64 array
+        As :func:`unique_edges`.
     count : int
+        Number of edge-connected face components.
     labels : (m,) int array
         Component per face, edge connectivity.
     """
@@ -217,12 +238,30 @@ def face_components(
 
 
 def boundary_edge_count(F: np.ndarray) -> int:
-    """Count the edges used by exactly one face of ``F`` ((m, 3) int array)."""
+    """Count the edges used by exactly one face of ``F``.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    int
+    """
     return int(np.count_nonzero(edge_face_counts(F)[1] == 1))
 
 
 def non_manifold_edge_count(F: np.ndarray) -> int:
-    """Count the edges used by more than two faces of ``F`` ((m, 3) int array)."""
+    """Count the edges used by more than two faces of ``F``.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    int
+    """
     return int(np.count_nonzero(edge_face_counts(F)[1] > 2))
 
 
@@ -232,6 +271,15 @@ def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
     Two faces at a vertex belong to the same fan when they share an edge
     through that vertex.  Vertices on non-manifold edges are counted only when
     their fans are also split (as MeshLab counts them).
+
+    Parameters
+    ----------
+    n_vertices : int
+    F : (m, 3) int array
+
+    Returns
+    -------
+    int
     """
     F = np.asarray(F, dtype=np.int64)
     if F.shape[0] == 0:
@@ -242,7 +290,12 @@ def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
 
 
 def edge_checks(n_vertices: int, F: np.ndarray) -> tuple[int, int]:
-    """Check the edges of ``F`` ((m, 3) int array, ``n_vertices`` vertices) with one sort.
+    """Check the edges of ``F`` with one sort.
+
+    Parameters
+    ----------
+    n_vertices : int
+    F : (m, 3) int array
 
     Returns
     -------
@@ -265,14 +318,35 @@ def edge_checks(n_vertices: int, F: np.ndarray) -> tuple[int, int]:
 
 
 def euler_characteristic(n_vertices: int, F: np.ndarray) -> int:
-    """Return ``V - E + F`` of ``F`` ((m, 3) int array) over its referenced vertices."""
+    """Return ``V - E + F`` of ``F`` over its referenced vertices.
+
+    Parameters
+    ----------
+    n_vertices : int
+        Number of vertices (unused: only referenced vertices count).
+    F : (m, 3) int array
+
+    Returns
+    -------
+    int
+    """
     F = np.asarray(F, dtype=np.int64)
     referenced = np.unique(F).size if F.size else 0
     return int(referenced - unique_edges(F).shape[0] + F.shape[0])
 
 
 def sorted_triples(F: np.ndarray) -> np.ndarray:
-    """Return each face's indices in increasing order, ``(m, 3)`` (min, middle, max)."""
+    """Return each face's indices in increasing order (min, middle, max).
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    (m, 3) int array
+        Of ``F``'s dtype.
+    """
     a, b, c = F[:, 0], F[:, 1], F[:, 2]
     lo = np.minimum(np.minimum(a, b), c)
     hi = np.maximum(np.maximum(a, b), c)

@@ -122,6 +122,20 @@ class Factor:
         ----------
         A : (n, n) sparse matrix
             Same shape and pattern as the matrix this factor was made from.
+
+        Returns
+        -------
+        Factor
+            CHOLMOD's Cholesky refactored, or, when ``A`` is not positive
+            definite, a fresh CHOLMOD factorisation (LDL^T); SuperLU and LDL^T
+            factors are factored again by :func:`factorize` on this backend.
+
+        Raises
+        ------
+        ParameterError
+            When ``A``'s shape differs from this factor's.
+        SolverError
+            When the backend cannot factor ``A``.
         """
         A = _as_csc(A)
         if A.shape != self.shape:

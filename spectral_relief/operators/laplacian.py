@@ -292,6 +292,13 @@ def laplacian(V, F, *, kind: Literal["uniform", "cotan"] = "cotan"
     Returns
     -------
     L, M : (n, n) scipy.sparse.csr_matrix
+
+    Raises
+    ------
+    ParameterError
+        For an unknown ``kind``.
+    MeshError
+        For invalid arrays (:func:`~spectral_relief.mesh.check_mesh_arrays`).
     """
     if kind not in ("uniform", "cotan"):
         raise ParameterError(f"laplacian: kind must be 'uniform' or 'cotan', got {kind!r}")

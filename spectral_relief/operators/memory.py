@@ -45,6 +45,11 @@ def estimate_compress(patch_sizes, *, k: int) -> int:
         Vertices per patch (``np.bincount`` of the coder's partition labels).
     k : int
         Coefficients kept.
+
+    Returns
+    -------
+    int
+        Bytes (0 for no patch).
     """
     s = np.asarray(patch_sizes, dtype=np.float64)
     if s.size == 0:
@@ -61,6 +66,19 @@ def estimate_eigen(n_vertices: int, *, k: int, method: str = "auto") -> int:
     Sparse: the factor of ``L - sigma M`` (about 1 kB per vertex on surface
     meshes, with fill) and a Krylov basis of up to ``4 k + 40`` vectors, twice
     (basis and Ritz vectors).
+
+    Parameters
+    ----------
+    n_vertices : int
+    k : int
+        Eigenpairs asked for.
+    method : str
+        ``"dense"``, ``"auto"`` (dense up to 1,500 vertices) or any sparse method.
+
+    Returns
+    -------
+    int
+        Bytes.
     """
     n = int(n_vertices)
     if method == "dense" or (method == "auto" and n <= 1500):
@@ -152,6 +170,14 @@ def available_memory() -> tuple[int, str]:
 
     The machine's available memory, or less when ``$SPECTRAL_RELIEF_MEMORY_LIMIT``
     (bytes, a batch worker's limit) minus what this process already holds is less.
+
+    Returns
+    -------
+    bytes : int
+        At least 0.  A limit that is not a number is ignored.
+    source : str
+        Where the figure comes from, for messages (``"available on this
+        machine"`` or ``"left under the worker memory limit"``).
     """
     import psutil
 
@@ -179,6 +205,11 @@ def require(estimate: int, *, what: str, hint: str) -> None:
         The run, for the message ("stanford-bunny.obj: compress").
     hint : str
         What the user can do ("use a smaller --patch-size").
+
+    Raises
+    ------
+    MemoryLimitError
+        When ``estimate`` exceeds what :func:`available_memory` reports.
     """
     avail, source = available_memory()
     if estimate > avail:

@@ -111,7 +111,10 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
     guard : int, optional
         Extra columns beyond ``k`` (speed up convergence of the last wanted
         pairs); default ``max(10, k // 10)``.
+    solve : callable
+        ``solve(B) = (L - sigma M)^-1 B`` (see ``sigma``).
     maxiter : int
+        Iteration limit.
 
     Returns
     -------
@@ -122,6 +125,11 @@ def block_eigsh(L, mdiag: np.ndarray, k: int, *, sigma: float, solve, tol: float
         ``converged``, ``n_converged`` (leading converged pairs),
         ``iterations``, ``solves`` (right-hand sides), ``max_residual``,
         seconds spent in solves, sparse products and dense algebra.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the start block is rank deficient after orthogonalisation.
     """
     n = L.shape[0]
     mdiag = np.asarray(mdiag, dtype=np.float64)

@@ -58,6 +58,18 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
     ----------
     L, M : (n, n) sparse matrices
     k : int
+    sigma : float, optional
+        Negative shift of ``L - sigma M``; default :func:`default_sigma`.
+    tol : float, optional
+        ARPACK's relative Ritz-value tolerance (default 1e-10), or the block
+        solver's relative residual (default 1e-8); ignored by dense.
+    seed : int
+        Seed of the start vector(s).
+    backend : {"auto", "cholmod", "superlu"}
+        Factorisation of ``L - sigma M`` (:func:`~spectral_relief.operators.solve.factorize`).
+    method : {"auto", "arpack", "block", "dense"}
+        ``"auto"``: dense up to 1,500 vertices (or when ``k >= n - 1``),
+        block for large problems with a diagonal ``M``, else ARPACK.
     labels : (n,) int array, optional
         Connected-component label per vertex; when given, the null space is
         replaced by normalised component indicators (see module notes).
@@ -72,6 +84,9 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
         this process may use (at least ``threads``; ``OPENBLAS_NUM_THREADS``,
         ``OMP_NUM_THREADS`` or ``MKL_NUM_THREADS`` cap it); with ``None`` it
         too keeps the libraries' defaults.
+    maxiter : int, optional
+        ARPACK's restarts; for the block method, 8 * maxiter is the largest
+        Krylov basis and maxiter the polishing iterations (default 100).
     progress : callable, optional
         Called with the name of each stage (factor, solve, count) as it starts.
 
@@ -80,6 +95,18 @@ def eigenpairs(L, M, k: int, *, sigma: float | None = None, tol: float | None = 
     eigenvalues : (k,) float array
     eigenvectors : (n, k) float array
     info : dict
+        The method, backend, shift, timings, the solver's own figures and the
+        ``completeness`` check.
+
+    Raises
+    ------
+    ParameterError
+        ``k >= n - 1`` for arpack or block, block with a non-diagonal ``M``,
+        or dense on more than 20,000 vertices.
+    SolverError
+        The eigensolver did not converge (``.partial`` holds the pairs that
+        did), the factorisation failed, or the completeness check found
+        missing pairs that its repair could not find.
     """
     from threadpoolctl import threadpool_limits
 

@@ -144,6 +144,12 @@ def apply_filter(basis, signal, gains, *, keep_residual: bool = False) -> np.nda
     (n,) or (n, d) float array
         Vertices outside the eigenproblem (unreferenced, zero mass) keep their
         input value.
+
+    Raises
+    ------
+    ParameterError
+        When ``signal`` does not have ``n`` rows or is not finite, or
+        ``gains`` is not a vector of at most ``k`` values.
     """
     S = basis._signal(signal)
     g = np.asarray(gains, dtype=np.float64)
@@ -175,8 +181,10 @@ def smooth(V, F, *, basis=None, k: int | None = None, lowpass: int | None = None
     V : (n, 3) float array
     F : (m, 3) int array
     basis : SpectralBasis, optional
-        A basis of this mesh; computed when absent (``k`` pairs, default:
-        ``lowpass`` for the ideal low-pass, else ``min(n, 200)``).
+        A basis of this mesh; computed when absent.
+    k : int, optional
+        Pairs of the computed basis; default ``lowpass`` for the ideal
+        low-pass, else 200, at most the number of referenced vertices.
     lowpass : int
         Keep the first ``m`` frequencies.
     heat : float
@@ -198,6 +206,14 @@ def smooth(V, F, *, basis=None, k: int | None = None, lowpass: int | None = None
     Returns
     -------
     (n, 3) or signal-shaped float array
+
+    Raises
+    ------
+    ParameterError
+        When not exactly one filter is given, the basis does not fit the
+        mesh, ``lowpass`` exceeds the basis size, or as :func:`apply_filter`.
+    MeshError, SolverError
+        As :func:`~spectral_relief.spectral.compute.compute_basis`.
 
     Examples
     --------

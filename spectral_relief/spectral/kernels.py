@@ -25,6 +25,16 @@ SPLIT_ROWS = 100_000  # below this, one BLAS call; above, row halves on two thre
 
 
 def row_slices(n: int):
+    """Split ``n`` rows into halves for two threads (one slice below SPLIT_ROWS or on one core).
+
+    Parameters
+    ----------
+    n : int
+
+    Returns
+    -------
+    list of slice
+    """
     workers = min(2, os.cpu_count() or 1)
     if workers == 1 or n < SPLIT_ROWS:
         return [slice(0, n)]
@@ -46,6 +56,13 @@ _DGEMM_LOADED = False
 
 
 def dgemm():
+    """Return numpy's OpenBLAS ``cblas_dgemm`` as a ctypes function, loaded once.
+
+    Returns
+    -------
+    ctypes function or None
+        None when numpy's OpenBLAS or its symbol is not found.
+    """
     global _DGEMM, _DGEMM_LOADED
     if not _DGEMM_LOADED:
         try:
@@ -134,6 +151,12 @@ def gemm(alpha: float, A: np.ndarray, B: np.ndarray, beta: float, C: np.ndarray)
 
 
 def pool():
+    """Return the two-thread pool of the row halves, made on first use.
+
+    Returns
+    -------
+    concurrent.futures.ThreadPoolExecutor
+    """
     global _POOL
     if _POOL is None:
         from concurrent.futures import ThreadPoolExecutor

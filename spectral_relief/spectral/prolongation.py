@@ -60,6 +60,15 @@ def closest_barycentric(points, V, F) -> tuple[np.ndarray, np.ndarray]:
         Index into ``F`` of the triangle holding the closest point.
     bary : (r, 3) float array
         Its barycentric coordinates (non-negative, summing to 1).
+
+    Raises
+    ------
+    ParameterError
+        When ``points`` is not ``(r, 3)``.
+    MeshError
+        For invalid mesh arrays, or when the query returns no triangle.
+    RenderError
+        When open3d fails.
     """
     from ..geometry.raycast import RayCaster
 
@@ -179,6 +188,10 @@ def build_proxy(V, F, *, target_vertices: int = 20000, method: str = "clustering
 
     Parameters
     ----------
+    V : (n, 3) float array
+    F : (f, 3) int array
+    target_vertices : int
+        About this many vertices (``2 * target_vertices`` faces are asked for).
     method : {"clustering", "clustering+quadric", "quadric"}
         Vertex clustering (O(n), :func:`~spectral_relief.meshops.simplify.cluster_vertices`;
         fast), quadric edge collapse (better, much slower: timings in
@@ -189,6 +202,13 @@ def build_proxy(V, F, *, target_vertices: int = 20000, method: str = "clustering
     -------
     Mesh
         Unchanged (repaired) when the mesh is already small enough.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown ``method``.
+    MeshError
+        For invalid mesh arrays.
     """
     from ..mesh import Mesh
     from ..meshops import decimate, repair
@@ -238,8 +258,8 @@ def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices:
         Basis size (less than the proxy's vertex count).
     laplacian : {"uniform", "cotan"}
         The relief's operator (used when ``L`` is not given).
-    proxy_vertices, method :
-        See :func:`build_proxy`.
+    proxy_vertices, method : int, str
+        See :func:`build_proxy` (``target_vertices``, ``method``).
     smoothing : int
         Jacobi steps (0: plain barycentric interpolation).
     L : (n, n) sparse matrix, optional
@@ -255,6 +275,14 @@ def lifted_subspace(V, F, m: int, *, laplacian: str = "uniform", proxy_vertices:
     -------
     Subspace
         ``Phi = P W``; ``info`` records the proxy size, nnz and the time of each step.
+
+    Raises
+    ------
+    ParameterError
+        When ``m`` is not below the proxy's vertex count minus one, or as
+        :func:`build_proxy`.
+    SolverError
+        When the coarse eigenproblem does not converge.
     """
     from .eigensolve import eigenpairs
     from .subspace import Subspace
