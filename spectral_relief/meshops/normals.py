@@ -16,9 +16,28 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["face_cross", "face_areas", "face_normals", "vertex_normals"]
+__all__ = ["cross_components", "face_cross", "face_areas", "face_normals", "vertex_normals"]
 
 _BLOCK = 1 << 16  # faces per block: the temporaries stay in cache
+
+
+def cross_components(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the three components of the row-wise cross product ``u x v``.
+
+    The one formula of the package's face cross products (:func:`face_cross`,
+    the Laplacian's face areas), so that they agree to the last bit.
+
+    Parameters
+    ----------
+    u, v : (b, 3) float arrays
+
+    Returns
+    -------
+    cx, cy, cz : (b,) float arrays
+    """
+    return (u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
 
 
 def face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -46,9 +65,7 @@ def face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
         p0 = V[f[:, 0]]
         u = V[f[:, 1]] - p0
         v = V[f[:, 2]] - p0
-        out[0, s:s + _BLOCK] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
-        out[1, s:s + _BLOCK] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
-        out[2, s:s + _BLOCK] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+        out[0, s:s + _BLOCK], out[1, s:s + _BLOCK], out[2, s:s + _BLOCK] = cross_components(u, v)
     return out.T
 
 

@@ -46,6 +46,7 @@ import scipy.sparse as sp
 
 from ..errors import ParameterError
 from ..mesh import check_mesh_arrays
+from ..meshops.normals import cross_components
 from ..meshops.topology import adjacency
 
 __all__ = [
@@ -84,9 +85,7 @@ def _face_terms(V: np.ndarray, F: np.ndarray, *, want_cot: bool, mass: str | Non
         e = P[:, [2, 0, 1]] - P[:, [1, 2, 0]]  # e[:, k]: the edge opposite corner k
         l2 = np.einsum("ijk,ijk->ij", e, e)
         u, v = e[:, 1], e[:, 2]
-        cx = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
-        cy = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
-        cz = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+        cx, cy, cz = cross_components(u, v)
         dbl = np.sqrt(cx * cx + cy * cy + cz * cz)  # twice the face area
         if mass == "barycentric":
             area_out[s:s + b] = (dbl / 6.0)[:, None]
