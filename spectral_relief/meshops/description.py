@@ -179,10 +179,8 @@ def check_surface(V, F, *, name: str | None = None) -> None:
 def _boundary_loops(n: int, boundary_edges: np.ndarray) -> int:
     if boundary_edges.shape[0] == 0:
         return 0
-    import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
 
     verts, inv = np.unique(boundary_edges, return_inverse=True)
-    inv = inv.reshape(-1, 2)
-    G = sp.coo_matrix((np.ones(inv.shape[0]), (inv[:, 0], inv[:, 1])), shape=(verts.size,) * 2)
+    G = topology.adjacency(verts.size, inv.reshape(-1, 2))
     return int(connected_components(G, directed=False)[0])
