@@ -6,15 +6,38 @@ area and a vertex whose faces have no area (or that no face uses) have no
 normal.  :func:`face_normals` and :func:`vertex_normals` return a zero
 vector there, or ``fallback`` when the caller needs a unit vector (the
 renderer shades such a point as if it faced the viewer, +z).
+
+Numpy only, importing nothing else of the package: it sits in layer 1 of
+docs/architecture.md, beside ``meshio``, whose STL writer takes its facet
+normals from here.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["face_cross", "face_areas", "face_normals", "vertex_normals"]
+__all__ = ["cross_components", "face_cross", "face_areas", "face_normals", "vertex_normals"]
 
 _BLOCK = 1 << 16  # faces per block: the temporaries stay in cache
+
+
+def cross_components(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the three components of the row-wise cross product ``u x v``.
+
+    The one formula of the package's face cross products (:func:`face_cross`,
+    the Laplacian's face areas), so that they agree to the last bit.
+
+    Parameters
+    ----------
+    u, v : (b, 3) float arrays
+
+    Returns
+    -------
+    cx, cy, cz : (b,) float arrays
+    """
+    return (u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1],
+            u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2],
+            u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0])
 
 
 def face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -42,9 +65,7 @@ def face_cross(V: np.ndarray, F: np.ndarray) -> np.ndarray:
         p0 = V[f[:, 0]]
         u = V[f[:, 1]] - p0
         v = V[f[:, 2]] - p0
-        out[0, s:s + _BLOCK] = u[:, 1] * v[:, 2] - u[:, 2] * v[:, 1]
-        out[1, s:s + _BLOCK] = u[:, 2] * v[:, 0] - u[:, 0] * v[:, 2]
-        out[2, s:s + _BLOCK] = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
+        out[0, s:s + _BLOCK], out[1, s:s + _BLOCK], out[2, s:s + _BLOCK] = cross_components(u, v)
     return out.T
 
 

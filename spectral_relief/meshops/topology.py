@@ -12,6 +12,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .fans import split_fan_vertices
+
 __all__ = [
     "sorted_triples",
     "adjacency",
@@ -30,12 +32,19 @@ __all__ = [
 
 
 def drop_unreferenced(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Drop the vertices no face uses from ``(V, F)`` ((n, 3), (m, 3)); renumber the faces.
+    """Drop the vertices no face uses from ``(V, F)``; renumber the faces.
+
+    Parameters
+    ----------
+    V : (n, 3) float array
+    F : (m, 3) int array
 
     Returns
     -------
     V : (q, 3) array
+        The used vertices, in their order.
     F : (m, 3) int array
+        Faces indexing the kept vertices.
     used : (n,) bool array
         Which input vertices were kept (all True: ``V`` and ``F`` are the inputs).
     """
@@ -95,11 +104,17 @@ def edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def unique_edges(F: np.ndarray) -> np.ndarray:
-    """Return the undirected edges of ``F`` ((m, 3) int array) as sorted pairs.
+    """Return the undirected edges of ``F`` as sorted pairs.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
 
     Returns
     -------
     (e, 2) int64 array
+        ``edges[:, 0] < edges[:, 1]`` (for faces without repeated vertices), in
+        lexicographic order, as :func:`edge_face_counts`.
     """
     return edge_face_counts(F)[0]
 
@@ -151,10 +166,18 @@ def _shared_edge_face_pairs(F: np.ndarray, sort=None) -> tuple[np.ndarray, np.nd
 def edges_and_face_components(n_vertices: int, F: np.ndarray) -> tuple[np.ndarray, int, np.ndarray]:
     """Return :func:`unique_edges` and :func:`face_components` from one sort of the edges.
 
+    Parameters
+    ----------
+    n_vertices : int
+        Number of vertices (unused: the faces alone define both results).
+    F : (m, 3) int array
+
     Returns
     -------
     edges : (e, 2) int64 array
+        As :func:`unique_edges`.
     count : int
+        Number of edge-connected face components.
     labels : (m,) int array
         Component per face, edge connectivity.
     """
@@ -215,12 +238,30 @@ def face_components(
 
 
 def boundary_edge_count(F: np.ndarray) -> int:
-    """Count the edges used by exactly one face of ``F`` ((m, 3) int array)."""
+    """Count the edges used by exactly one face of ``F``.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    int
+    """
     return int(np.count_nonzero(edge_face_counts(F)[1] == 1))
 
 
 def non_manifold_edge_count(F: np.ndarray) -> int:
-    """Count the edges used by more than two faces of ``F`` ((m, 3) int array)."""
+    """Count the edges used by more than two faces of ``F``.
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    int
+    """
     return int(np.count_nonzero(edge_face_counts(F)[1] > 2))
 
 
@@ -230,112 +271,31 @@ def non_manifold_vertex_count(n_vertices: int, F: np.ndarray) -> int:
     Two faces at a vertex belong to the same fan when they share an edge
     through that vertex.  Vertices on non-manifold edges are counted only when
     their fans are also split (as MeshLab counts them).
+
+    Parameters
+    ----------
+    n_vertices : int
+    F : (m, 3) int array
+
+    Returns
+    -------
+    int
     """
     F = np.asarray(F, dtype=np.int64)
     if F.shape[0] == 0:
         return 0
     key, _ = _edge_keys(F)
     order = np.argsort(key)
-    return _split_fan_vertices(n_vertices, F, order, key[order])
-
-
-def _split_fan_vertices(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
-    """Count split fans from the argsort ``order`` of :func:`_edge_keys` and its keys ``ks``."""
-    runs = np.diff(np.flatnonzero(np.r_[True, ks[1:] != ks[:-1], True]))
-    if runs.size and runs.max() <= 2 and not np.any(
-            (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 0] == F[:, 2])):
-        return _split_fans_by_walk(n_vertices, F, order, ks)
-    return _split_fans_by_graph(n_vertices, F, order, ks)
-
-
-def _split_fans_by_walk(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
-    """Count split fans by walking around every vertex at once.
-
-    For meshes whose edges have at most two faces and whose faces have three
-    distinct vertices.
-    Half-edge ``h = j m + f`` runs from corner j of face f to corner j + 1.
-    Leaving a corner of vertex v through one of its two half-edges at v, the
-    twin half-edge (the other face on that edge) leads to the next corner of
-    v around it; the walk stops at a boundary edge or back at its start.  v
-    is one fan when the walk from a boundary end (or from any corner, when v
-    has no boundary edge) visits all its corners and v has at most two
-    boundary edges.  The loop runs (largest valence) times over the vertices
-    still walking: O(3m) work, no 3m-node graph (at 4.4M faces 4x faster).
-    """
-    m = F.shape[0]
-    M3 = 3 * m
-    a = F.T.reshape(-1)                   # start vertex of each half-edge
-    b = F[:, [1, 2, 0]].T.reshape(-1)     # end vertex
-    same = np.flatnonzero(ks[1:] == ks[:-1])
-    tw = np.full(M3, -1, np.int64)
-    tw[order[same]] = order[same + 1]
-    tw[order[same + 1]] = order[same]
-    nxt = np.arange(M3, dtype=np.int64) + m
-    nxt[nxt >= M3] -= M3
-    prv = np.arange(M3, dtype=np.int64) - m
-    prv[prv < 0] += M3
-    corners = np.bincount(a, minlength=n_vertices)
-    bnd = np.flatnonzero(tw < 0)
-    nb = np.bincount(a[bnd], minlength=n_vertices) + np.bincount(b[bnd], minlength=n_vertices)
-    # Start at a corner with a boundary half-edge (a path's end), leaving
-    # through its other half-edge at v; without one, at any corner, leaving
-    # through its outgoing half-edge (the corner's own id).
-    start = np.full(n_vertices, -1, np.int64)
-    start[a] = np.arange(M3)
-    start[a[bnd]] = prv[bnd]   # boundary edge out of v: leave its corner the other way
-    start[b[bnd]] = nxt[bnd]   # boundary edge into v
-    walk = np.flatnonzero((corners > 0) & (nb <= 2))
-    e0 = start[walk]
-    e = e0.copy()
-    seen = np.ones(walk.size, np.int64)
-    done_seen = np.zeros(n_vertices, np.int64)
-    v = walk
-    while v.size:
-        t = tw[e]
-        stop = t < 0
-        t = np.where(stop, 0, t)
-        nxt_e = np.where(a[t] == v, prv[t], nxt[t])  # t starts at v: leave by its in-edge
-        stop |= nxt_e == e0
-        stop |= seen >= corners[v]
-        done_seen[v[stop]] = seen[stop]
-        keep = ~stop
-        v, e, e0, seen = v[keep], nxt_e[keep], e0[keep], seen[keep] + 1
-    one_fan = np.zeros(n_vertices, bool)
-    one_fan[walk] = done_seen[walk] == corners[walk]
-    return int(np.count_nonzero((corners > 0) & ~one_fan))
-
-
-def _split_fans_by_graph(n_vertices: int, F: np.ndarray, order: np.ndarray, ks: np.ndarray) -> int:
-    """Count split fans in general: connected components of the face corners."""
-    m = F.shape[0]
-    # Nodes are face corners, numbered as the half-edges of _half_edges:
-    # corner j of face f is node j m + f, and half-edge j m + f runs from it to
-    # corner j + 1 (node (j m + f + m) mod 3m).  Two half-edges on the same
-    # undirected edge link the corners that hold the same vertex.
-    a = F.T.reshape(-1)                     # vertex at each node
-    same = np.flatnonzero(ks[1:] == ks[:-1])
-    h1, h2 = order[same], order[same + 1]
-
-    def nxt(h):
-        h = h + m
-        h[h >= 3 * m] -= 3 * m
-        return h
-
-    n1, n2 = nxt(h1), nxt(h2)
-    aligned = a[h1] == a[h2]                # same direction: start matches start
-    rows = np.concatenate([h1, n1])
-    cols = np.concatenate([np.where(aligned, h2, n2), np.where(aligned, n2, h2)])
-    G = sp.coo_matrix((np.ones(rows.size, np.int8), (rows, cols)), shape=(3 * m, 3 * m))
-    count, fan = connected_components(G, directed=False)
-    # Links only join corners of one vertex, so each fan belongs to one vertex.
-    fan_vertex = np.empty(count, np.int64)
-    fan_vertex[fan] = a
-    fans_per_vertex = np.bincount(fan_vertex, minlength=n_vertices)
-    return int(np.count_nonzero(fans_per_vertex > 1))
+    return split_fan_vertices(n_vertices, F, order, key[order])
 
 
 def edge_checks(n_vertices: int, F: np.ndarray) -> tuple[int, int]:
-    """Check the edges of ``F`` ((m, 3) int array, ``n_vertices`` vertices) with one sort.
+    """Check the edges of ``F`` with one sort.
+
+    Parameters
+    ----------
+    n_vertices : int
+    F : (m, 3) int array
 
     Returns
     -------
@@ -354,18 +314,39 @@ def edge_checks(n_vertices: int, F: np.ndarray) -> tuple[int, int]:
     most = int(np.diff(starts).max())
     if most > 2:
         return most, -1
-    return most, _split_fan_vertices(n_vertices, F, order, ks)
+    return most, split_fan_vertices(n_vertices, F, order, ks)
 
 
 def euler_characteristic(n_vertices: int, F: np.ndarray) -> int:
-    """Return ``V - E + F`` of ``F`` ((m, 3) int array) over its referenced vertices."""
+    """Return ``V - E + F`` of ``F`` over its referenced vertices.
+
+    Parameters
+    ----------
+    n_vertices : int
+        Number of vertices (unused: only referenced vertices count).
+    F : (m, 3) int array
+
+    Returns
+    -------
+    int
+    """
     F = np.asarray(F, dtype=np.int64)
     referenced = np.unique(F).size if F.size else 0
     return int(referenced - unique_edges(F).shape[0] + F.shape[0])
 
 
 def sorted_triples(F: np.ndarray) -> np.ndarray:
-    """Return each face's indices in increasing order, ``(m, 3)`` (min, middle, max)."""
+    """Return each face's indices in increasing order (min, middle, max).
+
+    Parameters
+    ----------
+    F : (m, 3) int array
+
+    Returns
+    -------
+    (m, 3) int array
+        Of ``F``'s dtype.
+    """
     a, b, c = F[:, 0], F[:, 1], F[:, 2]
     lo = np.minimum(np.minimum(a, b), c)
     hi = np.maximum(np.maximum(a, b), c)
