@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -28,7 +27,7 @@ from .constraints import (
 )
 from .finish import physical_scale, reseat
 from .scene import place_plane
-from .solvers import ExactSolver
+from .solvers import ReliefSolver
 
 __all__ = ["Reconstruction", "seed_reconstruction"]
 
@@ -90,7 +89,7 @@ class Reconstruction:
     envelope: dict | None = None
 
 
-def seed_reconstruction(sc, solver, p, timings: dict, *, say: Callable[[str], None],
+def seed_reconstruction(sc, solver: ReliefSolver, p, timings: dict, *, say: Callable[[str], None],
                         deformed: np.ndarray, labels: dict,
                         pseudo_edges: Callable, overlap: Callable[[], np.ndarray],
                         release: bool) -> Reconstruction:
@@ -99,7 +98,8 @@ def seed_reconstruction(sc, solver, p, timings: dict, *, say: Callable[[str], No
     Parameters
     ----------
     sc : Scene
-    solver : ExactSolver, DirectSolver or SpectralSolver
+    solver : ReliefSolver
+        Exact, direct or spectral.
     p : ReliefParams
     timings : dict
         Stage times are added here.
@@ -132,9 +132,7 @@ def seed_reconstruction(sc, solver, p, timings: dict, *, say: Callable[[str], No
 
     t0 = clock()
     say("reconstruction")
-    extra = {}
-    if solver.name == "spectral":
-        extra = {"basis_size": p.basis_size, "refine": p.refine, "refine_patch": p.refine_patch}
+    extra = solver.solve_options(p)
     X, info = solver.solve(Vs, cons, pseudo, mode=p.constraints, weight=p.weight, **extra)
     anchored = 0
     more = anchor_lost_parts(X, Vs, sc.vis, sc.part, sc.nparts, cons, lab, k=p.k, beta=p.beta)
@@ -149,19 +147,15 @@ def seed_reconstruction(sc, solver, p, timings: dict, *, say: Callable[[str], No
         info = {**info, "parts_pushed": int(np.count_nonzero(pushed > 0)),
                 "push_max": float(pushed.max())}
     timings["reconstruction"] = clock() - t0
-    if release and isinstance(solver, ExactSolver):
-        # Not kept for re-solves: free the n x r Green's functions (1.1 GB
-        # at 2.2M vertices, 64 columns) before the depth budget and the solid.
+    if release:
+        # Not kept for re-solves: free the exact solver's n x r Green's functions
+        # (1.1 GB at 2.2M vertices, 64 columns) before the depth budget and the solid.
         solver.release_columns()
 
     lift = 0.0
     if p.reseat and p.plane_offset == 0.0:
         X, lift = reseat(X, sc.vis)
-    split, s_max = None, 1.0
-    if solver.name == "spectral":
-        split = partial(solver.depth_split, t=(p.detail_scale * sc.diag) ** 2,
-                        basis_size=p.basis_size)
-        s_max = 1.0 - float(p.spectral_compression)
+    split, s_max = solver.budget_split(p, sc.diag)
     # With push the parts are already in order with a gap; coupling their bases
     # at the overlap pairs then dents the front part at each pair (the notches
     # along the demo torus's rim), so the budget scales each part's own base.

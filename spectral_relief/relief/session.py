@@ -18,16 +18,16 @@ import numpy as np
 from ..errors import ParameterError
 from . import metrics as _m
 from .constraints import nearest_pseudo_edges, no_constraints, order_pseudo_edges, overlap_pairs
+from .exact_solver import ExactSolver
 from .finish import PLANE_SNAP, ReliefResult, cut_and_close, physical_scale
 from .params import SESSION_FIELDS, ReliefParams
 from .scene import denoise_depth, place_plane, prepare_scene, relief_laplacian
 from .seed import Reconstruction, seed_reconstruction
 from .solver_choice import relief_solver_for
-from .solvers import DirectSolver, ExactSolver
+from .solvers import DirectSolver, ReliefSolver
 
 if TYPE_CHECKING:
     from .envelope import EnvelopeScene
-    from .spectral_solver import SpectralSolver
 
 __all__ = ["ReliefSession", "high_relief", "relief_laplacian"]
 
@@ -54,7 +54,7 @@ class ReliefSession:
         Spectral solver: a basis on ``(V, F)`` to use instead of computing one.
     resolve : bool, default True
         Keep what makes a re-solve with new constraint values cheap (see
-        :class:`~spectral_relief.relief.solvers.ExactSolver`), and the exact
+        :class:`~spectral_relief.relief.exact_solver.ExactSolver`), and the exact
         solver's Green's functions between solves (new values on the same
         constrained vertices solve no column again); :func:`high_relief` turns
         it off.
@@ -62,7 +62,8 @@ class ReliefSession:
     Attributes
     ----------
     scene : Scene
-    solver : ExactSolver, DirectSolver or SpectralSolver
+    solver : ReliefSolver or None
+        Exact, direct or spectral; None for the envelope method.
     solver_choice : str
         Which solver runs, and why (``auto``'s choice).
 
@@ -95,7 +96,7 @@ class ReliefSession:
         kind = p.laplacian if p.method == "seed" else "uniform"
         self.L = relief_laplacian(sc.deformed, sc.faces, kind, edges=sc.edges)
         self.timings["operator"] = clock() - t0
-        self.solver: ExactSolver | DirectSolver | SpectralSolver | None = None
+        self.solver: ReliefSolver | None = None
         self.solver_choice = "envelope"
         self._envelope: EnvelopeScene | None = None
         if p.method == "seed":
@@ -214,15 +215,10 @@ class ReliefSession:
         for f in _FIXED:
             if getattr(p, f) != getattr(self.params, f):
                 raise ParameterError(f"{f} differs from the session's; start a new ReliefSession")
-        if self.solver is not None and self.solver.name == "spectral":
-            from threadpoolctl import threadpool_limits
-
-            # A spectral re-solve is a chain of small dense steps: on 2 cores
-            # numpy's and scipy's BLAS pools kept waking each other (a 300 x 300
-            # Cholesky took 31 ms instead of 1 ms).
-            with threadpool_limits(limits=1, user_api="blas"):
-                return self._solve(p, metrics)
-        return self._solve(p, metrics)
+        if self.solver is None:  # the envelope method
+            return self._solve(p, metrics)
+        with self.solver.solve_context():  # the spectral solver's one BLAS thread
+            return self._solve(p, metrics)
 
     def _solve(self, p: ReliefParams, metrics: bool) -> ReliefResult:
         sc = self.scene
@@ -231,9 +227,11 @@ class ReliefSession:
         timings = dict(self.timings)
         t_all = clock()
         if p.method == "seed":
+            # the seed method always has a solver
             st = seed_reconstruction(
-                sc, self.solver, p, timings, say=say, deformed=self._deformed(p.denoise),
-                labels=self._labels, pseudo_edges=self._pseudo, overlap=lambda: self.overlap,
+                sc, cast(ReliefSolver, self.solver), p, timings, say=say,
+                deformed=self._deformed(p.denoise), labels=self._labels,
+                pseudo_edges=self._pseudo, overlap=lambda: self.overlap,
                 release=not self._resolve)
         else:
             st = self._envelope_stage(p, timings)
@@ -250,9 +248,8 @@ class ReliefSession:
             couple=st.couple, timings=timings, say=say, visible=st.visible,
             hidden=(st.eye, p.clearance, Vs[:, 2], self._uniform_laplacian())
             if p.keep_hidden else None)
-        # the seed method always has a solver
-        if p.method == "seed" and cast(Any, self.solver).name == "spectral":
-            budget["spectral_compression"] = float(p.spectral_compression)
+        if self.solver is not None:  # the seed method
+            budget.update(self.solver.budget_extras(p))
 
         t0 = clock()
         from .report import relief_metrics

@@ -29,108 +29,49 @@ the depth budget.  The knobs are documented in docs/solvers.md.
 
 from __future__ import annotations
 
-import hashlib
 import time
-from typing import Any
+from contextlib import AbstractContextManager
+from functools import partial
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
-import scipy.sparse as sp
 
-from ..errors import ParameterError, SolverError
+from ..errors import ParameterError
 from ..spectral.subspace import Subspace, ritz, spectral_depth_split
 from .constraints import Constraints, PseudoEdges
+from .reduced_system import ReducedSystem
+from .refinement import SchwarzRefinement
+from .solvers import ReliefSolver
 
-__all__ = ["ReducedSystem", "SpectralSolver", "EXACT_BASIS_MAX_N"]
+if TYPE_CHECKING:
+    from .params import ReliefParams
+
+__all__ = ["ReducedSystem", "SpectralSolver", "EXACT_BASIS_MAX_N", "basis_kind"]
 
 EXACT_BASIS_MAX_N = 60_000
-_PATCH_MAX = 4000  # vertices per refinement patch, at most
 
 
-class ReducedSystem:
-    """The m x m reduced relief problem on one mesh, for any constraints.
-
-    Caches ``G = (L Phi)^T (L Phi)``; a solve forms ``Phi_C`` for the
-    constrained rows (c x m), and solves one dense m x m system.
+def basis_kind(n: int, basis: str) -> str:
+    """Return the basis a spectral relief of ``n`` kept vertices computes.
 
     Parameters
     ----------
-    L : (n, n) sparse matrix
-        The relief's operator.
-    space : Subspace
-        On the same n vertices.
+    n : int
+        Vertices the relief's scene keeps.
+    basis : {"auto", "exact", "proxy"}
+        ``ReliefParams.basis``; ``auto`` is the mesh's own eigenbasis up to
+        :data:`EXACT_BASIS_MAX_N` vertices, a basis lifted from a proxy above.
+
+    Returns
+    -------
+    {"exact", "proxy"}
     """
-
-    def __init__(self, L, space: Subspace):
-        if space.n != L.shape[0]:
-            raise ParameterError(f"the basis has {space.n} rows, the operator {L.shape[0]}")
-        self.space = space
-        self.G = space.normal_gram(L)
-
-    def solve(self, V: np.ndarray, constrained: np.ndarray, targets: np.ndarray, *,
-              weight: float, pseudo_edges=None, pseudo_offsets=None,
-              pseudo_weight: float = 0.1, return_solver: bool = False):
-        """Coefficients ``Y`` (m,) of the depth change: ``z' = V[:, 2] + Phi Y``.
-
-        Parameters
-        ----------
-        V : (n, 3) float array
-            The scene (its differential coordinates are kept).
-        constrained : (c,) int array
-        targets : (c,) float array
-            Target depths.
-        weight : float
-            ``w`` of the weighted rows.
-        pseudo_edges : (p, 2) int array, optional
-        pseudo_offsets : (p,) float array
-            Depth offsets to keep along them.
-        return_solver : bool
-            Also return the function ``r -> A^-1 r`` of this system's m x m
-            matrix (the coarse correction of the session's refinement).
-
-        Returns
-        -------
-        Y : (m,) float array
-            The coefficients.
-        coarse : callable
-            ``r -> A^-1 r``, only with ``return_solver``.
-
-        Raises
-        ------
-        SolverError
-            When the reduced solve is not finite.
-        """
-        sp_ = self.space
-        Pc = sp_.rows(constrained)
-        w2 = float(weight) ** 2
-        A = self.G + w2 * (Pc.T @ Pc)
-        rhs = w2 * (Pc.T @ (targets - V[constrained, 2]))
-        if pseudo_edges is not None and len(pseudo_edges):
-            E = np.asarray(pseudo_edges)
-            Pb = sp_.rows(E[:, 0]) - sp_.rows(E[:, 1])
-            o2 = float(pseudo_weight) ** 2
-            A = A + o2 * (Pb.T @ Pb)
-            rhs = rhs + o2 * (Pb.T @ (pseudo_offsets - (V[E[:, 0], 2] - V[E[:, 1], 2])))
-        import scipy.linalg
-
-        try:
-            cf = scipy.linalg.cho_factor(A, check_finite=False)
-
-            def coarse(r):
-                return scipy.linalg.cho_solve(cf, r, check_finite=False)
-        except np.linalg.LinAlgError:
-            # Singular in the subspace (a part with no constraint the basis
-            # can tell apart): the least-norm solution.
-            pinv = np.linalg.pinv(A)
-
-            def coarse(r):
-                return pinv @ r
-        Y = coarse(rhs)
-        if not np.all(np.isfinite(Y)):
-            raise SolverError("the reduced relief solve is not finite")
-        return (Y, coarse) if return_solver else Y
+    if basis == "auto":
+        return "exact" if n <= EXACT_BASIS_MAX_N else "proxy"
+    return basis
 
 
-class SpectralSolver:
+class SpectralSolver(ReliefSolver):
     """The relief solved in a truncated spectral basis of the kept scene.
 
     Parameters
@@ -176,9 +117,7 @@ class SpectralSolver:
         self.L = L
         self.points = Vs0
         n_used = sub.size
-        kind = basis
-        if kind == "auto":
-            kind = "exact" if n_used <= EXACT_BASIS_MAX_N else "proxy"
+        kind = basis_kind(n_used, basis)
         m = int(basis_size)
         if space is not None:
             if space.n != V.shape[0]:
@@ -206,10 +145,7 @@ class SpectralSolver:
         self.space = ritz(space, Lc, Mm)
         self.system = ReducedSystem(L, self.space)
         self.galerkin_seconds = time.perf_counter() - t0
-        # the refinement's patch search, built on first use
-        self._tree: Any = None
-        self._L_csc: Any = None
-        self._patches: dict = {}  # patch factors per constraint set (the last 4)
+        self._refinement = SchwarzRefinement(L, Vs0)
 
     @property
     def m(self) -> int:
@@ -276,8 +212,8 @@ class SpectralSolver:
         t_refine = 0.0
         if cycles:
             t1 = time.perf_counter()
-            D = self._refine(D, Vs, cons, weight, pw, cycles, refine_patch, pairs, offsets,
-                             space, coarse)
+            D = self._refinement.refine(D, Vs, cons, weight, pw, cycles, refine_patch, pairs,
+                                        offsets, space, coarse)
             t_refine = time.perf_counter() - t1
         X = Vs.copy()
         X[:, 2] += D
@@ -307,84 +243,70 @@ class SpectralSolver:
         space, _ = self._truncated(self.space.m if basis_size is None else int(basis_size))
         return spectral_depth_split(z, space, self.mass_diag, t)
 
-    def _refine(self, D, Vs, cons, weight, pseudo_weight, cycles, refine_patch, pairs, offsets,
-                space, coarse) -> np.ndarray:
-        """``cycles`` two-level Schwarz cycles on the full soft system for the depth change ``D``.
+    # -- the interface (solvers.ReliefSolver) ------------------------------------
+    def solve_options(self, p: ReliefParams) -> dict[str, Any]:
+        """Return the keyword options of :meth:`solve` that ``p`` sets.
 
-        The soft system is ``H D = b`` with ``H = L^T L + w^2 S + omega^2 B^T B``
-        (S: the constrained rows, B: the pseudo-edges).  The Galerkin solution
-        in the basis misses what no low-frequency function holds: the sharp
-        part of each constraint's response, which in turn shifts the basis
-        coefficients (the constraint rows see it).  A cycle solves ``H``
-        exactly on a patch around every constraint (its ``size`` nearest
-        vertices, ``size = refine_patch * n / m``, so a patch spans about as
-        much surface as the basis' finest function; overlaps are averaged),
-        then corrects the basis coefficients with the same m x m matrix.  The
-        exact solution is a fixed point: with m = n nothing changes.
+        Parameters
+        ----------
+        p : ReliefParams
+            Its ``basis_size``, ``refine`` and ``refine_patch`` are read.
+
+        Returns
+        -------
+        dict
         """
-        from scipy.spatial import cKDTree
+        return {"basis_size": p.basis_size, "refine": p.refine, "refine_patch": p.refine_patch}
 
-        from ..operators.solve import factorize
+    def solve_context(self) -> AbstractContextManager[Any]:
+        """Return the context a session's solve runs in: one BLAS thread.
 
-        L = self.L
-        n = D.size
-        C = np.asarray(cons.vertices)
-        w2 = float(weight) ** 2
-        sdiag = np.zeros(n)
-        np.add.at(sdiag, C, w2)
-        b = np.zeros(n)
-        np.add.at(b, C, w2 * (cons.depth - Vs[C, 2]))
-        Bop = BtB = None
-        o2 = float(pseudo_weight) ** 2
-        if pairs is not None and len(pairs):
-            E = np.asarray(pairs)
-            k = E.shape[0]
-            Bop = sp.csr_matrix((np.tile([1.0, -1.0], k),
-                                 (np.repeat(np.arange(k), 2), E.reshape(-1))), shape=(k, n))
-            b += o2 * (Bop.T @ (offsets - (Vs[E[:, 0], 2] - Vs[E[:, 1], 2])))
-            BtB = sp.csr_matrix(Bop.T @ Bop)
+        A spectral re-solve is a chain of small dense steps: on 2 cores
+        numpy's and scipy's BLAS pools kept waking each other (a 300 x 300
+        Cholesky took 31 ms instead of 1 ms).
 
-        def residual(x):
-            r = b - L.T @ (L @ x) - sdiag * x
-            if Bop is not None:
-                r -= o2 * (Bop.T @ (Bop @ x))
-            return r
+        Returns
+        -------
+        threadpoolctl.threadpool_limits
+            The limit holds from this call until the context exits.
+        """
+        from threadpoolctl import threadpool_limits
 
-        if self._tree is None:
-            self._tree = cKDTree(self.points)
-            self._L_csc = L.tocsc()
-        # Capped: at 2.2M vertices and m = 300 the first 2-cycle solve, which
-        # builds the 64 patch factors, took 18.2 s with 14.8k-vertex patches and
-        # 7.1 s with 4000 (1.6 s once cached; measured beside the test suite).
-        size = int(min(n, _PATCH_MAX, max(32, round(refine_patch * n / max(space.m, 1)))))
-        centres = np.unique(C)
-        # The patch factors depend on the constrained vertices, the weights and
-        # the patch size only: a sweep over beta, depth or compression reuses them.
-        key = (hashlib.sha1(np.sort(C).tobytes()).hexdigest(), w2, o2 if Bop is not None else None,
-               None if Bop is None else hashlib.sha1(np.asarray(pairs).tobytes()).hexdigest(), size)
-        cached = self._patches.get(key)
-        if cached is None:
-            _, idx = self._tree.query(self.points[centres], k=size)
-            idx = np.sort(np.asarray(idx, dtype=np.int64).reshape(centres.size, size), axis=1)
-            inv_count = 1.0 / np.maximum(np.bincount(idx.reshape(-1), minlength=n), 1.0)
-            patches = []
-            for rows in idx:
-                Lp = self._L_csc[:, rows]
-                Kp = sp.csr_matrix(Lp.T @ Lp) + sp.diags(sdiag[rows])
-                if BtB is not None:
-                    Kp = Kp + o2 * BtB[rows][:, rows]
-                # a patch holding a whole unconstrained component is singular
-                eps = 1e-12 * float(Kp.diagonal().mean() or 1.0)
-                patches.append((rows, factorize(sp.csc_matrix(Kp + eps * sp.identity(size)))))
-            if len(self._patches) >= 4:
-                self._patches.pop(next(iter(self._patches)))
-            cached = self._patches[key] = (patches, inv_count)
-        patches, inv_count = cached
-        for _ in range(int(cycles)):
-            r = residual(D)
-            dD = np.zeros(n)
-            for rows, fac in patches:
-                dD[rows] += fac.solve(r[rows])
-            D = D + dD * inv_count
-            D = D + space.apply(coarse(space.apply_t(residual(D))))
-        return D
+        return threadpool_limits(limits=1, user_api="blas")
+
+    def budget_split(self, p: ReliefParams, diag: float
+                     ) -> tuple[Callable[[np.ndarray], tuple] | None, float]:
+        """Return the basis' split of the depth (:meth:`depth_split`) and the largest base scale.
+
+        Parameters
+        ----------
+        p : ReliefParams
+            Its ``detail_scale`` (heat time ``(detail_scale * diag)^2``),
+            ``basis_size`` and ``spectral_compression`` are read.
+        diag : float
+            The scene's bounding-box diagonal.
+
+        Returns
+        -------
+        split : callable
+            ``split(z) -> (base, detail)``.
+        s_max : float
+            ``1 - spectral_compression``.
+        """
+        split = partial(self.depth_split, t=(p.detail_scale * diag) ** 2,
+                        basis_size=p.basis_size)
+        return split, 1.0 - float(p.spectral_compression)
+
+    def budget_extras(self, p: ReliefParams) -> dict[str, Any]:
+        """Return the figures the spectral split adds to the depth budget's report.
+
+        Parameters
+        ----------
+        p : ReliefParams
+
+        Returns
+        -------
+        dict
+            ``spectral_compression``.
+        """
+        return {"spectral_compression": float(p.spectral_compression)}

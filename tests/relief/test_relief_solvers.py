@@ -10,7 +10,8 @@ from spectral_relief.relief import ReliefParams, ReliefSession, high_relief
 from spectral_relief.relief.attenuation import Attenuation
 from spectral_relief.relief.constraints import Constraints, PseudoEdges
 from spectral_relief.relief.parts import nearest_component_pairs
-from spectral_relief.relief.solvers import DirectSolver, ExactSolver
+from spectral_relief.relief.exact_solver import ExactSolver
+from spectral_relief.relief.solvers import DirectSolver
 from spectral_relief.meshops.topology import vertex_components
 from conftest import grid, icosphere, shared_mesh, shared_mesh_paths
 

@@ -58,7 +58,7 @@ def _floor(mesh: Path) -> float:
     """Seconds of one factorisation of the grounded uniform Laplacian and a 3-column solve."""
     from spectral_relief.meshio.io import load
     from spectral_relief.operators.laplacian import uniform_laplacian
-    from spectral_relief.relief.solvers import ExactSolver
+    from spectral_relief.relief.exact_solver import ExactSolver
 
     V, F = _meshes.used_part(*load(mesh))
     L = uniform_laplacian(V, F)
