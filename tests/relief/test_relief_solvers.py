@@ -170,3 +170,39 @@ def test_column_blocks_give_the_one_block_solution(monkeypatch):
     U = np.sort(cons.vertices)
     np.testing.assert_allclose(blocks.green(U), one.green(U), rtol=0, atol=1e-12)
     np.testing.assert_allclose(X2, X1, rtol=0, atol=1e-10)
+
+
+def test_exact_and_direct_answer_the_solver_interface():
+    # The defaults of a solver on the full operator: no options, the budget's own
+    # split, no thread limit; the session calls them without asking which runs.
+    from contextlib import nullcontext
+
+    from spectral_relief.relief.solvers import ReliefSolver
+
+    V, F = two_parts()
+    L = uniform_laplacian(V, F)
+    p = ReliefParams(method="seed", basis_size=50, spectral_compression=0.0)
+    for s in (ExactSolver(L), DirectSolver(L)):
+        assert ReliefSolver in type(s).__mro__
+        assert s.solve_options(p) == {} and s.budget_extras(p) == {}
+        assert s.budget_split(p, 1.0) == (None, 1.0)
+        assert isinstance(s.solve_context(), nullcontext)
+        s.release_columns()
+    ex = ExactSolver(L)
+    cons, _ = _problem(V, F)
+    ex.solve(V, cons, None, mode="soft", weight=1.0)
+    assert ex._green
+    ex.release_columns()
+    assert not ex._green
+
+
+def test_no_branch_on_a_solver_name_outside_the_solvers():
+    import re
+    from pathlib import Path
+
+    pkg = Path(sr.__file__).parent
+    solvers = {"solvers.py", "exact_solver.py", "spectral_solver.py"}
+    pattern = re.compile(r"\.name\s*[!=]=|name\s*[!=]=\s*['\"]spectral['\"]")
+    hits = [f"{p.relative_to(pkg)}:{i}" for p in pkg.rglob("*.py") if p.name not in solvers
+            for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
+    assert not hits, hits

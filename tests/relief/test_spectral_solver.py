@@ -231,3 +231,22 @@ def test_session_with_a_proxy_basis(scene):
     assert np.isfinite(z).all() and z.min() >= 0 and z.max() <= 0.4 + 1e-12
     assert res.metrics["reduced"]["basis"] == "lifted"
     assert res.metrics["reduced"]["refine"] == 0  # the default with a proxy basis
+
+
+def test_the_spectral_solver_answers_the_solver_interface(session):
+    from threadpoolctl import threadpool_info
+
+    s = session.solver
+    p = ReliefParams(method="seed", solver="spectral", basis_size=60, refine=1, refine_patch=3.0,
+                     spectral_compression=0.25, detail_scale=0.1)
+    assert s.solve_options(p) == {"basis_size": 60, "refine": 1, "refine_patch": 3.0}
+    assert s.budget_extras(p) == {"spectral_compression": 0.25}
+    split, s_max = s.budget_split(p, 2.0)
+    assert s_max == 0.75
+    z = session.scene.deformed[:, 2]
+    base, detail = split(z)
+    ref = s.depth_split(z, t=(0.1 * 2.0) ** 2, basis_size=60)
+    assert np.array_equal(base, ref[0]) and np.array_equal(detail, ref[1])
+    with s.solve_context():
+        blas = [i for i in threadpool_info() if i["user_api"] == "blas"]
+        assert blas and all(i["num_threads"] == 1 for i in blas)
