@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import cast
+from typing import TYPE_CHECKING, Any, Callable, cast
 
 import numpy as np
 
@@ -17,8 +17,11 @@ from .attenuation import Attenuation
 from .depth_budget import compress_depth
 from .occlusion import keep_hidden_behind
 
+if TYPE_CHECKING:
+    from ..geometry.solid import ClipResult
+
 __all__ = ["ReliefResult", "reseat", "physical_scale", "cut_and_close", "snap_to_plane",
-           "PLANE_SNAP"]
+           "PLANE_SNAP", "HiddenSurface", "CutResult"]
 
 
 @dataclass(frozen=True)
@@ -161,22 +164,76 @@ def snap_to_plane(X: np.ndarray, movable: np.ndarray, tol: float) -> np.ndarray:
     return out
 
 
+@dataclass(frozen=True, eq=False)
+class HiddenSurface:
+    """What the occlusion stage needs to keep the hidden surface behind the visible one.
+
+    See :func:`~spectral_relief.relief.occlusion.keep_hidden_behind`.
+
+    Attributes
+    ----------
+    eye : (3,) float array
+        Where the stage casts from, in the frame of the relief.
+    clearance : float
+        The distance kept behind the visible surface, as a share of the
+        visible depth range (at least 1e-3 of it).
+    z_ref : (s,) float array
+        The depth of each vertex in the input (the deformed scene).
+    L_uniform : (s, s) sparse matrix
+        The scene's graph Laplacian, which spreads the moves.
+    """
+
+    eye: np.ndarray
+    clearance: float
+    z_ref: np.ndarray
+    L_uniform: Any
+
+
+@dataclass(frozen=True, eq=False)
+class CutResult:
+    """What the finishing stages (:func:`cut_and_close`) make of a relief.
+
+    Attributes
+    ----------
+    X : (s, 3) float array
+        The compressed relief on the scene's vertices (model units).
+    clip : ClipResult
+        The relief cut at the plane.
+    surface : Mesh
+        The clipped surface in output units.
+    solid : Mesh or None
+        The printable solid in output units, with ``base``.
+    grid : tuple or None
+        The solid's height grid
+        (:func:`~spectral_relief.geometry.solid.front_height_grid`), None without a solid.
+    budget : dict
+        What the depth budget (and the occlusion stage) did.
+    """
+
+    X: np.ndarray
+    clip: ClipResult
+    surface: Mesh
+    solid: Mesh | None
+    grid: tuple | None
+    budget: dict
+
+
 def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float | None,
                   detail_scale: float, detail: float, base: float | None, solid_resolution: int,
-                  solid: str = "heightfield", split=None, s_max: float = 1.0, couple=None,
-                  timings: dict, say,
-                  visible: np.ndarray | None = None, hidden=None) -> tuple:
+                  solid: str = "heightfield", split: Callable | None = None, s_max: float = 1.0,
+                  couple: np.ndarray | None = None, timings: dict, say: Callable[[str], None],
+                  visible: np.ndarray | None = None,
+                  hidden: HiddenSurface | None = None) -> CutResult:
     """Run the finishing stages: depth budget, clip at the plane, optional solid.
 
     ``visible`` (the input's visibility per vertex) puts the hidden vertices
     that lie less than :data:`PLANE_SNAP` of the depth behind the plane onto
     it, so that the cut does not open a sheet that rests on the plane.
 
-    ``hidden``, a tuple ``(eye, clearance, z_ref, L_uniform)`` or None (it needs
-    ``visible``), moves the hidden vertices the solve brought in front of the
-    visible surface back behind it
+    ``hidden`` (it needs ``visible``) moves the hidden vertices the solve
+    brought in front of the visible surface back behind it
     (:func:`~spectral_relief.relief.occlusion.keep_hidden_behind`), by
-    ``clearance`` times the visible depth range (at least 1e-3 of it).
+    ``hidden.clearance`` times the visible depth range (at least 1e-3 of it).
 
     ``solid`` is the kind of printable solid made when ``base`` is given
     (:func:`~spectral_relief.geometry.printable.relief_solid`).
@@ -204,24 +261,13 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     say : callable
         Progress messages.
     visible : (s,) bool array, optional
-    hidden : tuple, optional
-        See above.
+        The input's visibility per vertex.
+    hidden : HiddenSurface, optional
+        See above; None leaves the hidden vertices where the budget put them.
 
     Returns
     -------
-    Xc : (s, 3) float array
-        The compressed relief on the scene's vertices (model units).
-    clip : ClipResult
-        The relief cut at the plane.
-    surface : Mesh
-        The clipped surface in output units.
-    solid : Mesh or None
-        The printable solid in output units, with ``base``.
-    grid : tuple or None
-        The solid's height grid
-        (:func:`~spectral_relief.geometry.solid.front_height_grid`), None without a solid.
-    budget_info : dict
-        What the budget did.
+    CutResult
 
     Raises
     ------
@@ -241,12 +287,11 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
     if hidden is not None:
         t0 = clock()
         say("occlusion")
-        eye, clearance, z_ref, L_uniform = hidden
         zvis = Xc[visible, 2]
-        gap = max(clearance, 1e-3) * float(zvis.max() - zvis.min())
+        gap = max(hidden.clearance, 1e-3) * float(zvis.max() - zvis.min())
         # ``hidden`` comes with ``visible``
-        Xc, moved = keep_hidden_behind(Xc, Fs, cast(np.ndarray, visible), eye, gap=gap, z_ref=z_ref,
-                                       L_uniform=L_uniform)
+        Xc, moved = keep_hidden_behind(Xc, Fs, cast(np.ndarray, visible), hidden.eye, gap=gap,
+                                       z_ref=hidden.z_ref, L_uniform=hidden.L_uniform)
         info = {**info, "hidden_moved": moved}
         timings["occlusion"] = clock() - t0
     if visible is not None:
@@ -270,4 +315,4 @@ def cut_and_close(X: np.ndarray, Fs: np.ndarray, *, scale: float, depth: float |
                                   resolution=solid_resolution, grid=grid)
         solid_mesh = Mesh(Vsol, Fsol)
         timings["solid"] = clock() - t0
-    return Xc, clip, surface, solid_mesh, grid, info
+    return CutResult(X=Xc, clip=clip, surface=surface, solid=solid_mesh, grid=grid, budget=info)

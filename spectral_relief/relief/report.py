@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
+
 import numpy as np
 
 from ..meshops.normals import face_cross, vertex_normals
@@ -9,6 +11,14 @@ from ..meshops.topology import adjacency
 from . import metrics as _m
 from .attenuation import visible_vertices
 from .quality import dimple_depths, height_grid_figures
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+    from .finish import CutResult
+    from .params import ReliefParams
+    from .scene import Scene
+    from .seed import Reconstruction
 
 __all__ = ["relief_metrics", "contour_vertices"]
 
@@ -44,15 +54,44 @@ def contour_vertices(V: np.ndarray, F: np.ndarray, eye: np.ndarray) -> np.ndarra
     return pos & neg
 
 
-def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, grid, L, delta,
-                   cons, pseudo, budget, lift, anchored, solve_info, solver_choice, recon_residual,
-                   light: bool, cache: dict) -> dict:
-    """Gather the figures of one solve.
+def relief_metrics(sc: Scene, p: ReliefParams, st: Reconstruction, cut: CutResult, *,
+                   L: sp.spmatrix, solver_choice: str, light: bool, cache: dict) -> dict:
+    """Gather the figures of one solve (DESIGN.md 9, docs/quality.md).
 
-    ``cache`` keeps what depends on the geometry only (input normals, the
-    vertex adjacency) across the solves of a session; ``light``
-    reports the costly figures as None.
+    Parameters
+    ----------
+    sc : Scene
+        The prepared scene (:func:`~spectral_relief.relief.scene.prepare_scene`).
+    p : ReliefParams
+        The solve's parameters.
+    st : Reconstruction
+        The method's relief before the finishing stages: the scene in the
+        relief frame (``Vin``, ``Vs``, ``shift``, ``scale``), the constraints,
+        pseudo-edges, re-seating lift, anchored parts and the solver's figures.
+    cut : CutResult
+        What :func:`~spectral_relief.relief.finish.cut_and_close` made of it.
+    L : (s, s) sparse matrix
+        The relief operator: the residuals are those of its differential
+        coordinates ``L @ st.Vs``.
+    solver_choice : str
+        Which solver ran, and why (reported as given).
+    light : bool
+        Report the costly figures (residuals, normal deviation, depth order,
+        visibility, dimples, grid figures) as None.
+    cache : dict
+        Keeps what depends on the geometry only (input normals, the vertex
+        adjacency) across the solves of a session; filled here.
+
+    Returns
+    -------
+    dict
+        The figures, keyed as in ``ReliefResult.metrics`` (without the
+        timings, which the session adds).
     """
+    Xc, clip, surface, solid, grid = cut.X, cut.clip, cut.surface, cut.solid, cut.grid
+    Vin, Vs, shift, scale, cons, pseudo = st.Vin, st.Vs, st.shift, st.scale, st.cons, st.pseudo
+    solve_info = st.info
+    recon_residual = None
     Fs = sc.faces
     kept = clip.kept
     vis_s = sc.vis
@@ -63,6 +102,8 @@ def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, gr
     n_contour = None
     figures = None
     if not light:
+        delta = L @ Vs
+        recon_residual = _m.differential_residual(L, st.X, delta)
         E = sc.edges
         if "normals_in" not in cache:
             cache["normals_in"] = vertex_normals(Vin, Fs)  # translation-invariant
@@ -102,7 +143,7 @@ def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, gr
     met = {
         "vertices_in": sc.n, "faces_in": sc.n_faces,
         "vertices_out": surface.n_vertices, "faces_out": surface.n_faces,
-        "view": sc.view if isinstance(sc.view, str) else list(map(float, sc.view)),
+        "view": sc.view if isinstance(sc.view, str) else list(map(float, cast(Any, sc.view))),
         "input_depth_range": in_range * scale,
         "output_depth_range": out_range,
         "depth_ratio": out_range / (in_range * scale) if in_range > 0 else float("nan"),
@@ -121,14 +162,14 @@ def relief_metrics(sc, p, *, Xc, Vin, Vs, shift, scale, clip, surface, solid, gr
         "attenuation_points": int(cons.attenuation.vertices.size),
         "extra_part_constraints": int(cons.extra.size),
         "parts": sc.nparts_all,
-        "parts_anchored": int(anchored),
+        "parts_anchored": int(st.anchored),
         "parts_dropped_hidden": sc.dropped_parts,
         "pseudo_edges": 0 if pseudo is None else len(pseudo),
         "ordering_edges": 0 if pseudo is None else int(pseudo.ordering),
         "cut_vertices": clip.cut_vertices,
-        "reseat_lift": lift * scale,
+        "reseat_lift": st.lift * scale,
         "depth_budget": p.depth,
-        "depth_compression": budget,
+        "depth_compression": cut.budget,
         "scale": scale,
         "units": "mm" if p.width is not None else "model",
         "solver": solve_info.get("solver"),

@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import ParameterError
 from .constraints import (
     Constraints,
+    PseudoEdges,
     anchor_lost_parts,
     attenuation_constraints,
     depth_ratio,
@@ -80,7 +81,7 @@ class Reconstruction:
     cons: Constraints
     constrained: np.ndarray
     info: dict
-    pseudo: object = None
+    pseudo: PseudoEdges | None = None
     split: Callable | None = None
     s_max: float = 1.0
     couple: np.ndarray | None = None

@@ -19,7 +19,7 @@ from ..errors import ParameterError
 from . import metrics as _m
 from .constraints import nearest_pseudo_edges, no_constraints, order_pseudo_edges, overlap_pairs
 from .exact_solver import ExactSolver
-from .finish import PLANE_SNAP, ReliefResult, cut_and_close, physical_scale
+from .finish import PLANE_SNAP, HiddenSurface, ReliefResult, cut_and_close, physical_scale
 from .params import SESSION_FIELDS, ReliefParams
 from .scene import denoise_depth, place_plane, prepare_scene, relief_laplacian
 from .seed import Reconstruction, seed_reconstruction
@@ -235,31 +235,23 @@ class ReliefSession:
                 release=not self._resolve)
         else:
             st = self._envelope_stage(p, timings)
-        Vs, shift = st.Vs, st.shift
-        recon_residual = None
-        delta = None
-        if metrics:
-            delta = self.L @ Vs
-            recon_residual = _m.differential_residual(self.L, st.X, delta)
-        Xc, clip, surface, solid, grid, budget = cut_and_close(
+        hidden = None
+        if p.keep_hidden:
+            hidden = HiddenSurface(eye=st.eye, clearance=p.clearance, z_ref=st.Vs[:, 2],
+                                   L_uniform=self._uniform_laplacian())
+        cut = cut_and_close(
             st.X, sc.faces, scale=st.scale, depth=p.depth, detail_scale=p.detail_scale,
             detail=p.detail if p.method == "seed" else 1.0, base=p.base, solid=p.solid,
             solid_resolution=p.solid_resolution, split=st.split, s_max=st.s_max,
-            couple=st.couple, timings=timings, say=say, visible=st.visible,
-            hidden=(st.eye, p.clearance, Vs[:, 2], self._uniform_laplacian())
-            if p.keep_hidden else None)
+            couple=st.couple, timings=timings, say=say, visible=st.visible, hidden=hidden)
         if self.solver is not None:  # the seed method
-            budget.update(self.solver.budget_extras(p))
+            cut.budget.update(self.solver.budget_extras(p))
 
         t0 = clock()
         from .report import relief_metrics
 
-        met = relief_metrics(
-            sc, p, Xc=Xc, Vin=st.Vin, Vs=Vs, shift=shift, scale=st.scale, clip=clip,
-            surface=surface, solid=solid, grid=grid, L=self.L, delta=delta, cons=st.cons,
-            pseudo=st.pseudo, budget=budget, lift=st.lift, anchored=st.anchored,
-            solve_info=st.info, solver_choice=self.solver_choice,
-            recon_residual=recon_residual, light=not metrics, cache=self._metric_cache)
+        met = relief_metrics(sc, p, st, cut, L=self.L, solver_choice=self.solver_choice,
+                             light=not metrics, cache=self._metric_cache)
         met["method"] = p.method
         if st.envelope is not None:
             met["envelope"] = st.envelope
@@ -270,11 +262,11 @@ class ReliefSession:
         met["peak_memory_mib"] = _m.PeakMemory.read()
         sub = sc.sub
         vertex_map = np.full(sc.n, -1, np.int64)
-        vertex_map[sub] = clip.vertex_map
+        vertex_map[sub] = cut.clip.vertex_map
         att_in = replace(st.cons.attenuation, vertices=sub[st.cons.attenuation.vertices])
         return ReliefResult(
-            surface=surface, solid=solid, rotation=sc.rotation,
-            translation=sc.rotation.T @ shift, scale=st.scale, visible=sc.visible,
+            surface=cut.surface, solid=cut.solid, rotation=sc.rotation,
+            translation=sc.rotation.T @ st.shift, scale=st.scale, visible=sc.visible,
             attenuation=att_in, constrained=sub[st.constrained], vertex_map=vertex_map,
             metrics=met, params=p)
 
