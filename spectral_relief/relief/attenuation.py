@@ -87,6 +87,11 @@ def cluster_xy(xy, k: int, *, seed: int = 0, minibatch_above: int = 200_000) -> 
     -------
     (n,) int array
         Cluster index per point, in ``[0, k)``.
+
+    Raises
+    ------
+    ParameterError
+        When ``k`` is not in ``[1, n]``.
     """
     xy = np.asarray(xy, dtype=np.float64)
     n = xy.shape[0]
@@ -215,6 +220,11 @@ def migrate(depth, labels, visible, k: int, *, beta=0.1) -> Attenuation:
     Returns
     -------
     Attenuation
+
+    Raises
+    ------
+    ParameterError
+        When a ``beta`` is not finite and positive.
 
     Notes
     -----

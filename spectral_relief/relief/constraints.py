@@ -1,86 +1,25 @@
 """Stages 4, 5 and 7 of the high relief: attenuation points and pseudo-edges.
 
 The attenuation points, their migration, one constraint per part, and the
-pseudo-edges between parts.
+pseudo-edges between parts; the types they build (:class:`Constraints`,
+:class:`PseudoEdges`) are in :mod:`spectral_relief.relief.constraint_types`.
 
 Every function takes the arrays and the few numbers it uses.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
 from .attenuation import Attenuation, cluster_xy, migrate
+from .constraint_types import Constraints, PseudoEdges
 from .parts import nearest_component_pairs
 
 __all__ = ["Constraints", "PseudoEdges", "attenuation_constraints", "anchor_lost_parts",
            "nearest_pseudo_edges", "order_pseudo_edges", "push_parts_forward", "depth_ratio",
            "no_constraints"]
-
-
-@dataclass(frozen=True, eq=False)
-class Constraints:
-    """Constrained vertices and their target depths.
-
-    Attributes
-    ----------
-    attenuation : Attenuation
-        Indices into the kept vertices.
-    vertices : (c,) int array
-        Attenuation points plus one vertex per part that had none (and
-        anchors of parts the solve lost).
-    depth : (c,) float array
-        Their target depths.
-    extra : (e,) int array
-        The per-part extra vertices.
-    """
-
-    attenuation: Attenuation
-    vertices: np.ndarray
-    depth: np.ndarray
-    extra: np.ndarray
-
-    def targets(self, Vs: np.ndarray) -> np.ndarray:
-        """Return the target positions: x and y stay, depth migrated.
-
-        Parameters
-        ----------
-        Vs : (s, 3) float array
-            The deformed scene.
-
-        Returns
-        -------
-        (c, 3) float array
-            One row per constrained vertex.
-        """
-        return np.column_stack([Vs[self.vertices, 0], Vs[self.vertices, 1], self.depth])
-
-
-@dataclass(frozen=True, eq=False)
-class PseudoEdges:
-    """Weak springs between vertex pairs and the depth offsets they keep.
-
-    Attributes
-    ----------
-    pairs : (p, 2) int array
-    offsets : (p, 3) float array
-        ``x_i - x_j`` to keep (x and y as in the scene, depth as planned).
-    weight : float
-    kind : str
-    ordering : int
-        How many of the pairs are ordering springs between overlapping parts.
-    """
-
-    pairs: np.ndarray
-    offsets: np.ndarray
-    weight: float
-    kind: str
-    ordering: int = 0
-
-    def __len__(self) -> int:
-        return int(self.pairs.shape[0])
 
 
 def attenuation_constraints(Vs: np.ndarray, vis: np.ndarray, part: np.ndarray, nparts: int, *,
@@ -151,10 +90,12 @@ def depth_ratio(Vs: np.ndarray, cons: Constraints, diag: float) -> float:
 
     Parameters
     ----------
+    Vs : (s, 3) float array
+        The scene before the solve (its depths).
     cons : Constraints
         The migrated constraints (their ``depth`` targets).
-    zs : (s,) float array
-        The scene's depths before the solve.
+    diag : float
+        The scene's bounding-box diagonal (a floor on the depths divided by).
 
     Returns
     -------
@@ -326,6 +267,32 @@ def anchor_lost_parts(X: np.ndarray, Vs: np.ndarray, vis: np.ndarray, part: np.n
     Such a part would vanish.  The constraints come back with each such part
     anchored by its visible vertex nearest the viewer at beta times its
     depth, or None when no part is lost.
+
+    Parameters
+    ----------
+    X : (s, 3) float array
+        The solve's relief, the plane at z = 0.
+    Vs : (s, 3) float array
+        The scene before the solve.
+    vis : (s,) bool array
+        The visible vertices.
+    part : (s,) int array
+        The part of each vertex, in ``[0, nparts)``.
+    nparts : int
+    cons : Constraints
+        The constraints of the solve.
+    labels : (s,) int array
+        The k-means cluster of each vertex: an anchor takes its cluster's beta.
+    k : int
+        The number of clusters.
+    beta : float or (k,) float array
+        The depth scale per cluster.
+
+    Returns
+    -------
+    Constraints or None
+        ``cons`` with one anchor more per lost part that has a visible vertex
+        not yet constrained; None when there is none.
     """
     C = cons.vertices
     zs = Vs[:, 2]

@@ -41,7 +41,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ..errors import ParameterError, SolverError
 from ..operators.solve import factorize
-from .constraints import Constraints, PseudoEdges
+from .constraint_types import Constraints, PseudoEdges
 from .solvers import ReliefSolver
 
 __all__ = ["ExactSolver", "operator_components"]
@@ -247,6 +247,14 @@ class ExactSolver(ReliefSolver):
             The relief.
         info : dict
             The solver's name and its backend or counts.
+
+        Raises
+        ------
+        ParameterError
+            A connected component of the operator has no constrained vertex
+            (and no pseudo-edge to one).
+        SolverError
+            The dense system is singular, or the reconstruction not finite.
         """
         t0 = time.perf_counter()
         solves0 = self.solves

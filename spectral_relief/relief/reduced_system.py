@@ -54,6 +54,8 @@ class ReducedSystem:
         pseudo_edges : (p, 2) int array, optional
         pseudo_offsets : (p,) float array
             Depth offsets to keep along them.
+        pseudo_weight : float, default 0.1
+            ``omega`` of the pseudo-edge rows.
         return_solver : bool
             Also return the function ``r -> A^-1 r`` of this system's m x m
             matrix (the coarse correction of the session's refinement).

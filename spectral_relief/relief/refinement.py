@@ -21,7 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..spectral.subspace import Subspace
-from .constraints import Constraints
+from .constraint_types import Constraints
 
 __all__ = ["SchwarzRefinement"]
 

@@ -115,7 +115,19 @@ def seed_reconstruction(sc, solver: ReliefSolver, p, timings: dict, *, say: Call
     overlap : callable
         Returns the vertex pairs of different parts that overlap in the view.
     release : bool
-        Free the exact solver's Green's functions after the solve (one-shot runs).
+        Free what only a re-solve would reuse after the solve (one-shot runs;
+        the exact solver's Green's functions).
+
+    Returns
+    -------
+    Reconstruction
+
+    Raises
+    ------
+    ParameterError
+        ``k`` is more than the visible vertices; and the solver's own errors
+        (hard constraints for the spectral solver, a part without a
+        constraint, ...).
     """
     if p.k > sc.nvis:
         raise ParameterError(f"k = {p.k} is more than the {sc.nvis} visible vertices; lower k")

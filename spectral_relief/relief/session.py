@@ -204,6 +204,13 @@ class ReliefSession:
         Returns
         -------
         ReliefResult
+
+        Raises
+        ------
+        ParameterError
+            ``params`` is not a ReliefParams, a change names no field, or a
+            field outside ``SESSION_FIELDS`` differs from the session's; and
+            the solve's own parameter errors (see :func:`high_relief`).
         """
         p = params if params is not None else self.params
         if not isinstance(p, ReliefParams):

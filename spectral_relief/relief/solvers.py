@@ -28,7 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..operators.solve import ConstrainedSolver
-from .constraints import Constraints, PseudoEdges
+from .constraint_types import Constraints, PseudoEdges
 
 if TYPE_CHECKING:
     from .params import ReliefParams

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..spectral.subspace import Subspace, ritz, spectral_depth_split
-from .constraints import Constraints, PseudoEdges
+from .constraint_types import Constraints, PseudoEdges
 from .reduced_system import ReducedSystem
 from .refinement import SchwarzRefinement
 from .solvers import ReliefSolver
