@@ -78,7 +78,7 @@ def relief_metrics(sc: Scene, p: ReliefParams, st: Reconstruction, cut: CutResul
         Which solver ran, and why (reported as given).
     light : bool
         Report the costly figures (residuals, normal deviation, depth order,
-        visibility, dimples, grid figures) as None.
+        visibility, dimples, the solid's fidelity) as None.
     cache : dict
         Keeps what depends on the geometry only (input normals, the vertex
         adjacency) across the solves of a session; filled here.
@@ -89,7 +89,7 @@ def relief_metrics(sc: Scene, p: ReliefParams, st: Reconstruction, cut: CutResul
         The figures, keyed as in ``ReliefResult.metrics`` (without the
         timings, which the session adds).
     """
-    Xc, clip, surface, solid, grid = cut.X, cut.clip, cut.surface, cut.solid, cut.grid
+    Xc, clip, surface, solid = cut.X, cut.clip, cut.surface, cut.solid
     Vin, Vs, shift, scale, cons, pseudo = st.Vin, st.Vs, st.shift, st.scale, st.cons, st.pseudo
     solve_info = st.info
     recon_residual = None
