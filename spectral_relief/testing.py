@@ -214,7 +214,13 @@ def load_png(path) -> np.ndarray:
 
 
 def regenerate_images() -> bool:
-    """Return True when reference images are to be rewritten (``REGEN_ENV`` is 1/true/yes)."""
+    """Say whether reference images are to be rewritten.
+
+    Returns
+    -------
+    bool
+        True when the environment variable ``REGEN_ENV`` is 1, true or yes.
+    """
     return os.environ.get(REGEN_ENV, "").strip().lower() in ("1", "true", "yes")
 
 

@@ -170,7 +170,7 @@ def memory_guard(name: str, n: int, params: ReliefParams) -> None:
     """
     from ..operators.memory import estimate_relief, require
     from ..relief.solver_choice import relief_solver_for
-    from ..relief.spectral_solver import EXACT_BASIS_MAX_N
+    from ..relief.spectral_solver import basis_kind
 
     if params.method == "envelope":
         # One factorisation of the hidden block, at most the whole operator:
@@ -180,7 +180,7 @@ def memory_guard(name: str, n: int, params: ReliefParams) -> None:
                 hint="decimate the mesh (spectral-relief clean --decimate)")
         return
     solver, _ = relief_solver_for(n, params)
-    own = params.basis == "exact" or (params.basis == "auto" and n <= EXACT_BASIS_MAX_N)
+    own = basis_kind(n, params.basis) == "exact"
     spectral = estimate_relief(n, solver="spectral", basis_size=params.basis_size,
                                proxy_vertices=params.proxy_vertices, own_basis=own)
     est = spectral if solver == "spectral" else estimate_relief(n, solver=solver)

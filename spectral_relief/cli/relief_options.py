@@ -201,7 +201,22 @@ FIXED_ONLY = {"--method", "--viewpoint", "--vanishing", "--perspective-strength"
 
 
 def relief_options(func):
-    """Decorate a click command with every relief option."""
+    """Decorate a click command with every relief option.
+
+    The advanced ones are hidden from ``--help`` (``relief --help-all``
+    lists them); every option maps onto a :class:`ReliefParams` field
+    (:func:`params_from_options`).
+
+    Parameters
+    ----------
+    func : callable
+        The click command function.
+
+    Returns
+    -------
+    callable
+        ``func`` with the options attached.
+    """
     for decls, kwargs, advanced in reversed(_OPTIONS):
         func = click.option(*decls, hidden=advanced, **kwargs)(func)
     return func
