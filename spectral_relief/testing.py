@@ -75,8 +75,7 @@ def ssim(actual, expected, *, sigma: float = 1.5) -> float:
     """
     from .relief.fidelity import ssim as masked_ssim
 
-    x = _luma(_as_image(actual, "actual"))
-    y = _luma(_as_image(expected, "expected"))
+    x, y = _luma(_as_image(actual, "actual")), _luma(_as_image(expected, "expected"))
     if x.shape != y.shape:
         raise ParameterError(f"images differ in shape: actual {x.shape}, expected {y.shape}")
     return masked_ssim(x / 255.0, y / 255.0, np.ones(x.shape, bool), sigma=sigma)
@@ -219,7 +218,7 @@ def regenerate_images() -> bool:
     Returns
     -------
     bool
-        True when the environment variable ``REGEN_ENV`` is 1, true or yes.
+        True when ``REGEN_ENV`` is 1, true or yes.
     """
     return os.environ.get(REGEN_ENV, "").strip().lower() in ("1", "true", "yes")
 
