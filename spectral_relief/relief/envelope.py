@@ -11,7 +11,9 @@ the hidden surface is rebuilt behind it from its differential coordinates:
    ``gap`` of the depth in the direction of the input's step, so a part that
    covers another across a depth gap stays in front of it; continuous contact
    has no cut edge and so no step; Poisson reintegration with the background
-   at the plane; scaled to the depth budget;
+   at the plane; where that makes more of the figure steep than the input
+   is, the steepest slopes are capped (:mod:`~spectral_relief.relief.steep`);
+   scaled to the depth budget;
 3. each vertex that is the first hit of the vertical ray through it takes the
    compressed height at its (x, y) plus its sub-grid detail (its depth minus
    the map there, times the compression ratio);
@@ -33,6 +35,7 @@ import scipy.sparse as sp
 from ..basrelief.gradients import compressed_gradients
 from ..basrelief.poisson import divergence_rhs, poisson_solve
 from .envelope_map import FrontMap, front_map, map_max, sample_map, top_visible
+from .steep import limit_steep_slopes
 
 __all__ = ["EnvelopeScene", "compress_envelope", "envelope_relief", "HIDDEN_CLAMP"]
 
@@ -74,11 +77,15 @@ def compress_envelope(h: np.ndarray, mask: np.ndarray, pixel: float, *, alpha: f
     Hc : (H, W) float array
         In ``[0, target]`` on the mask, 0 off it.
     info : dict
-        ``cut_edges``, ``poisson_iterations``, ``step_slope``.
+        ``cut_edges``, ``poisson_iterations``, ``step_slope``, and
+        :func:`~spectral_relief.relief.steep.limit_steep_slopes`'s
+        ``steep_input``, ``steep_relief``, ``slope_cap``.
     """
     gx, gy, _, _, cx, cy, sx, sy = compressed_gradients(h, mask, pixel_size=pixel, alpha=alpha,
                                                         silhouette=silhouette)
     H0, i0 = poisson_solve(mask, divergence_rhs(gx, gy), method="multigrid", tol=1e-10)
+    # No steep flanks that the input does not have (relief.steep, issue 24's steps).
+    gx, gy, H0, steep = limit_steep_slopes(h / pixel, mask, gx, gy, H0)
     ncut = int(np.count_nonzero(cx) + np.count_nonzero(cy))
     iters = int(i0.get("iterations") or 0)
     g = 0.0
@@ -118,7 +125,7 @@ def compress_envelope(h: np.ndarray, mask: np.ndarray, pixel: float, *, alpha: f
     Hc = np.where(mask, H0 - lo, 0.0)
     top = float(Hc[mask].max())
     Hc = Hc * (target / top) if top > 0 else Hc
-    return Hc, {"cut_edges": ncut, "poisson_iterations": iters, "step_slope": g}
+    return Hc, {"cut_edges": ncut, "poisson_iterations": iters, "step_slope": g, **steep}
 
 
 class EnvelopeScene:
