@@ -20,7 +20,8 @@ the depth on a grid of 400 points across the figure, which is how
 ``../shared/tools/reliefcheck.py`` counts a step.  :func:`limit_steep_slopes`
 measures the share of steep grid steps in the input's front map (relative to
 its range) and in the compressed map (relative to its own); when the
-compressed share is more than :data:`GAMMA` times the input's, it lowers
+compressed share is more than :data:`GAMMA` times the input's (at least
+:data:`SHARE_FLOOR`), it lowers
 every compressed slope above a cap to the cap, and takes the largest cap
 that brings the share within ``GAMMA`` of the input's (a few Poisson solves
 of the map, on the views that need it).  A relief without an excess of steep
@@ -33,12 +34,15 @@ import numpy as np
 
 from ..basrelief.poisson import divergence_rhs, poisson_solve
 
-__all__ = ["KAPPA", "GAMMA", "steep_share", "limit_steep_slopes"]
+__all__ = ["KAPPA", "GAMMA", "SHARE_FLOOR", "steep_share", "limit_steep_slopes"]
 
 #: A slope is steep above KAPPA times the depth range over the figure's horizontal extent.
 KAPPA = 12.0
 #: The compressed map may have at most GAMMA times the input's share of steep steps.
 GAMMA = 1.5
+#: Shares below this count as this much: an input without steep steps still
+#: allows a few in the relief (reliefcheck's steps gain has the same floor).
+SHARE_FLOOR = 1e-4
 #: Most trial caps (one Poisson solve each).
 _TRIALS = 6
 #: A trial whose share is within this factor below the bound ends the search.
@@ -145,7 +149,8 @@ def limit_steep_slopes(h: np.ndarray, mask: np.ndarray, gx: np.ndarray, gy: np.n
     s_in = steep_share(h, mask, extent)
     s0 = steep_share(H0, mask, extent)
     info = {"steep_input": s_in, "steep_relief": s0, "slope_cap": None}
-    if s0 <= GAMMA * s_in:
+    target = GAMMA * max(s_in, SHARE_FLOOR)
+    if s0 <= target:
         return gx, gy, H0, info
     # The largest cap that keeps the share within GAMMA of the input's, by
     # regula falsi (Illinois) on log(share) against log(cap), from the slope
@@ -153,7 +158,6 @@ def limit_steep_slopes(h: np.ndarray, mask: np.ndarray, gx: np.ndarray, gy: np.n
     # whose share lands within ACCEPT below the bound ends the search.  When
     # no cap tried reaches the bound (all the depth in steep flanks: a cap
     # lowers the depth with them), the slopes are left as they are.
-    target = GAMMA * s_in
     mx, my = _edge_magnitudes(gx, gy)
 
     def trial(log_cap):
@@ -182,8 +186,10 @@ def limit_steep_slopes(h: np.ndarray, mask: np.ndarray, gx: np.ndarray, gy: np.n
             side = 1
         if x_lo is None:
             x = x_hi - np.log(2.0)          # no satisfying cap yet: halve
-        else:
+        elif y_hi > y_lo:
             x = x_lo - y_lo * (x_hi - x_lo) / (y_hi - y_lo)
+        else:
+            x = 0.5 * (x_lo + x_hi)
     if best is None:
         return gx, gy, H0, info
     lx, ly, H, s, cap = best

@@ -6,7 +6,7 @@ import pytest
 from spectral_relief.basrelief.gradients import compressed_gradients
 from spectral_relief.basrelief.poisson import divergence_rhs, poisson_solve
 from spectral_relief.relief.envelope import compress_envelope
-from spectral_relief.relief.steep import GAMMA, KAPPA, limit_steep_slopes, steep_share
+from spectral_relief.relief.steep import GAMMA, KAPPA, SHARE_FLOOR, limit_steep_slopes, steep_share
 
 
 def reference_share(H, mask, extent, stride):
@@ -116,3 +116,25 @@ def test_compress_envelope_reports_the_limit():
     assert info["slope_cap"] is not None
     assert info["steep_relief"] <= GAMMA * info["steep_input"]
     assert Hc[mask].max() == pytest.approx(8.0)
+
+
+def test_an_input_without_steep_steps_is_bounded_by_the_floor():
+    """The input is a plane (no steep step at all); the "compressed" map has a
+    cliff: the bound is GAMMA * SHARE_FLOOR (a fuzzed STL divided by zero)."""
+    n = 64
+    mask = np.zeros((n, n), bool)
+    mask[4:-4, 4:-4] = True
+    y, x = np.mgrid[0:n, 0:n]
+    h = np.where(mask, 0.1 * x, 0.0)
+    H0 = np.where(mask, 0.02 * x + np.where(x > 30, 5.0, 0.0), 0.0)
+    gx, gy = np.diff(H0, axis=1), np.diff(H0, axis=0)
+    gx[~(mask[:, 1:] & mask[:, :-1])] = 0.0
+    gy[~(mask[1:, :] & mask[:-1, :])] = 0.0
+    extent = float(n - 8)
+    assert steep_share(h, mask, extent) == 0.0 < steep_share(H0, mask, extent)
+    lx, ly, H, info = limit_steep_slopes(h, mask, gx, gy, H0)
+    assert info["steep_input"] == 0.0
+    # The cliff carries most of the depth: a cap lowers the depth with it and
+    # cannot reach the floor, so the map is left as it is.
+    assert info["slope_cap"] is None and lx is gx and H is H0
+    assert info["steep_relief"] > GAMMA * SHARE_FLOOR
