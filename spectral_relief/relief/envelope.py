@@ -34,7 +34,7 @@ import scipy.sparse as sp
 
 from ..basrelief.gradients import compressed_gradients
 from ..basrelief.poisson import divergence_rhs, poisson_solve
-from .envelope_map import FrontMap, front_map, map_max, sample_map, top_visible
+from .envelope_map import FrontMap, front_map, map_max, openings, sample_map, top_visible
 from .steep import limit_steep_slopes
 
 __all__ = ["EnvelopeScene", "compress_envelope", "envelope_relief", "HIDDEN_CLAMP"]
@@ -259,7 +259,9 @@ def envelope_relief(V: np.ndarray, F: np.ndarray, *, depth: float | None, alpha:
         The vertices seen from +z (fixed on the envelope).
     info : dict
         Grid shape and pixel, cut edges, Poisson iterations, compression
-        ratio, step slope, counts of visible, hidden and clamped vertices.
+        ratio, step slope, counts of visible, hidden and clamped vertices, and
+        of the map points seen through openings
+        (:func:`~spectral_relief.relief.envelope_map.openings`).
     """
     V = np.asarray(V, dtype=np.float64)
     if scene is None:
@@ -269,12 +271,16 @@ def envelope_relief(V: np.ndarray, F: np.ndarray, *, depth: float | None, alpha:
     fm = scene.front(resolution)
     dz = float(np.mean(V[:, 2] - scene.V[:, 2]))     # the plane shift since the map was made
     h_all = np.where(fm.mask, fm.height + dz, 0.0)
-    # What lies behind the plane is cut off: it is background for the map.
-    mask = fm.mask & (h_all >= 0)
-    h = np.where(mask, h_all, 0.0)
+    # What lies behind the plane is cut off: it is background for the map,
+    # except where it is only seen through an opening of the figure: there it
+    # is figure at the plane's height, behind cut slopes (as in the bas relief).
+    front = fm.mask & (h_all >= 0)
+    h = np.where(front, h_all, 0.0)
+    seen_through = openings(fm.mask, h_all, fm.pixel, silhouette)
+    mask = front | seen_through
     vis = scene.visible
     zv = V[vis, 2]
-    h_rng = float(h[mask].max() - h[mask].min()) if mask.any() else 0.0
+    h_rng = float(h[front].max() - h[front].min()) if front.any() else 0.0
     target = h_rng if depth is None else min(float(depth), h_rng)
     ratio = target / h_rng if h_rng > 0 else 1.0
     Hc, cinfo = compress_envelope(h, mask, fm.pixel, alpha=alpha, silhouette=silhouette,
@@ -309,5 +315,6 @@ def envelope_relief(V: np.ndarray, F: np.ndarray, *, depth: float | None, alpha:
     X[:, 2] = z
     info = {"grid": list(fm.height.shape), "pixel": fm.pixel, "ratio": ratio,
             "visible": int(vis.sum()), "hidden": int(hid.size), "clamped": int(over.sum()),
+            "opening_points": int(seen_through.sum()),
             **cinfo}
     return X, vis, info

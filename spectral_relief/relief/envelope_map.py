@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FrontMap", "front_map", "top_visible", "sample_map", "map_max"]
+__all__ = ["FrontMap", "front_map", "top_visible", "sample_map", "map_max", "openings"]
 
 _DOWN = np.array([0.0, 0.0, -1.0])
 
@@ -216,3 +216,57 @@ def map_max(fm: FrontMap, P: np.ndarray, Hc: np.ndarray) -> np.ndarray:
     for ii, jj, _ in _corners(fm, P):
         out = np.maximum(out, Hc[ii, jj])
     return out
+
+
+def openings(hit: np.ndarray, h: np.ndarray, pixel: float, silhouette: float) -> np.ndarray:
+    """Find the map points behind the plane that are seen through an opening of the figure.
+
+    A ray through a narrow gap (between a teapot's lid and its rim) can hit
+    surface behind the relief plane, where no visible vertex is.  Taken as
+    background, such a point holds the compressed envelope at the plane and
+    pulls a moat around the gap (the teapot from the top: -0.05 appearance).
+    The bas relief keeps it as figure, behind cut slopes, so it floats at the
+    height of what surrounds it; so does this.  Behind-plane points where the
+    plane really cuts the figure (the surface crosses it without a
+    discontinuity, or the region reaches the background) stay background.
+
+    Parameters
+    ----------
+    hit : (H, W) bool array
+        Where a ray hit the scene.
+    h : (H, W) float array
+        Height of the hit above the plane (negative: behind it).
+    pixel : float
+        Grid spacing.
+    silhouette : float
+        Slopes above this are depth discontinuities.
+
+    Returns
+    -------
+    (H, W) bool array
+        The points of every 4-connected region of hits behind the plane that
+        touches neither a point without a hit nor the map's border and whose
+        edges to the figure in front are at least half discontinuities.
+    """
+    from scipy import ndimage
+
+    front = hit & (h >= 0)
+    behind = hit & ~front
+    lab, n = ndimage.label(behind)
+    if n == 0:
+        return np.zeros(hit.shape, bool)
+    out_side = np.zeros(n + 1, bool)
+    out_side[lab[ndimage.binary_dilation(~hit) & behind]] = True
+    out_side[np.r_[lab[0], lab[-1], lab[:, 0], lab[:, -1]]] = True
+    steep = np.zeros(n + 1)
+    total = np.zeros(n + 1)
+    for axis in (0, 1):
+        hh, ll, ff = (np.moveaxis(a, axis, 0) for a in (h, lab, front))
+        jump = np.abs(hh[1:] - hh[:-1]) > silhouette * pixel
+        for lab_side, front_side in ((ll[1:], ff[:-1]), (ll[:-1], ff[1:])):
+            edge = (lab_side > 0) & front_side
+            np.add.at(steep, lab_side[edge], jump[edge])
+            np.add.at(total, lab_side[edge], 1.0)
+    keep = ~out_side & (2.0 * steep >= total) & (total > 0)
+    keep[0] = False
+    return keep[lab]
