@@ -19,9 +19,9 @@ Speed (issue 27, measured at 0.56M vertices): a patch that keeps a single
 coefficient needs no eigensolve (its lowest eigenvector is the constant);
 at the rates that matter on large scans that is most patches, and the
 decoder's 4.8 s of eigensolves fall to none.  The bisection splits all the
-parts of a level with one sort, the hop distances come from breadth-first
-orders, and the graph is built from the faces' edges with repeats: the same
-labels as before, 1.8x faster.
+parts of a level with one sort and the hop distances come from breadth-first
+orders: the same labels as before, 1.8x faster.  The graph is the mesh's
+vertex adjacency of :mod:`spectral_relief.meshops.topology`.
 """
 
 from __future__ import annotations
@@ -34,33 +34,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import ParameterError
+from ..meshops.topology import adjacency, unique_edges
 
-__all__ = ["partition", "PatchBases", "patch_bases", "coefficients_per_patch", "face_edges",
-           "MAX_PATCH_SIZE"]
+__all__ = ["partition", "PatchBases", "patch_bases", "coefficients_per_patch", "MAX_PATCH_SIZE"]
 
 #: Largest allowed ``patch_size``: a dense patch Laplacian of 4096 vertices
 #: is 128 MB, its eigenvectors as much again.
 MAX_PATCH_SIZE = 4096
-
-
-def face_edges(F) -> np.ndarray:
-    """Return the three edges of every face, ``(3 m, 2)`` int64, repeats kept.
-
-    An interior edge appears twice (once per face); the graph searches and
-    the patch Laplacians (built by assignment) do not mind, and skipping the
-    de-duplication saves a sort of ``3 m`` keys (0.3 s at 0.56M vertices)
-    and the import of the mesh-operations package.
-    """
-    F = np.asarray(F, dtype=np.int64)
-    return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-
-
-def _graph(size: int, E: np.ndarray) -> sp.csr_matrix:
-    # int8 weights: graph searches only need the pattern, and 1-byte data
-    # make the CSR build (a counting sort of 2e entries) cheaper.
-    return sp.csr_matrix((np.ones(2 * E.shape[0], dtype=np.int8),
-                          (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
-                         shape=(size, size))
 
 
 def _hops(G: sp.csr_matrix, sources: np.ndarray) -> np.ndarray:
@@ -174,7 +154,8 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
     patch_size : int
         Largest number of vertices in a patch, 16..4096.
     edges : (e, 2) int array, optional
-        The edges of ``F`` (:func:`face_edges`, or unique edges), when already computed.
+        The undirected edges of ``F``, each once
+        (:func:`~spectral_relief.meshops.topology.unique_edges`), when already computed.
 
     Returns
     -------
@@ -188,8 +169,8 @@ def partition(n: int, F, *, patch_size: int = 300, edges: np.ndarray | None = No
         raise ParameterError(f"patch_size must be in [16, {MAX_PATCH_SIZE}], got {patch_size}")
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    E = face_edges(F) if edges is None else edges
-    G = _graph(n, E)
+    E = unique_edges(F) if edges is None else edges
+    G = adjacency(n, E)
     c, comp = connected_components(G, directed=False)
     order = np.argsort(comp, kind="stable")
     starts = np.searchsorted(comp[order], np.arange(c))
@@ -305,7 +286,7 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
     from threadpoolctl import threadpool_limits
 
     F = np.asarray(F, dtype=np.int64)
-    E = face_edges(F)
+    E = unique_edges(F)
     labels = partition(n, F, patch_size=patch_size, edges=E)
     P = int(labels.max()) + 1 if n else 0
     order = np.argsort(labels, kind="stable")

@@ -261,24 +261,14 @@ def test_new_files_are_version_3_with_a_constant_dc_basis(tmp_path):
 def test_hop_distances_match_dijkstra():
     from scipy.sparse.csgraph import dijkstra
 
-    from spectral_relief.compression.patches import _graph, _hops
-    from spectral_relief.meshops.topology import unique_edges
+    from spectral_relief.compression.patches import _hops
+    from spectral_relief.meshops.topology import adjacency, unique_edges
 
     V, F = _bumpy(3)
-    G = _graph(V.shape[0], unique_edges(F))
+    G = adjacency(V.shape[0], unique_edges(F))
     for src in ([0], [5], [0, 17, 300]):
         ref = dijkstra(G.astype(float), indices=src, unweighted=True, min_only=True)
         assert np.array_equal(_hops(G, np.array(src)), ref)
-
-
-def test_partition_from_repeated_face_edges_equals_unique_edges():
-    from spectral_relief.meshops.topology import unique_edges
-
-    V, F = _bumpy(3)
-    for ps in (16, 64):
-        a = C.partition(V.shape[0], F, patch_size=ps)
-        b = C.partition(V.shape[0], F, patch_size=ps, edges=unique_edges(F))
-        assert np.array_equal(a, b) and a.max() > 2
 
 
 def test_draco_codings_in_a_forked_child_give_the_same_bytes(monkeypatch):
