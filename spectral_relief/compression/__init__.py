@@ -1,6 +1,8 @@
 """Spectral mesh compression (Karni and Gotsman 2000) into ``.srz`` files.
 
-A package of small modules: :mod:`.patches` (partition and patch bases),
+A package of small modules: :mod:`.patches` (patch bases) on
+:mod:`.regions` and :mod:`.bisection` (the partitions of version 4 and of
+versions 2-3), :mod:`.dcpredict` (the DC coefficients' prediction),
 :mod:`.connectivity` (Draco's Edgebreaker via DracoPy), :mod:`.coder`
 (range coding of quantised coefficients), :mod:`.format` (the versioned,
 checksummed file layout), :mod:`.codec` (encoder and decoder), and
@@ -17,11 +19,21 @@ from ..mesh import check_mesh_arrays
 from .codec import Decoded, Encoded, coefficient_order, decode_srz, encode, faces_hash
 from .format import MAGIC, VERSION, Header, read_srz
 from .metrics import kg_error, rms_error
-from .patches import PatchBases, coefficients_per_patch, partition, patch_bases
+from .patches import PatchBases, coefficients_per_patch, patch_bases, patch_labels
 
-__all__ = ["PatchBases", "partition", "patch_bases", "coefficients_per_patch", "Encoded", "Decoded",
-           "encode", "decode_srz", "coefficient_order", "faces_hash", "read_srz", "Header",
-           "MAGIC", "VERSION", "compress", "decompress", "example_srz", "rms_error", "kg_error"]
+__all__ = ["PatchBases", "partition", "patch_bases", "patch_labels", "coefficients_per_patch",
+           "Encoded", "Decoded", "encode", "decode_srz", "coefficient_order", "faces_hash",
+           "read_srz", "Header", "MAGIC", "VERSION", "compress", "decompress", "example_srz",
+           "rms_error", "kg_error"]
+
+
+def __getattr__(name: str):
+    # The version-3 partition needs scipy's sparse graphs: imported on first use.
+    if name == "partition":
+        from .bisection import partition
+
+        return partition
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def compress(V, F, path, *, k: int, bits: int = 12, patch_size: int = 300,

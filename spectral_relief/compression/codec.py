@@ -5,9 +5,10 @@ Pipeline (encoder; the decoder runs the same steps from the file):
 1. Connectivity: Draco's Edgebreaker (:mod:`.connectivity`); its vertex order
    is the order the geometry is coded in.  Or ``connectivity="external"``:
    the faces stay with the caller and only their SHA-256 is stored.
-2. Patches and bases from the faces alone (:mod:`.patches`); a patch that
-   keeps one coefficient has the constant vector as its basis, no eigensolve
-   (version 3; version-2 files are decoded with version 2's bases).
+2. Patches and bases from the faces alone (:mod:`.patches`): regions grown
+   from evenly spaced seeds (:mod:`.regions`, version 4; versions 2 and 3
+   bisect, :mod:`.bisection`); a patch that keeps one coefficient has the
+   constant vector as its basis, no eigensolve (version 3 on).
 3. Per patch, the first ``m_p = round(k n_p / n)`` coefficients
    ``C_p = U_p^T V_p`` (orthonormal basis, so a coefficient error is a
    vertex error of the same size), quantised with one uniform step
@@ -19,8 +20,9 @@ Pipeline (encoder; the decoder runs the same steps from the file):
 4. Order: the constant (DC) coefficients of all patches, then all others by
    ascending eigenvalue over all patches, so a prefix of the file is a
    coarser mesh everywhere.  Chunks of growing size (x1.5), each range coded
-   (:mod:`.coder`); DC values are coded as differences from the previous
-   patch's mean position.
+   (:mod:`.coder`); DC values are coded as differences from a prediction by
+   the neighbouring patches (:mod:`.dcpredict`; before version 4, by the
+   previous patch's mean position).
 5. Reconstruction ``V_p = U_p (Q_p Delta)`` by one function, used by encoder
    and decoder alike, so ``decode(encode(V))`` equals the encoder's
    reconstruction bit for bit (same machine and library versions).
@@ -37,8 +39,9 @@ from ..errors import MeshFileError, ParameterError
 from ..mesh import check_mesh_arrays
 from .coder import decode_chunk, encode_chunk
 from .connectivity import decode_connectivity, encode_connectivity
-from .format import FLAG_DRACO, Header, pack_srz, read_srz
-from .patches import MAX_PATCH_SIZE, PatchBases, coefficients_per_patch, patch_bases
+from .dcpredict import dc_residuals, dc_values
+from .format import FLAG_DRACO, MAX_PATCH_SIZE, Header, pack_srz, read_srz
+from .patches import PatchBases, coefficients_per_patch, patch_bases
 
 __all__ = ["Encoded", "Decoded", "encode", "decode_srz", "coefficient_order", "faces_hash"]
 
@@ -201,7 +204,7 @@ def encode(V, F, *, k: int, bits: int = 12, patch_size: int = 300,
     starts = np.r_[0, np.cumsum(mp)]
     q = flat[starts[patch] + j]  # file order
     P = B.n_patches
-    q[:P] = _dc_residuals(q[:P], sizes)
+    q[:P] = _dc_residuals(q[:P], sizes) if B.graph is None else dc_residuals(q[:P], B.graph)
     bounds = _chunk_bounds(P, q.shape[0])
     chunks = [(bounds[i + 1] - bounds[i], encode_chunk(q[bounds[i]:bounds[i + 1]]))
               for i in range(len(bounds) - 1)]
@@ -272,7 +275,7 @@ def decode_srz(path, *, faces=None, coefficients: int | None = None) -> Decoded:
         n, order = head.n_vertices, "input"
         if F.size and int(F.max()) >= n:
             raise ParameterError(f"{path}: the given faces reference more than {n} vertices")
-    B = patch_bases(n, F, k=head.k, patch_size=head.patch_size, constant_dc=head.version >= 3)
+    B = patch_bases(n, F, k=head.k, patch_size=head.patch_size, version=head.version)
     mp = coefficients_per_patch(B.sizes, head.k)
     total = int(mp.sum())
     P = B.n_patches
@@ -292,7 +295,7 @@ def decode_srz(path, *, faces=None, coefficients: int | None = None) -> Decoded:
         raise MeshFileError(f"{path}: corrupt .srz file ({exc})") from exc
     used = total if coefficients is None else max(P, min(int(coefficients), total))
     q[used:] = 0
-    q[:P] = _dc_values(q[:P], B.sizes)
+    q[:P] = _dc_values(q[:P], B.sizes) if B.graph is None else dc_values(q[:P], B.graph)
     patch, j = coefficient_order(B, mp)
     starts = np.r_[0, np.cumsum(mp)]
     flat = np.zeros_like(q)

@@ -1,9 +1,9 @@
-r"""The ``.srz`` file layout (version 3): sections, checksums, prefix reads.
+r"""The ``.srz`` file layout (version 4): sections, checksums, prefix reads.
 
 Little-endian; every section ends with the CRC-32 of its bytes, so a
 truncated or corrupt file fails with a one-line :class:`MeshFileError`::
 
-    header      magic b"\x89SRZ", struct "<HHIIIIHBxHd": version (3),
+    header      magic b"\x89SRZ", struct "<HHIIIIHBxHd": version (4),
                 flags (bit 0: Draco connectivity embedded, else the
                 SHA-256 of the faces), vertices, faces, patches,
                 coefficients per coordinate k, patch size, bits, chunks,
@@ -14,10 +14,13 @@ truncated or corrupt file fails with a one-line :class:`MeshFileError`::
                 others in ascending eigenvalue order over all patches, the
                 payload of :mod:`.coder` each; CRC-32 after each
 
-Version 3 has version 2's layout; what changed is the patch basis behind
-the numbers (a patch that keeps one coefficient uses the exact constant
-vector, no eigensolve), so a version-2 file is still read, and decoded with
-version 2's basis (:func:`.codec.decode_srz` passes the version on).
+Versions 2, 3 and 4 share this layout; what changed is what the numbers
+mean, so older files are still read and decoded as their version says
+(:func:`.codec.decode_srz` passes the version on): version 3 gave a patch
+that keeps one coefficient the exact constant vector (no eigensolve);
+version 4 grows the patches from seeds (:mod:`.regions`) instead of
+bisecting (:mod:`.bisection`), and predicts each DC coefficient from the
+neighbouring patches (:mod:`.dcpredict`) instead of the previous patch.
 
 The directory comes before the chunks, so a reader that wants only the first
 ``N`` coefficients reads the header, the connectivity, the directory and the
@@ -35,12 +38,16 @@ import numpy as np
 
 from ..errors import MeshFileError
 
-__all__ = ["Header", "MAGIC", "VERSION", "pack_srz", "read_srz"]
+__all__ = ["Header", "MAGIC", "VERSION", "MAX_PATCH_SIZE", "pack_srz", "read_srz"]
 
 MAGIC = b"\x89SRZ"
-VERSION = 3
-#: Versions this reader decodes (2: every patch basis from an eigensolve).
-READABLE = (2, 3)
+VERSION = 4
+#: Versions this reader decodes (2: every patch basis from an eigensolve;
+#: 2 and 3: the bisection partition).
+READABLE = (2, 3, 4)
+#: Largest allowed ``patch_size``: a dense patch Laplacian of 4096 vertices
+#: is 128 MB, its eigenvectors as much again.
+MAX_PATCH_SIZE = 4096
 FLAG_DRACO = 1
 _HEAD = struct.Struct("<HHIIIIHBxHd")
 _CRC = struct.Struct("<I")

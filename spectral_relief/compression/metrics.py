@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 __all__ = ["rms_error", "kg_error"]
 
@@ -20,6 +19,8 @@ def rms_error(V, V2) -> float:
 
 
 def _geometric_laplacian(V, E) -> np.ndarray:
+    import scipy.sparse as sp
+
     n = V.shape[0]
     w = 1.0 / np.maximum(np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1), 1e-300)
     W = sp.coo_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),

@@ -243,14 +243,25 @@ def test_version_2_files_still_decode_to_their_bits():
     assert np.array_equal(d.vertices, np.load(DATA / "torus-v2-decoded.npy"))
 
 
-def test_new_files_are_version_3_with_a_constant_dc_basis(tmp_path):
+def test_version_3_files_still_decode_to_their_bits():
+    # torus-v3.srz: example_srz() written by the version-3 coder (bisection
+    # partition, 4 patches that all need an eigensolve); the .npy is what
+    # that coder decoded it to.
+    d = C.decode_srz(DATA / "torus-v3.srz")
+    assert np.array_equal(d.vertices, np.load(DATA / "torus-v3-decoded.npy"))
+
+
+def test_new_files_are_version_4_with_a_constant_dc_basis(tmp_path):
     V, F = _bumpy(3)
     enc = C.encode(V, F, k=8, bits=10, patch_size=64)
-    assert enc.data[4:6] == (3).to_bytes(2, "little")
+    assert enc.data[4:6] == (4).to_bytes(2, "little") == C.VERSION.to_bytes(2, "little")
     B = C.patch_bases(V.shape[0], enc.faces, k=8, patch_size=64)
-    B2 = C.patch_bases(V.shape[0], enc.faces, k=8, patch_size=64, constant_dc=False)
+    assert B.graph is not None and np.array_equal(B.labels, C.patch_labels(V.shape[0], enc.faces,
+                                                                             patch_size=64))
+    # the same patches with every basis from an eigensolve (as version 2 did)
+    B2 = C.patch_bases(V.shape[0], enc.faces, k=8, patch_size=64, version=2, labels=B.labels)
     mp = C.coefficients_per_patch(B.sizes, 8)
-    assert B.constant.any() and np.array_equal(B.constant, mp == 1)
+    assert B.constant.any() and np.array_equal(B.constant, mp == 1) and not B2.constant.any()
     for p in np.flatnonzero(B.constant):
         # the eigensolver's lowest vector is the same constant, to rounding
         assert np.abs(B.vectors[p] - B2.vectors[p]).max() < 1e-12
@@ -258,10 +269,89 @@ def test_new_files_are_version_3_with_a_constant_dc_basis(tmp_path):
         assert np.array_equal(B.vectors[p], B2.vectors[p])
 
 
+def _components_of_patches(n, F, lab):
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    from spectral_relief.meshops.topology import unique_edges
+
+    E = unique_edges(F)
+    E = E[lab[E[:, 0]] == lab[E[:, 1]]]
+    G = sp.coo_matrix((np.ones(len(E)), (E[:, 0], E[:, 1])), shape=(n, n))
+    _, comp = connected_components(G, directed=False)
+    # every patch is one component of its own edges
+    pairs = np.unique(np.stack([lab, comp], axis=1), axis=0)
+    return pairs.shape[0] == lab.max() + 1
+
+
+@pytest.mark.parametrize("ps", [16, 40, 300])
+def test_regions_bounded_connected_deterministic(ps):
+    from spectral_relief.compression.regions import grow_regions
+
+    V, F = icosphere(4)  # 2562 vertices
+    n = V.shape[0]
+    lab = grow_regions(n, F, patch_size=ps)
+    sizes = np.bincount(lab)
+    assert lab.min() == 0 and sizes.min() >= 1 and sizes.max() <= ps
+    assert sizes.size >= n // ps and sizes.size <= 4 * n // ps + 1
+    assert _components_of_patches(n, F, lab)
+    assert np.array_equal(lab, grow_regions(n, F, patch_size=ps))
+    # numbered by their seed vertex: the lowest vertex of patch p rises with p
+    first = np.full(sizes.size, n)
+    np.minimum.at(first, lab, np.arange(n))
+    assert first[0] == 0
+
+
+def test_regions_cover_isolated_vertices_components_and_tiny_pieces():
+    from spectral_relief.compression.regions import grow_regions
+
+    V1, F1 = icosphere(3)  # 642 vertices
+    V2, F2 = icosphere(2)  # 162
+    n1, n2 = V1.shape[0], V2.shape[0]
+    soup = np.arange(3 * 700).reshape(-1, 3)  # 700 separate triangles: many rounds of seeds
+    iso = 5  # vertices no face uses, first
+    F = np.vstack([F1 + iso, F2 + iso + n1, soup + iso + n1 + n2])
+    n = iso + n1 + n2 + soup.size
+    lab = grow_regions(n, F, patch_size=100)
+    sizes = np.bincount(lab)
+    assert sizes.max() <= 100 and np.all(sizes[lab[:iso]] == 1)
+    assert set(lab[iso:iso + n1]).isdisjoint(lab[iso + n1:])
+    tri = lab[iso + n1 + n2:].reshape(-1, 3)
+    assert np.all(tri == tri[:, :1])  # a triangle is one patch ...
+    assert np.unique(tri[:, 0]).size == 700  # ... of its own
+    assert _components_of_patches(n, F, lab)
+
+
+def test_dc_prediction_round_trip_and_gain():
+    from spectral_relief.compression.dcpredict import dc_residuals, dc_values, patch_graph
+    from spectral_relief.compression.regions import Corners, grow_regions
+
+    V1, F1 = _bumpy(4)
+    V2, F2 = icosphere(2)
+    V = np.vstack([V1, V2 + 3.0])
+    F = np.vstack([F1, F2 + V1.shape[0]])
+    n = V.shape[0]
+    Cn = Corners(n, F)
+    lab = grow_regions(n, F, patch_size=64, corners=Cn)
+    G = patch_graph(lab, np.repeat(np.arange(n), Cn.degree()), Cn.nbr)
+    assert G.roots.size == 2 and G.level.min() == 0
+    sizes = np.bincount(lab)
+    mean = np.stack([np.bincount(lab, V[:, i]) for i in range(3)], 1) / sizes[:, None]
+    c = np.rint(mean * np.sqrt(sizes)[:, None] / 1e-3).astype(np.int64)
+    r = dc_residuals(c, G)
+    assert np.array_equal(dc_values(r, G), c)
+    # on a smooth surface the neighbours predict better than the previous patch (version 3)
+    prev = c[1:] - np.rint(c[:-1] * np.sqrt(sizes[1:] / sizes[:-1])[:, None])
+    assert np.abs(r[1:]).mean() < 0.5 * np.abs(prev).mean()
+    rng = np.random.default_rng(0)
+    noise = rng.integers(-10 ** 6, 10 ** 6, c.shape)
+    assert np.array_equal(dc_values(dc_residuals(noise, G), G), noise)
+
+
 def test_hop_distances_match_dijkstra():
     from scipy.sparse.csgraph import dijkstra
 
-    from spectral_relief.compression.patches import _hops
+    from spectral_relief.compression.bisection import _hops
     from spectral_relief.meshops.topology import adjacency, unique_edges
 
     V, F = _bumpy(3)
