@@ -60,11 +60,11 @@ def coefficient_order(bases: PatchBases, mp: np.ndarray) -> tuple[np.ndarray, np
     eigenvalue, ties by patch then index.
     """
     P = bases.n_patches
-    pj = [np.arange(1, m) for m in mp]
-    patch = np.concatenate([np.full(m - 1, p, dtype=np.int64) for p, m in enumerate(mp)]
-                           + [np.zeros(0, np.int64)])
-    j = np.concatenate(pj + [np.zeros(0, np.int64)]).astype(np.int64)
-    lam = np.concatenate([bases.values[p][1:m] for p, m in enumerate(mp)] + [np.zeros(0)])
+    rest = np.asarray(mp, dtype=np.int64) - 1
+    patch = np.repeat(np.arange(P), rest)
+    j = np.arange(patch.size) - np.repeat(np.cumsum(rest) - rest, rest) + 1
+    lam = np.concatenate([bases.values[p][1:mp[p]] for p in np.flatnonzero(rest)]
+                         + [np.zeros(0)])
     o = np.lexsort((j, patch, lam))
     return np.r_[np.arange(P), patch[o]], np.r_[np.zeros(P, np.int64), j[o]]
 

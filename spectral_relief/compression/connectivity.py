@@ -1,12 +1,14 @@
 """Connectivity coding through Draco's Edgebreaker (the DracoPy adapter).
 
-The faces are coded by Draco (compression level 10: its valence-driven
-Edgebreaker) with one-bit positions; the spectral coder carries the
-geometry.  Draco renumbers the vertices in its traversal order, and that
-order is the order of the spectral coefficients: the decoder's mesh is
-Draco's.  Measured on the horse (48,485 vertices): the whole Draco blob with
-one-bit positions is 9,733 bytes (1.61 bits per vertex), against 23,831 at
-6 bits; the traversal does not depend on the position bits.
+The faces are coded by Draco with one-bit positions; the spectral coder
+carries the geometry.  Draco renumbers the vertices in its traversal order,
+and that order is the order of the spectral coefficients: the decoder's
+mesh is Draco's.  The level is 7 (Draco's standard Edgebreaker): its
+valence-driven variant (levels 9-10, what ``.srz`` used before) spends more
+bits on every shared mesh (horse 1.61 against 1.54 bits per vertex, homer
+1.48 against 1.39, the 0.56M-vertex bunny 0.24 against 0.21) and decodes
+slower (0.19 against 0.12 s of CPU at 0.56M vertices).  The decoder reads
+any level.  The traversal does not depend on the position bits.
 
 To learn the renumbering, the encoder codes the mesh a second time with
 20-bit positions, decodes it and matches the decoded positions to the input
@@ -29,7 +31,7 @@ from ..errors import DependencyError, MeshError, MeshFileError
 
 __all__ = ["encode_connectivity", "decode_connectivity"]
 
-LEVEL = 10
+LEVEL = 7
 #: Below this many vertices Draco's two codings run one after the other (a
 #: fork costs more than the second coding saves).
 FORK_MIN_VERTICES = 100_000

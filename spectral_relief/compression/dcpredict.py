@@ -50,16 +50,21 @@ class PatchGraph:
     back: np.ndarray
 
 
-def patch_graph(labels: np.ndarray, src: np.ndarray, dst: np.ndarray) -> PatchGraph:
-    """Build the patch graph from vertex pairs ``(src, dst)`` that cover every mesh edge.
+def _distinct(x: np.ndarray) -> np.ndarray:
+    # np.unique without its import of numpy.ma (0.03-0.07 s, measured)
+    x = np.sort(x)
+    return x[np.r_[True, x[1:] != x[:-1]]] if x.size else x
+
+
+def patch_graph(labels: np.ndarray, F: np.ndarray) -> PatchGraph:
+    """Build the patch graph (patches that share an edge of ``F``) and its levels.
 
     Parameters
     ----------
     labels : (n,) int array
         Patch of every vertex, ``[0, P)``.
-    src, dst : (e,) int arrays
-        Vertex pairs (repeats allowed), e.g. every face corner and the next
-        corner of its face.
+    F : (m, 3) int array
+        Faces.
 
     Returns
     -------
@@ -67,10 +72,14 @@ def patch_graph(labels: np.ndarray, src: np.ndarray, dst: np.ndarray) -> PatchGr
     """
     labels = np.asarray(labels, dtype=np.int64)
     P = int(labels.max()) + 1 if labels.size else 0
-    a, b = labels[src], labels[dst]
-    cross = a != b
-    lo, hi = np.minimum(a[cross], b[cross]), np.maximum(a[cross], b[cross])
-    key = np.unique(lo * P + hi)
+    L = labels[np.asarray(F)]
+    keys = []
+    for j in range(3):
+        a, b = L[:, j], L[:, (j + 1) % 3]
+        cross = a != b
+        a, b = a[cross], b[cross]
+        keys.append(np.minimum(a, b) * P + np.maximum(a, b))
+    key = _distinct(np.concatenate(keys))
     lo, hi = key // P, key % P
     # symmetric CSR of the patch graph
     u, v = np.r_[lo, hi], np.r_[hi, lo]
@@ -89,7 +98,7 @@ def patch_graph(labels: np.ndarray, src: np.ndarray, dst: np.ndarray) -> PatchGr
             lv += 1
             cnt = start[front + 1] - start[front]
             pos = np.arange(cnt.sum()) + np.repeat(start[front] - (np.cumsum(cnt) - cnt), cnt)
-            w = np.unique(v[pos])
+            w = _distinct(v[pos])
             front = w[level[w] == -1]
             level[front] = lv
         rest = np.flatnonzero(level[nxt:] == -1)

@@ -33,42 +33,49 @@ class PatchBases:
     """The partition and the lowest eigenpairs of every patch's graph Laplacian.
 
     Depends on the connectivity only; build once and reuse it for several
-    encodings.  Holds, per patch, the first ``counts[p]`` eigenvectors.
+    encodings.  A patch that keeps one coefficient (``constant``) has the
+    constant vector as its basis, which is not stored: its ``members`` and
+    ``vectors`` entries are None (its vertices are ``labels == p``, its
+    vector :meth:`basis`), so that a mesh of thousands of such patches costs
+    no per-patch arrays.
 
     Attributes
     ----------
     labels : (n,) int array
         Patch of every vertex.
-    members : list of (n_p,) int arrays
+    sizes : (P,) int64 array
+        Vertices per patch.
+    constant : (P,) bool array
+        Patches whose basis is the constant vector ``1/sqrt(n_p)`` alone.
+    members : list of (n_p,) int arrays or None
         Vertices of each patch, ascending.
     values : list of (j_p,) float arrays
         Eigenvalues, ascending.
-    vectors : list of (n_p, j_p) float arrays
+    vectors : list of (n_p, j_p) float arrays or None
         Orthonormal eigenvectors, canonical signs (largest entry positive).
-    constant : (P,) bool array
-        Patches whose basis is the constant vector ``1/sqrt(n_p)`` alone
-        (one coefficient kept): computed, not solved for.
     graph : PatchGraph or None
         The patch graph that predicts the DC coefficients (version 4; None
         before).
     """
 
     labels: np.ndarray
+    sizes: np.ndarray
+    constant: np.ndarray
     members: list
     values: list
     vectors: list
-    constant: np.ndarray
     graph: PatchGraph | None = None
 
     @property
     def n_patches(self) -> int:
         """Number of patches ``P``."""
-        return len(self.members)
+        return int(self.sizes.size)
 
-    @property
-    def sizes(self) -> np.ndarray:
-        """Vertices per patch, ``(P,)`` int64."""
-        return np.array([m.size for m in self.members], dtype=np.int64)
+    def basis(self, p: int) -> np.ndarray:
+        """Return patch ``p``'s basis, ``(n_p, j_p)`` (the constant vector computed)."""
+        if self.constant[p]:
+            return np.full((int(self.sizes[p]), 1), 1.0 / np.sqrt(self.sizes[p]))
+        return self.vectors[p]
 
 
 def coefficients_per_patch(sizes: np.ndarray, k: int) -> np.ndarray:
@@ -164,49 +171,51 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
     if labels is None:
         labels = patch_labels(n, F, patch_size=patch_size, version=version, corners=corners)
     P = int(labels.max()) + 1 if n else 0
-    order = np.argsort(labels, kind="stable")
-    bounds = np.searchsorted(labels[order], np.arange(P + 1))
-    members = [order[bounds[p]:bounds[p + 1]] for p in range(P)]
-    sizes = np.diff(bounds)
+    sizes = np.bincount(labels, minlength=P).astype(np.int64)
     mp = coefficients_per_patch(sizes, k)
+    # A patch is connected, so its lowest eigenvector is the constant one
+    # (eigenvalue 0): a patch that keeps one coefficient needs no eigensolve.
     const = (mp == 1) if version >= 3 else np.zeros(P, dtype=bool)
-    values: list = [np.zeros(1)] * P
+    zero = np.zeros(1)
+    values: list = [zero] * P
     vectors: list = [None] * P
-    for p in np.flatnonzero(const):
-        # A patch is connected, so its lowest eigenvector is the constant
-        # one (eigenvalue 0): no eigensolve.
-        vectors[p] = np.full((int(sizes[p]), 1), 1.0 / np.sqrt(sizes[p]))
+    members: list = [None] * P
     dense = np.flatnonzero(~const)
     if dense.size:
-        for p, (w, U) in zip(dense, _solve_patches(n, F, labels, order, bounds, mp, dense,
-                                                   corners, workers)):
+        # the vertices of the patches to solve, grouped by patch
+        inside = np.flatnonzero(~const[labels])
+        order = inside[np.argsort(labels[inside], kind="stable")]
+        bounds = np.r_[0, np.cumsum(sizes[dense])]
+        for i, p in enumerate(dense):
+            members[p] = order[bounds[i]:bounds[i + 1]]
+        for p, (w, U) in zip(dense, _solve_patches(n, F, labels, members, mp, dense, corners,
+                                                   workers)):
             values[p], vectors[p] = w, U
-    graph = None
-    if corners is not None:
-        graph = patch_graph(labels, np.repeat(np.arange(n), corners.degree()), corners.nbr)
-    return PatchBases(labels, members, values, vectors, const, graph)
+    graph = patch_graph(labels, F) if corners is not None else None
+    return PatchBases(labels, sizes, const, members, values, vectors, graph)
 
 
-def _solve_patches(n: int, F, labels, order, bounds, mp, dense, corners, workers: int):
+def _solve_patches(n: int, F, labels, members, mp, dense, corners, workers: int):
     """Solve for the eigenpairs of the patches ``dense``, in that order."""
     from threadpoolctl import threadpool_limits
 
-    P = bounds.size - 1
-    sizes = np.diff(bounds)
+    P = mp.size
     solve_it = np.zeros(P, dtype=bool)
     solve_it[dense] = True
     E = _intra_edges(n, F, labels, corners)
     E = E[solve_it[labels[E[:, 0]]]]
     # patch-local numbering, edges grouped by patch
     rank = np.empty(n, dtype=np.int64)
-    rank[order] = np.arange(n) - bounds[labels[order]]
+    for p in dense:
+        rank[members[p]] = np.arange(members[p].size)
     elab = labels[E[:, 0]]
     eo = np.argsort(elab, kind="stable")
     ecut = np.searchsorted(elab[eo], np.arange(P + 1))
     El = rank[E[eo]]
 
     def solve(p) -> tuple[np.ndarray, np.ndarray]:
-        Ap = np.zeros((int(sizes[p]), int(sizes[p])))
+        s = members[p].size
+        Ap = np.zeros((s, s))
         e = El[ecut[p]:ecut[p + 1]]
         Ap[e[:, 0], e[:, 1]] = 1.0
         Ap[e[:, 1], e[:, 0]] = 1.0

@@ -53,24 +53,25 @@ class Corners:
     """
 
     def __init__(self, n: int, F: np.ndarray):
-        F = np.asarray(F)
         idx = np.int32 if n < 2**31 - 1 else np.int64
-        flat = F.reshape(-1).astype(idx)
+        flat = np.asarray(F).reshape(-1).astype(idx)
         order = np.argsort(flat, kind="stable")
-        self.nbr = F[:, [1, 2, 0]].reshape(-1).astype(idx)[order]
+        # the next corner of corner c is c + 1, or c - 2 at a face's last corner
+        nxt = order + 1
+        nxt[order % 3 == 2] -= 3
+        self.nbr = flat[nxt]
         self.start = np.r_[0, np.cumsum(np.bincount(flat, minlength=n))].astype(np.int64)
 
     def degree(self) -> np.ndarray:
         """Count the face corners at each vertex, ``(n,)`` int64."""
         return np.diff(self.start)
 
-    def around(self, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Successors of ``verts`` and, for each, the position in ``verts`` it came from."""
+    def around(self, verts: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Successors of ``verts``, each with the value of the vertex it follows."""
         s = self.start[verts]
         cnt = self.start[verts + 1] - s
-        owner = np.repeat(np.arange(verts.size), cnt)
-        pos = np.arange(owner.size) + np.repeat(s - (np.cumsum(cnt) - cnt), cnt)
-        return self.nbr[pos], owner
+        pos = np.arange(int(cnt.sum())) + np.repeat(s - (np.cumsum(cnt) - cnt), cnt)
+        return self.nbr[pos], np.repeat(values, cnt)
 
 
 def _grow(C: Corners, lab: np.ndarray, depth: np.ndarray, seeds: np.ndarray) -> None:
@@ -82,21 +83,20 @@ def _grow(C: Corners, lab: np.ndarray, depth: np.ndarray, seeds: np.ndarray) -> 
     """
     big = np.iinfo(lab.dtype).max
     tmp = np.full(lab.size, big, dtype=lab.dtype)
-    slot = np.empty(lab.size, dtype=np.int64)
+    reached = np.zeros(lab.size, dtype=bool)
     front, level = seeds, 0
     depth[seeds] = 0
     while front.size:
         level += 1
-        v, owner = C.around(front)
+        v, lv = C.around(front, lab[front])
         keep = lab[v] == -1
         v = v[keep]
         if not v.size:
             break
-        np.minimum.at(tmp, v, lab[front][owner[keep]])
-        # one entry per vertex: the position that wrote ``slot`` last
-        ar = np.arange(v.size)
-        slot[v] = ar
-        front = v[slot[v] == ar]
+        np.minimum.at(tmp, v, lv[keep])
+        reached[v] = True
+        front = np.flatnonzero(reached)
+        reached[front] = False
         lab[front] = tmp[front]
         depth[front] = level
         tmp[front] = big
@@ -153,9 +153,11 @@ def grow_regions(n: int, F, *, patch_size: int, corners: Corners | None = None) 
         if rounds <= _SEED_ROUNDS:
             new = _spread(rest, patch_size)
         else:
-            v, owner = C.around(rest)
+            # every vertex below all the vertices it follows: the lowest
+            # vertex of each component is one
+            v, before = C.around(rest, rest)
             low = np.full(n, n, dtype=np.int64)
-            np.minimum.at(low, v, rest[owner])  # smallest unreached-or-not neighbour
+            np.minimum.at(low, v, before)
             new = rest[rest < low[rest]]
         lab[new] = np.arange(seeds.size, seeds.size + new.size)
         seeds = np.r_[seeds, new]

@@ -264,7 +264,7 @@ def test_new_files_are_version_4_with_a_constant_dc_basis(tmp_path):
     assert B.constant.any() and np.array_equal(B.constant, mp == 1) and not B2.constant.any()
     for p in np.flatnonzero(B.constant):
         # the eigensolver's lowest vector is the same constant, to rounding
-        assert np.abs(B.vectors[p] - B2.vectors[p]).max() < 1e-12
+        assert B.vectors[p] is None and np.abs(B.basis(p) - B2.vectors[p]).max() < 1e-12
     for p in np.flatnonzero(~B.constant):
         assert np.array_equal(B.vectors[p], B2.vectors[p])
 
@@ -333,7 +333,7 @@ def test_dc_prediction_round_trip_and_gain():
     n = V.shape[0]
     Cn = Corners(n, F)
     lab = grow_regions(n, F, patch_size=64, corners=Cn)
-    G = patch_graph(lab, np.repeat(np.arange(n), Cn.degree()), Cn.nbr)
+    G = patch_graph(lab, F)
     assert G.roots.size == 2 and G.level.min() == 0
     sizes = np.bincount(lab)
     mean = np.stack([np.bincount(lab, V[:, i]) for i in range(3)], 1) / sizes[:, None]
