@@ -197,6 +197,11 @@ def patch_bases(n: int, F, *, k: int, patch_size: int = 300, workers: int = 2,
 
 def _solve_patches(n: int, F, labels, members, mp, dense, corners, workers: int):
     """Solve for the eigenpairs of the patches ``dense``, in that order."""
+    # scipy's LAPACK is loaded before the BLAS threads are limited: a library
+    # loaded inside threadpool_limits is not limited, and its first solves
+    # would then run on more threads and differ in their last bits from
+    # every later call (a decoder in a fresh process against the encoder).
+    import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
     P = mp.size
