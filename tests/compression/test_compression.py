@@ -365,9 +365,58 @@ def test_draco_codings_in_a_forked_child_give_the_same_bytes(monkeypatch):
     from spectral_relief.compression import connectivity as K
 
     V, F = _bumpy(2)
-    serial = K._two_encodings(V, F)
+    Q = K.grid_points(V)
+    serial = K._two_encodings(V, F, Q)
     monkeypatch.setattr(K, "FORK_MIN_VERTICES", 0)
-    assert K._two_encodings(V, F) == serial
+    assert K._two_encodings(V, F, Q) == serial
+
+
+def test_grid_match_gives_the_nearest_vertex_and_the_fallback_the_same(monkeypatch):
+    from spectral_relief.compression import connectivity as K
+
+    V, F = _bumpy(3)
+    blob, perm, faces = K.encode_connectivity(V, F)
+    Q = K.grid_points(V)
+    assert np.array_equal(K.grid_match(Q, Q[perm]), perm)
+    # the nearest-neighbour path (forced) finds the same permutation
+    monkeypatch.setattr(K, "grid_match", lambda Q, P: None)
+    blob2, perm2, faces2 = K.encode_connectivity(V, F)
+    assert blob2 == blob and np.array_equal(perm2, perm) and np.array_equal(faces2, faces)
+
+
+def test_vertices_sharing_a_grid_point_take_the_nearest_neighbour_path(monkeypatch):
+    from spectral_relief.compression import connectivity as K
+
+    V, F = _bumpy(3)
+    Q = K.grid_points(V)
+    assert K.grid_match(Q, Q[::-1]) is not None
+    Q2 = Q.copy()
+    Q2[1] = Q2[0]  # two vertices, one grid point
+    assert K.grid_match(Q2, Q2) is None
+    assert K.grid_match(Q, Q + 0.5) is None and K.grid_match(Q, Q + [[0, 0, 1]]) is None
+    calls = []
+    monkeypatch.setattr(K, "grid_points", lambda V: Q2)
+    monkeypatch.setattr(K, "_match", lambda V, P, f=K._match: calls.append(1) or f(V, P))
+    blob, perm, faces = K.encode_connectivity(V, F)
+    key = lambda G: set(map(tuple, np.sort(G, axis=1).tolist()))  # noqa: E731
+    assert calls and key(perm[faces]) == key(F)
+
+
+def test_patch_bases_do_not_depend_on_when_lapack_is_loaded():
+    # A fresh process: the first bases once differed in their last bits from
+    # later ones (scipy's LAPACK loaded inside the thread limit, so unlimited).
+    import subprocess
+    import sys
+
+    code = ("import numpy as np, sys; sys.path.insert(0, 'tests'); from conftest import icosphere; "
+            "from spectral_relief import compression as C; V, F = icosphere(4); "
+            "B = [C.patch_bases(V.shape[0], F, k=600, patch_size=200) for _ in range(2)]; "
+            "print(all(np.array_equal(a, b) for a, b in zip(B[0].vectors, B[1].vectors) "
+            "if a is not None))")
+    root = __import__("pathlib").Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
+                         env={**__import__("os").environ, "PYTHONPATH": str(root)})
+    assert out.stdout.strip() == "True", out.stderr[-500:]
 
 
 def test_vertex_match_is_the_nearest_input_vertex():
