@@ -81,7 +81,7 @@ def _draco_points(V, F, qs):
         td = time.perf_counter() - t
         Vd, Fd = np.asarray(d.points, float), np.asarray(d.faces, np.int64)
         rows.append(dict(coder="Draco", setting=f"q{q}", bpv=8 * len(blob) / len(V),
-                         err=surface_rms(V, F, Vd, Fd), enc=te, dec=td))
+                         err=surface_rms(V, F, Vd, Fd), enc=te, dec=td, load=os.getloadavg()[0]))
     return rows
 
 
@@ -103,7 +103,8 @@ def _our_points(V, F, grid, scratch):
         rows.append(dict(coder="ours", setting=f"k={k} ({frac:g} n), bits {bits}, patch {ps}",
                          args=["-k", str(k), "--bits", str(bits), "--patch-size", str(ps)],
                          bpv=rep["bits_per_vertex"], err=surface_rms(V, F, d.vertices, d.faces), enc=te,
-                         dec=td, exact=exact, conn=8 * rep["connectivity_bytes"] / n, patches=rep["n_patches"]))
+                         dec=td, exact=exact, conn=8 * rep["connectivity_bytes"] / n, patches=rep["n_patches"],
+                         load=os.getloadavg()[0]))
     return rows
 
 
@@ -268,49 +269,6 @@ def cost_section(meshes: list, scratch: Path) -> str:
         "|---|---:|---|---:|---:|---:|---:|", *cost, ""])
 
 
-PHASES = (("read_srz", "read the file"), ("decode_connectivity", "Draco connectivity decode"),
-          ("_hops", "partition: 4 graph searches"), ("_bisect", "partition: bisection"),
-          ("partition", "partition in all"), ("patch_bases", "partition and bases"), ("decode_chunk", "range decoding"),
-          ("_reconstruct", "reconstruction"), ("decode_srz", "decode in all"))
-
-
-def profile_section(cases, scratch: Path) -> str:
-    """Where ``decode_srz`` spends its time (cProfile, cumulative seconds per phase; markdown)."""
-    import cProfile
-    import pstats
-
-    from spectral_relief import compression as C
-
-    heads, cols = [], []
-    for name, path, frac, bits, ps in cases:
-        V, F = _meshes.used_part(*_meshes.load_arrays(path))
-        srz = scratch / "profile.srz"
-        k = max(1, int(round(frac * len(V))))
-        C.compress(V, F, srz, k=k, bits=bits, patch_size=ps)
-        pr = cProfile.Profile()
-        pr.enable()
-        C.decode_srz(srz)
-        pr.disable()
-        st = pstats.Stats(pr).stats
-        cum = {}
-        for (_, _, fn), (_, _, _, ct, _) in st.items():
-            cum[fn] = cum.get(fn, 0.0) + ct
-        heads.append(f"{name}, k = {k} ({frac:g} n), bits {bits}, patch {ps}")
-        c = [cum.get(fn) for fn, _ in PHASES]
-        # The eigensolves run in worker threads, which cProfile does not see: bases less partition.
-        c.insert(5, cum.get("patch_bases", 0.0) - cum.get("partition", 0.0))
-        cols.append(c)
-    labels = [label for _, label in PHASES]
-    labels.insert(5, "patch eigensolves, 2 threads (bases less partition)")
-    rows = [f"| {label} | " + " | ".join("-" if c[i] is None else f"{c[i]:.2f}" for c in cols) + " |"
-            for i, label in enumerate(labels)]
-    return "\n".join([
-        "### Where the decoder spends its time\n",
-        f"cProfile of `decode_srz` in this process (load average {os.getloadavg()[0]:.1f}), "
-        "cumulative seconds per phase (phases nest: the partition is part of the bases).\n",
-        "| phase | " + " | ".join(heads) + " |", "|---|" + "---:|" * len(heads), *rows, ""])
-
-
 def valence_section(meshes: list) -> str:
     """Draco's connectivity bits beside the valence entropy, on every mesh (markdown).
 
@@ -322,13 +280,14 @@ def valence_section(meshes: list) -> str:
     """
     import DracoPy
 
+    from spectral_relief.compression.connectivity import LEVEL
     from spectral_relief.meshops.topology import edge_face_counts
 
     lines = []
     for path in meshes:
         V, F = _meshes.used_part(*_meshes.load_arrays(path))
         n = len(V)
-        blob = DracoPy.encode(V, F, quantization_bits=1, compression_level=10)
+        blob = DracoPy.encode(V, F, quantization_bits=1, compression_level=LEVEL)
         E, count = edge_face_counts(F)
         p = np.bincount(np.bincount(E.ravel(), minlength=n)) / n
         p = p[p > 0]
@@ -337,7 +296,8 @@ def valence_section(meshes: list) -> str:
                      f"{H / (8 * len(blob) / n):.2f} | {int((count != 2).sum()):,} |")
     return "\n".join([
         "### Connectivity: Draco's bits and the valence entropy\n",
-        "Draco: the Edgebreaker blob with 1-bit positions that `.srz` embeds (bits per vertex). "
+        "Draco: the Edgebreaker blob with 1-bit positions that `.srz` embeds (compression level "
+        "7, Draco's standard Edgebreaker; bits per vertex). "
         "Valence entropy: order-0 entropy of the vertex valences, bits per vertex: what a "
         "valence-driven (Touma-Gotsman) coder spends on a closed manifold mesh before split "
         "codes and context modelling. No such coder is in `.srz` yet.\n",
@@ -430,16 +390,20 @@ def _plot(results, speeds):
     return "Plot: `docs/images/compression-rd.png` (top: size against error; bottom: time against error)."
 
 
+# Eigenbasis points (patches of 300 and 1000) and points where every patch
+# keeps only its DC term (small patches: no eigensolve, the fast decode);
+# k / n < 3 / patch size keeps a patch of the mean size (patch / 2) at one
+# coefficient.
 SMALL_GRID = [(0.005, 8, 300), (0.01, 9, 300), (0.02, 10, 300), (0.04, 10, 300), (0.06, 11, 300),
               (0.1, 11, 300), (0.15, 12, 300), (0.01, 9, 1000), (0.02, 10, 1000), (0.04, 11, 1000),
-              (0.08, 11, 1000)]
+              (0.08, 11, 1000), (0.005, 8, 256), (0.01, 9, 128), (0.02, 9, 64), (0.04, 10, 32)]
 # Homer (6k vertices) has few patches of 300: bigger ones code it better and stay cheap.
 HOMER_GRID = SMALL_GRID + [(0.02, 10, 2000), (0.04, 11, 2000), (0.08, 12, 2000)]
-# Scan sizes: most points keep only each patch's DC term (no eigensolve), with
-# larger patches for the coarser end of the band.
-BIG_GRID = [(0.0005, 7, 2000), (0.0005, 8, 1000), (0.001, 8, 300), (0.005, 10, 300), (0.01, 10, 300),
-            (0.02, 11, 300)]
-HUGE_GRID = [(0.0005, 8, 2000), (0.0005, 8, 1000), (0.001, 9, 300), (0.01, 10, 300)]
+# Scan sizes: DC-only points, the patch size setting the error.
+BIG_GRID = [(0.0003, 7, 4096), (0.0005, 7, 2000), (0.0005, 8, 1000), (0.001, 8, 300),
+            (0.005, 10, 300), (0.005, 10, 150), (0.01, 10, 64)]
+HUGE_GRID = [(0.0003, 7, 4096), (0.0005, 8, 2000), (0.0005, 8, 1000), (0.001, 9, 300),
+             (0.005, 10, 150)]
 
 
 def run(scratch: Path, quick: bool) -> str:
@@ -475,7 +439,7 @@ def run(scratch: Path, quick: bool) -> str:
             extra = (f"{r['conn']:.2f} | {r['patches']} | {'yes' if r['exact'] else 'NO'}"
                      if r["coder"] == "ours" else "- | - | -")
             rows_md.append(f"| {name} | {r['coder']} | {r['setting']} | {r['bpv']:.3f} | {r['err']:.4f} | "
-                           f"{r['enc']:.2f} | {r['dec']:.3f} | {extra} |")
+                           f"{r['enc']:.2f} | {r['dec']:.3f} | {extra} | {r['load']:.1f} |")
     (scratch / "compression-points.json").write_text(json.dumps({"points": results, "speed": speeds}))
     plot_line = _plot(results, speeds)
     cost_meshes = [m for m in sorted(_meshes.SHARED_MESHES.glob("*.*"))
@@ -483,11 +447,6 @@ def run(scratch: Path, quick: bool) -> str:
     if not quick:
         cost_meshes.append(meshes["bunny Loop x2 (~0.56M v)"][0])
     cost = cost_section(cost_meshes, scratch)
-    prof_cases = [("horse", meshes["horse (48,485 v)"][0], 0.02, 10, 300)]
-    if not quick:
-        prof_cases.append(("bunny Loop x2", meshes["bunny Loop x2 (~0.56M v)"][0], 0.005, 10, 300))
-        prof_cases.append(("bunny Loop x2", meshes["bunny Loop x2 (~0.56M v)"][0], 0.01, 10, 300))
-    prof = profile_section(prof_cases, scratch)
     valence = valence_section(cost_meshes)
     load1 = os.getloadavg()[0]
     out = ["## Compression: .srz against Draco (issues 18, 27)\n",
@@ -501,18 +460,19 @@ def run(scratch: Path, quick: bool) -> str:
            "both ways, from every vertex and two area-uniform samples per vertex of one surface "
            "to the nearest point of the other (exact point-to-triangle distance, open3d "
            "RaycastingScene), over the bounding-box diagonal, in %. Ours: `compress -k K --bits B "
-           "--patch-size S`; Draco: DracoPy, compression level 10, position bits q. Encode and "
+           "--patch-size S` (.srz format 4; its connectivity is a Draco level-7 blob); Draco: "
+           "DracoPy, compression level 10 (its smallest files), position bits q. Encode and "
            "decode in the table of all points: call time in this process (ours: Draco's "
            "connectivity coding, the partition and the patch eigenproblems included); exact: the "
            "decoded vertices equal the encoder's quantised reconstruction bit for bit.\n",
            ratio_section(results),
            speed_section(speeds),
-           prof,
+           "Where the time goes: docs/benchmarks/compression_profile.md (`tools/bench compression_profile`).\n",
            plot_line + "\n",
            "### All points\n",
            "| mesh | coder | setting | bpv | error (% diag) | encode (s) | decode (s) | connectivity bpv | "
-           "patches | exact |",
-           "|---|---|---|---:|---:|---:|---:|---:|---:|---|", *rows_md, "",
+           "patches | exact | load |",
+           "|---|---|---|---:|---:|---:|---:|---:|---:|---|---:|", *rows_md, "",
            cost,
            valence,
            f"Whole benchmark: {time.perf_counter() - t0:.0f} s.\n"]
