@@ -30,7 +30,6 @@ Pipeline (encoder; the decoder runs the same steps from the file):
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +49,8 @@ _GROWTH = 1.5
 
 def faces_hash(F) -> bytes:
     """SHA-256 of the faces as int64 bytes (the reference to external connectivity)."""
+    import hashlib
+
     return hashlib.sha256(np.ascontiguousarray(F, dtype=np.int64).tobytes()).digest()
 
 

@@ -16,7 +16,6 @@ eigensolves at 0.56M vertices fell to none).
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -201,6 +200,8 @@ def _solve_patches(n: int, F, labels, members, mp, dense, corners, workers: int)
     # loaded inside threadpool_limits is not limited, and its first solves
     # would then run on more threads and differ in their last bits from
     # every later call (a decoder in a fresh process against the encoder).
+    from concurrent.futures import ThreadPoolExecutor
+
     import scipy.linalg  # noqa: F401
     from threadpoolctl import threadpool_limits
 
