@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import MeshError
+from ..meshops.normals import face_cross
 
 __all__ = ["contour_edges", "edge_loops", "outline_polygons"]
 
@@ -40,8 +41,7 @@ def contour_edges(V, F) -> np.ndarray:
     """
     V = np.asarray(V, dtype=np.float64)
     F = np.asarray(F, dtype=np.int64)
-    a, b, c = V[F[:, 0], :2], V[F[:, 1], :2], V[F[:, 2], :2]
-    cross = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    cross = face_cross(V, F)[:, 2]  # twice the projected, signed area
     # Only edges between two "open" vertices can be contour edges.  A vertex
     # is closed when all its faces project with one orientation and every
     # edge out of it comes back in another face (the multisets of the next

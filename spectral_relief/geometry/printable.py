@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import MeshError, ParameterError
 from ..mesh import check_mesh_arrays
+from ..meshops.normals import face_cross
 from . import booleans
 from .heightfield import heightfield_mesh
 from .outline import contour_edges, edge_loops, outline_polygons
@@ -293,8 +294,7 @@ def undercut_solid(V, F, *, base: float) -> tuple[np.ndarray, np.ndarray]:
                         "two faces: the undercut solid needs a manifold surface; "
                         "use --solid heightfield")
     # A front-facing surface has a positive projected area; flip one that faces away.
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    if np.cross(b - a, c - a)[:, 2].sum() < 0:
+    if face_cross(V, F)[:, 2].sum() < 0:
         F = F[:, ::-1]
         i, j = j, i
     Eb = np.stack([i[per_edge == 1], j[per_edge == 1]], axis=1)
