@@ -24,7 +24,18 @@ __all__ = ["manifold_module", "fill_positive", "triangulate", "to_solid", "solid
 
 
 def manifold_module():
-    """manifold3d, imported on first use (DependencyError when it is missing)."""
+    """Import manifold3d on first use.
+
+    Returns
+    -------
+    module
+        The ``manifold3d`` module.
+
+    Raises
+    ------
+    DependencyError
+        When it is not installed.
+    """
     try:
         import manifold3d
     except ImportError as exc:  # pragma: no cover - manifold3d is a dependency

@@ -62,6 +62,12 @@ def heightfield_mesh(height, *, pixel_size: float = 1.0, base: float | None = No
         ``2 (H - 1)(W - 1)`` surface triangles, counter-clockwise seen from
         +z, then walls and bottom.
 
+    Raises
+    ------
+    ParameterError
+        A height array that is not 2D of at least 2 x 2 or not finite, or a
+        pixel size or base that is not > 0.
+
     Examples
     --------
     >>> V, F = heightfield_mesh(np.zeros((3, 4)), base=1.0)
@@ -139,6 +145,13 @@ def write_png16(path, height, *, pixel_size: float, units: str = "mm",
         The scale written: ``pixel_size``, ``z_scale`` (units per gray
         level), ``z_offset`` (height of gray 0), ``units``, ``path``.  Height
         = ``z_offset + gray * z_scale``.
+
+    Raises
+    ------
+    ParameterError
+        A bad height array, pixel size or ``z_range``.
+    MeshFileError
+        When the file cannot be written.
 
     Notes
     -----
