@@ -173,9 +173,9 @@ def memory_guard(name: str, n: int, params: ReliefParams) -> None:
     from ..relief.spectral_solver import basis_kind
 
     if params.method == "envelope":
-        # One factorisation of the hidden block, at most the whole operator:
-        # bounded by the direct solver's estimate.
-        require(estimate_relief(n, solver="direct"),
+        # One factorisation of the hidden block and the stages' arrays
+        # (operators.memory: measured up to 8.9M vertices).
+        require(estimate_relief(n, solver="envelope"),
                 what=f"{name}: relief of {n} vertices (method envelope)",
                 hint="decimate the mesh (spectral-relief clean --decimate)")
         return

@@ -96,6 +96,9 @@ _RELIEF_PER_VERTEX_FACTORED = 3500   # exact / direct: scene, operator, CHOLMOD 
 _RELIEF_PER_VERTEX_SPECTRAL = 1500   # spectral, own basis: scene and operator, besides it
 _BASIS_WORK = 4                      # ... and the eigensolver's work, in n x m blocks
 _RELIEF_PER_VERTEX_LIFTED = 700      # spectral, lifted basis (never formed): per vertex
+# envelope (the default method): the hidden block's factor and the stages' arrays;
+# measured 1,640-1,650 B per vertex at 2.2M and 8.9M vertices, with 15 % kept over it.
+_RELIEF_PER_VERTEX_ENVELOPE = 1900
 _PROXY_WORK = 13                     # ... and the proxy's eigenproblem, in n_b x m blocks
 _OWN_BASIS_MAX_N = 60_000            # relief.spectral_solver.EXACT_BASIS_MAX_N
 
@@ -116,9 +119,10 @@ def estimate_relief(n_vertices: int, *, solver: str = "exact", basis_size: int =
     ----------
     n_vertices : int
         Vertices of the scene (an upper bound on the vertices the solver keeps).
-    solver : {"exact", "direct", "spectral"}
+    solver : {"exact", "direct", "spectral", "envelope"}
         The solver that runs (``auto`` resolved, see
-        :func:`~spectral_relief.relief.solver_choice.relief_solver_for`).
+        :func:`~spectral_relief.relief.solver_choice.relief_solver_for`), or
+        ``envelope`` for the default method: ``128 MiB + 1,900 n``.
     basis_size, proxy_vertices : int
         The spectral solver's basis size and proxy size.
     own_basis : bool, optional
@@ -151,10 +155,14 @@ def estimate_relief(n_vertices: int, *, solver: str = "exact", basis_size: int =
 
     (peaks: 399, 698, 1,968, 744, 980 and 1,199 MB; "bunny x4" and "x16" are
     one and two midpoint subdivisions.)  Every estimate is above its
-    measured peak, by 3-15 %.  ``direct`` was not measured; it factors a
+    measured peak, by 3-15 %.  The envelope method's peak RSS was 3.4 GiB at
+    2.2M vertices and 13.8 GiB at 8.9M (two Loop/midpoint subdivisions of the
+    bunny; estimates 4.0 and 15.9 GiB).  ``direct`` was not measured; it factors a
     system of the same pattern as ``exact``'s and takes its model.
     """
     n = int(n_vertices)
+    if solver == "envelope":
+        return int(_RELIEF_FIXED + _RELIEF_PER_VERTEX_ENVELOPE * n)
     if solver == "spectral":
         m = int(basis_size)
         if (n <= _OWN_BASIS_MAX_N) if own_basis is None else own_basis:

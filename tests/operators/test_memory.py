@@ -141,3 +141,12 @@ def test_relief_envelope_is_guarded_by_its_hidden_rebuild(monkeypatch):
     memory_guard("m", n, ReliefParams())
 
 
+
+
+def test_the_envelope_estimate_admits_what_ran_and_stays_above_it():
+    # Peak RSS measured: 3.4 GiB at 2,223,321 vertices, 13.8 GiB at 8,891,509 (the
+    # default relief of two subdivided bunnies, docs/benchmarks); the guard must
+    # admit both on this project's 24 GiB machine and not promise less than ran.
+    for n, peak in ((2_223_321, 3.4 * 2**30), (8_891_509, 14_457_592 * 1024)):
+        est = estimate_relief(n, solver="envelope")
+        assert peak < est < 21 * 2**30
