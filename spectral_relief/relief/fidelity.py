@@ -164,7 +164,7 @@ def _figure_box(V: np.ndarray, F: np.ndarray, plate: float,
 
     Taken from the mesh, not from a coarse cast: a box snapped to a coarse
     grid shifts the relief's image against the input's by up to a pixel,
-    which alone costs an identical faceted copy 0.05-0.07 of SSIM.
+    which alone costs an identical faceted copy 0.04-0.07 of SSIM.
     """
     up = V[:, 2] > plate + tol
     faces = F[up[F].any(axis=1)]
